@@ -1,0 +1,261 @@
+"""millsim's plant adapter: thin functions over MuJoCo's Python bindings.
+
+Each function takes MuJoCo objects and does one thing. Every number returned is computed by
+MuJoCo itself (mj_inverse, mj_fullM, mj_jac, mj_applyFT, mj_local2Global, ...), never
+re-derived here, so that the Rust side can compare its own dynamics against MuJoCo's.
+
+Results cross into Rust as plain Python values: floats, lists of floats, and row-major nested
+lists for matrices (the embedding uses no numpy on the Rust side).
+
+Conventions (MuJoCo's): quaternions are (w, x, y, z); the Jacobian is 6 x nv, linear rows
+first, then angular, both in the world frame; body lists exclude the world body (id 0) and
+are in body id order.
+
+Checked against the documentation shipped with mujoco 4.0.1 (mujoco/doc/ in the package):
+  mj_inverse(m, d)                                  qacc must be set before the call
+  mj_fullM(m, d, dst)                               MuJoCo 4 takes the data (MjData.qM removed)
+  mj_jac(m, d, jacp, jacr, point, body)             point in world coordinates, on the body
+  mj_applyFT(m, d, force, torque, point, body, qfrc_target)   adds into qfrc_target
+  <compiler fusestatic=... discardvisual=...>       both default to "true" for URDF
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import Any, Sequence
+
+import mujoco
+import numpy as np
+
+_OBJ_BODY = mujoco.mjtObj.mjOBJ_BODY
+_OBJ_JOINT = mujoco.mjtObj.mjOBJ_JOINT
+_OBJ_SITE = mujoco.mjtObj.mjOBJ_SITE
+
+_JOINT_TYPE_NAMES = {
+    int(mujoco.mjtJoint.mjJNT_FREE): "free",
+    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
+    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+}
+
+_INTEGRATOR_NAMES = {
+    int(mujoco.mjtIntegrator.mjINT_EULER): "euler",
+    int(mujoco.mjtIntegrator.mjINT_RK4): "rk4",
+    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): "implicit",
+    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): "implicitfast",
+}
+
+# Compiler settings injected into every URDF: keep each link a MuJoCo body of the same name
+# (fusestatic defaults to "true" for URDF and would merge fixed links, e.g. a tool flange,
+# into their parent), and drop purely visual elements.
+_URDF_COMPILER = {"fusestatic": "false", "discardvisual": "true"}
+
+
+# --- loading -------------------------------------------------------------------------------
+
+
+def load_mjcf(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """Compile an MJCF file as it is; returns (model, data)."""
+    model = mujoco.MjModel.from_xml_path(str(path))
+    return model, mujoco.MjData(model)
+
+
+def urdf_for_dynamics(urdf_text: str) -> str:
+    """The URDF text with every <visual> and <collision> element removed and the millsim
+    compiler settings injected into the <mujoco> extension element.
+
+    Real URDFs reference meshes (package://...) that cannot be resolved here, and the dynamics
+    need none of them. Without geometry MuJoCo also cannot infer an inertia from geoms for a
+    link that has no <inertial>: such a link is massless, as it is for Pinocchio.
+    Other settings of an existing <mujoco><compiler> extension are kept.
+    """
+    root = ET.fromstring(urdf_text)
+    if root.tag != "robot":
+        raise ValueError(f"not a URDF: the root element is <{root.tag}>, not <robot>")
+    for parent in root.iter():
+        for child in list(parent):
+            if child.tag in ("visual", "collision"):
+                parent.remove(child)
+    extension = root.find("mujoco")
+    if extension is None:
+        extension = ET.Element("mujoco")
+        root.insert(0, extension)
+    compiler = extension.find("compiler")
+    if compiler is None:
+        compiler = ET.SubElement(extension, "compiler")
+    for key, value in _URDF_COMPILER.items():
+        compiler.set(key, value)
+    return ET.tostring(root, encoding="unicode")
+
+
+def load_urdf(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """Compile a URDF file with MuJoCo's own URDF parser, geometry stripped (see
+    urdf_for_dynamics); returns (model, data). Every URDF link is a body of the same name."""
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    model = mujoco.MjModel.from_xml_string(urdf_for_dynamics(text))
+    return model, mujoco.MjData(model)
+
+
+def make_rigid_body(model: mujoco.MjModel) -> None:
+    """Reduce the model, in place, to the rigid-body dynamics M(q) qdd + c(q, qd) + g(q).
+
+    mj_inverse returns the total generalized force, passive and constraint terms included, and
+    MuJoCo's URDF import turns <dynamics damping friction> into joint damping and friction loss
+    and <limit> into limited ranges. Removed here: joint damping, friction loss, armature (it
+    adds to the mass matrix diagonal), joint springs, gravity compensation, joint limits
+    (jnt_limited), contacts and all other constraint forces, fluid forces. The integrator is
+    set to Euler (mj_inverse is not consistent with RK4).
+    """
+    model.dof_damping[:] = 0.0
+    model.dof_frictionloss[:] = 0.0
+    model.dof_armature[:] = 0.0
+    model.jnt_stiffness[:] = 0.0
+    model.body_gravcomp[:] = 0.0
+    model.jnt_limited[:] = 0
+    model.opt.density = 0.0
+    model.opt.viscosity = 0.0
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    model.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+
+
+# --- names ---------------------------------------------------------------------------------
+
+
+def _name(model: mujoco.MjModel, obj: Any, index: int) -> str:
+    return mujoco.mj_id2name(model, obj, index) or ""
+
+
+def body_id(model: mujoco.MjModel, name: str) -> int:
+    """The id of the body called `name`; KeyError naming the known bodies otherwise."""
+    index = mujoco.mj_name2id(model, _OBJ_BODY, name)
+    if index < 0:
+        raise KeyError(f"no body named {name!r}; bodies: {body_names(model)}")
+    return index
+
+
+def body_names(model: mujoco.MjModel) -> list[str]:
+    """Names of all bodies except the world, in body id order."""
+    return [_name(model, _OBJ_BODY, i) for i in range(1, model.nbody)]
+
+
+def info(model: mujoco.MjModel) -> dict[str, Any]:
+    """Sizes and names: nq, nv, nu, bodies (world excluded, id order), the joints that have a
+    dof (in dof order, one entry per joint) with their type, sites, and the MuJoCo version."""
+    joints = sorted(
+        (j for j in range(model.njnt) if model.jnt_dofadr[j] >= 0),
+        key=lambda j: int(model.jnt_dofadr[j]),
+    )
+    return {
+        "nq": int(model.nq),
+        "nv": int(model.nv),
+        "nu": int(model.nu),
+        "body_names": body_names(model),
+        "body_parent_ids": [int(model.body_parentid[i]) for i in range(1, model.nbody)],
+        "joint_names": [_name(model, _OBJ_JOINT, j) for j in joints],
+        "joint_types": [_JOINT_TYPE_NAMES.get(int(model.jnt_type[j]), "unknown") for j in joints],
+        "joint_body_ids": [int(model.jnt_bodyid[j]) for j in joints],
+        "site_names": [_name(model, _OBJ_SITE, s) for s in range(model.nsite)],
+        "timestep": float(model.opt.timestep),
+        "gravity": [float(x) for x in model.opt.gravity],
+        "integrator": _INTEGRATOR_NAMES.get(int(model.opt.integrator), "unknown"),
+        "mujoco_version": mujoco.mj_versionString(),
+    }
+
+
+def site_frame(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> dict[str, Any]:
+    """The body a site is attached to and the site's pose in that body's frame (model
+    constants site_pos, site_quat (w, x, y, z)). `data` is unused; kept for a uniform API."""
+    del data
+    index = mujoco.mj_name2id(model, _OBJ_SITE, name)
+    if index < 0:
+        sites = [_name(model, _OBJ_SITE, s) for s in range(model.nsite)]
+        raise KeyError(f"no site named {name!r}; sites: {sites}")
+    body = int(model.site_bodyid[index])
+    return {
+        "body_name": _name(model, _OBJ_BODY, body),
+        "pos": [float(x) for x in model.site_pos[index]],
+        "quat": [float(x) for x in model.site_quat[index]],
+    }
+
+
+# --- evaluation ----------------------------------------------------------------------------
+
+
+def _vector(values: Sequence[float], size: int, what: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64).reshape(-1)
+    if array.shape[0] != size:
+        raise ValueError(f"{what} has {array.shape[0]} entries, the model needs {size}")
+    return array
+
+
+def evaluate(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    q: Sequence[float],
+    qd: Sequence[float],
+    qdd: Sequence[float],
+    body_name: str,
+    point_in_body: Sequence[float],
+    force_world: Sequence[float],
+    torque_world: Sequence[float],
+) -> dict[str, Any]:
+    """MuJoCo's dynamics and kinematics at one state, as plain lists.
+
+    Keys: qfrc_inverse (mj_inverse at q, qd, qdd), mass_matrix (mj_fullM, nv x nv), bias
+    (qfrc_bias at q, qd), gravity (qfrc_bias at q, qd = 0), body_pos / body_quat (xpos,
+    xquat of every body but the world), point_world (the point on `body_name` given in that
+    body's frame), jacobian (6 x nv at that point: linear rows, then angular), wrench_qfrc
+    (mj_applyFT of force_world at the point and torque_world, i.e. J^T [f; t]).
+
+    Overwrites data.qpos, qvel, qacc and leaves data at (q, qd, qdd).
+    """
+    q = _vector(q, model.nq, "q")
+    qd = _vector(qd, model.nv, "qd")
+    qdd = _vector(qdd, model.nv, "qdd")
+    point_in_body = _vector(point_in_body, 3, "point_in_body")
+    force_world = _vector(force_world, 3, "force_world")
+    torque_world = _vector(torque_world, 3, "torque_world")
+    body = body_id(model, body_name)
+
+    # Gravity: qfrc_bias with zero velocity (mj_inverse runs position and velocity stages).
+    data.qpos[:] = q
+    data.qvel[:] = 0.0
+    data.qacc[:] = 0.0
+    mujoco.mj_inverse(model, data)
+    gravity = data.qfrc_bias.tolist()
+
+    # The state asked for.
+    data.qvel[:] = qd
+    data.qacc[:] = qdd
+    mujoco.mj_inverse(model, data)
+    qfrc_inverse = data.qfrc_inverse.tolist()
+    bias = data.qfrc_bias.tolist()
+
+    mass_matrix = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, mass_matrix)
+
+    point_world = np.zeros(3)
+    frame_unused = np.zeros(9)
+    mujoco.mj_local2Global(
+        data, point_world, frame_unused, point_in_body, np.array([1.0, 0.0, 0.0, 0.0]), body, 0
+    )
+
+    jacp = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
+    mujoco.mj_jac(model, data, jacp, jacr, point_world, body)
+
+    wrench_qfrc = np.zeros(model.nv)
+    mujoco.mj_applyFT(model, data, force_world, torque_world, point_world, body, wrench_qfrc)
+
+    return {
+        "qfrc_inverse": qfrc_inverse,
+        "mass_matrix": mass_matrix.tolist(),
+        "bias": bias,
+        "gravity": gravity,
+        "body_pos": data.xpos[1:].tolist(),
+        "body_quat": data.xquat[1:].tolist(),
+        "point_world": point_world.tolist(),
+        "jacobian": np.vstack([jacp, jacr]).tolist(),
+        "wrench_qfrc": wrench_qfrc.tolist(),
+    }

@@ -1,0 +1,150 @@
+"""An independent reference for the plant: Pinocchio's rigid-body algorithms on a URDF.
+
+`evaluate_urdf` returns the same dict as `millsim_plant.evaluate`, in MuJoCo's ordering, so
+the two can be compared entry by entry:
+  qfrc_inverse  rnea(q, v, a)
+  mass_matrix   crba(q), upper triangle symmetrised (Pinocchio fills only the upper part)
+  bias          nonLinearEffects(q, v)
+  gravity       computeGeneralizedGravity(q)
+  body_pos/quat placements (oMf) of the BODY frames named like the MuJoCo bodies
+  jacobian      getFrameJacobian(..., LOCAL_WORLD_ALIGNED) at an operational frame added at
+                the tool point: linear rows first, then angular, world axes
+  wrench_qfrc   J^T [f; t]
+
+Joint order and configuration differ from MuJoCo's and are mapped by joint name: Pinocchio
+orders joints its own way and represents a continuous (unbounded revolute) joint with two
+configuration numbers (cos, sin) where MuJoCo has one angle. Only 1-dof joints are mapped
+(revolute, continuous, prismatic; axis-aligned or not).
+
+Requires the test requirements (`python/setup.sh --test`).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+_TOOL_FRAME = "millsim_tool_point"
+
+# Cache of built models: (path, mtime, link, point) -> (model, data, tool frame id).
+_CACHE: dict[tuple, tuple[Any, Any, int]] = {}
+
+
+def _model_with_tool_frame(path: str, link: str, point_in_body: Sequence[float]):
+    key = (os.path.abspath(path), os.path.getmtime(path), link, tuple(float(x) for x in point_in_body))
+    cached = _CACHE.get(key)
+    if cached is not None:
+        return cached
+    model = pin.buildModelFromUrdf(path)
+    link_id = _body_frame_id(model, link)
+    link_frame = model.frames[link_id]
+    placement = link_frame.placement * pin.SE3(np.eye(3), np.asarray(point_in_body, dtype=float))
+    tool_id = model.addFrame(
+        pin.Frame(_TOOL_FRAME, link_frame.parentJoint, link_id, placement, pin.FrameType.OP_FRAME)
+    )
+    entry = (model, model.createData(), tool_id)
+    _CACHE[key] = entry
+    return entry
+
+
+def _body_frame_id(model, name: str) -> int:
+    if not model.existFrame(name, pin.FrameType.BODY):
+        bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        raise KeyError(f"Pinocchio has no link (BODY frame) named {name!r}; links: {bodies}")
+    return model.getFrameId(name, pin.FrameType.BODY)
+
+
+def joint_layout(model, joint_names: Sequence[str]) -> list[tuple[int, int, int]]:
+    """For each MuJoCo joint (1 dof, in MuJoCo dof order): (Pinocchio idx_q, nq, idx_v).
+    Every Pinocchio joint must be among them."""
+    layout = []
+    for name in joint_names:
+        if not model.existJointName(name):
+            known = list(model.names)[1:]
+            raise KeyError(f"Pinocchio has no joint named {name!r}; joints: {known}")
+        joint = model.joints[model.getJointId(name)]
+        if joint.nv != 1 or joint.nq not in (1, 2):
+            raise ValueError(
+                f"joint {name!r} is {joint.shortname()} (nq={joint.nq}, nv={joint.nv}); "
+                "only 1-dof joints are mapped"
+            )
+        layout.append((joint.idx_q, joint.nq, joint.idx_v))
+    if len(layout) != model.nv or len({v for _, _, v in layout}) != model.nv:
+        raise ValueError(
+            f"MuJoCo lists {len(layout)} joints, Pinocchio has {model.nv} dofs "
+            f"(joints {list(model.names)[1:]})"
+        )
+    return layout
+
+
+def evaluate_urdf(
+    path: str,
+    joint_names: Sequence[str],
+    q: Sequence[float],
+    qd: Sequence[float],
+    qdd: Sequence[float],
+    body_names: Sequence[str],
+    link_name: str,
+    point_in_body: Sequence[float],
+    force_world: Sequence[float],
+    torque_world: Sequence[float],
+    gravity: Sequence[float],
+) -> dict[str, Any]:
+    """Pinocchio's evaluation of the URDF at MuJoCo's (q, qd, qdd) (MuJoCo's joint order and
+    one angle per joint), in MuJoCo's ordering. `body_names` lists the MuJoCo bodies (URDF
+    links) whose poses to return; `gravity` is the MuJoCo model's opt.gravity."""
+    model, data, tool_id = _model_with_tool_frame(path, link_name, point_in_body)
+    model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
+    layout = joint_layout(model, joint_names)
+    n = len(layout)
+    for what, values in (("q", q), ("qd", qd), ("qdd", qdd)):
+        if len(values) != n:
+            raise ValueError(f"{what} has {len(values)} entries, the model needs {n}")
+
+    q_pin = np.zeros(model.nq)
+    v_pin = np.zeros(model.nv)
+    a_pin = np.zeros(model.nv)
+    for k, (idx_q, nq, idx_v) in enumerate(layout):
+        if nq == 1:
+            q_pin[idx_q] = q[k]
+        else:  # continuous joint: (cos, sin)
+            q_pin[idx_q] = np.cos(q[k])
+            q_pin[idx_q + 1] = np.sin(q[k])
+        v_pin[idx_v] = qd[k]
+        a_pin[idx_v] = qdd[k]
+    order = [idx_v for _, _, idx_v in layout]  # MuJoCo dof k is Pinocchio dof order[k]
+
+    tau = pin.rnea(model, data, q_pin, v_pin, a_pin).copy()
+    mass = pin.crba(model, data, q_pin).copy()
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    bias = pin.nonLinearEffects(model, data, q_pin, v_pin).copy()
+    gravity_torque = pin.computeGeneralizedGravity(model, data, q_pin).copy()
+
+    pin.forwardKinematics(model, data, q_pin)
+    pin.updateFramePlacements(model, data)
+    pin.computeJointJacobians(model, data, q_pin)
+    jacobian = pin.getFrameJacobian(model, data, tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    jacobian = jacobian[:, order]
+    wrench = np.concatenate([np.asarray(force_world, float), np.asarray(torque_world, float)])
+
+    body_pos, body_quat = [], []
+    for name in body_names:
+        placement = data.oMf[_body_frame_id(model, name)]
+        x, y, z, w = pin.Quaternion(placement.rotation).coeffs()
+        body_pos.append(placement.translation.tolist())
+        body_quat.append([float(w), float(x), float(y), float(z)])
+
+    return {
+        "qfrc_inverse": tau[order].tolist(),
+        "mass_matrix": mass[np.ix_(order, order)].tolist(),
+        "bias": bias[order].tolist(),
+        "gravity": gravity_torque[order].tolist(),
+        "body_pos": body_pos,
+        "body_quat": body_quat,
+        "point_world": data.oMf[tool_id].translation.tolist(),
+        "jacobian": jacobian.tolist(),
+        "wrench_qfrc": (jacobian.T @ wrench).tolist(),
+    }

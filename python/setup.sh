@@ -1,0 +1,120 @@
+#!/usr/bin/env bash
+# Create or update millsim's Python environment (the venv the embedded interpreter runs as).
+#
+#   python/setup.sh          runtime packages (python/requirements.txt)
+#   python/setup.sh --test   runtime + test-only packages (python/requirements-test.txt)
+#
+# The venv is <repo>/.venv, or $MILLSIM_VENV when set (the Rust side reads the same variable).
+# It is built from Debian's /usr/bin/python3.11, the interpreter pyo3 links (see
+# .cargo/config.toml), so the libpython loaded at run time and the venv's packages match.
+# A venv built from any other interpreter is rebuilt. Packages are installed again only when
+# a requirements file changed: a stamp holding the hash of the requirements (and of the
+# interpreter) is kept inside the venv. Safe to run any number of times, from any directory.
+set -euo pipefail
+
+readonly BASE_PYTHON=/usr/bin/python3.11
+
+die() {
+    printf 'python/setup.sh: error: %s\n' "$*" >&2
+    exit 1
+}
+note() {
+    printf 'python/setup.sh: %s\n' "$*" >&2
+}
+
+with_test=0
+for arg in "$@"; do
+    case "$arg" in
+        --test) with_test=1 ;;
+        -h | --help)
+            sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+            exit 0
+            ;;
+        *) die "unknown argument '$arg' (usage: python/setup.sh [--test])" ;;
+    esac
+done
+
+python_dir="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo_dir="$(cd "$python_dir/.." && pwd)"
+venv="${MILLSIM_VENV:-$repo_dir/.venv}"
+case "$venv" in
+    /*) ;;
+    *) venv="$PWD/$venv" ;;
+esac
+runtime_req="$python_dir/requirements.txt"
+test_req="$python_dir/requirements-test.txt"
+
+[ -f "$runtime_req" ] || die "missing $runtime_req"
+[ -f "$test_req" ] || die "missing $test_req"
+[ -x "$BASE_PYTHON" ] ||
+    die "$BASE_PYTHON not found: millsim embeds Debian's CPython 3.11; install it with 'apt-get install python3.11 python3.11-venv'"
+"$BASE_PYTHON" -c 'import venv, ensurepip' 2>/dev/null ||
+    die "$BASE_PYTHON cannot create venvs (no ensurepip); install it with 'apt-get install python3.11-venv'"
+command -v sha256sum >/dev/null || die "sha256sum not found (coreutils)"
+
+# One setup at a time per venv (two test runs may call this concurrently).
+if command -v flock >/dev/null; then
+    lock="/tmp/millsim-setup-$(printf '%s' "$venv" | sha256sum | cut -c1-16).lock"
+    exec 9>"$lock"
+    flock 9
+fi
+
+base_home="$(dirname "$BASE_PYTHON")"
+base_version="$("$BASE_PYTHON" -c 'import sys; print("%d.%d.%d" % sys.version_info[:3])')"
+
+# The venv's pyvenv.cfg names the interpreter it was built from (`home`, `version`).
+cfg_value() {
+    sed -n "s/^[[:space:]]*$1[[:space:]]*=[[:space:]]*//p" "$venv/pyvenv.cfg" | head -n 1
+}
+
+if [ -d "$venv" ] && [ -z "$(ls -A "$venv")" ]; then
+    rmdir -- "$venv" # an empty directory: make the venv there
+fi
+if [ -e "$venv" ]; then
+    if [ -f "$venv/pyvenv.cfg" ]; then
+        home="$(cfg_value home)"
+        version="$(cfg_value version)"
+        [ -n "$version" ] || version="$(cfg_value version_info)"
+        if [ "$home" != "$base_home" ] || [ "${version%%[!0-9.]*}" != "$base_version" ] ||
+            [ ! -x "$venv/bin/python" ]; then
+            note "$venv was built from '$home' (Python ${version:-?}), not $BASE_PYTHON ($base_version): rebuilding it"
+            rm -rf -- "$venv"
+        fi
+    else
+        die "$venv exists but is not a venv (no pyvenv.cfg); remove it or point MILLSIM_VENV elsewhere"
+    fi
+fi
+
+if [ ! -e "$venv" ]; then
+    note "creating $venv from $BASE_PYTHON ($base_version)"
+    "$BASE_PYTHON" -m venv "$venv" || die "'$BASE_PYTHON -m venv $venv' failed"
+fi
+
+venv_python="$venv/bin/python"
+interp_id="$base_home $base_version"
+
+# install NAME REQUIREMENTS_FILE HASHED_FILES...: pip-install unless the stamp matches.
+install() {
+    local name="$1" req="$2"
+    shift 2
+    local stamp="$venv/.millsim-$name.stamp"
+    local want
+    want="$( (printf '%s\n' "$interp_id"; cat "$@") | sha256sum | cut -d' ' -f1)"
+    if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+        return 0
+    fi
+    note "installing $name packages from ${req#"$repo_dir"/}"
+    rm -f "$stamp"
+    "$venv_python" -m pip install --disable-pip-version-check --quiet -r "$req" ||
+        die "pip could not install ${req#"$repo_dir"/} into $venv (PyPI unreachable, or a pin has no wheel for this machine?); fix it and run python/setup.sh again"
+    "$venv_python" -m pip check --disable-pip-version-check >/dev/null ||
+        die "'$venv_python -m pip check' reports broken requirements after installing ${req#"$repo_dir"/}"
+    printf '%s\n' "$want" >"$stamp"
+}
+
+install runtime "$runtime_req" "$runtime_req"
+"$venv_python" -c 'import mujoco, numpy' ||
+    die "'import mujoco, numpy' fails in $venv; remove $venv and run python/setup.sh again"
+if [ "$with_test" = 1 ]; then
+    install test "$test_req" "$runtime_req" "$test_req"
+fi

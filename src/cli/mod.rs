@@ -1,0 +1,58 @@
+//! The `millsim` command line. Each subcommand lives in its own file with its arguments;
+//! this file only dispatches and turns errors into a message and a non-zero exit.
+
+mod crosscheck;
+mod emit;
+mod forces;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Default model file: the Table 1 robot of the seed paper.
+pub const DEFAULT_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "millsim",
+    version,
+    about = "MuJoCo-backed validation harness for robotic milling controllers",
+    long_about = "MuJoCo-backed validation harness for robotic milling controllers.\n\n\
+        The built-in model is the 6-DOF milling robot of Table 1 of the seed paper \
+        (models/table1_robot.toml). Run `python/setup.sh` once to create the project's \
+        Python environment (.venv with MuJoCo)."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Compare our kinematics and dynamics with MuJoCo (and Pinocchio when installed).
+    Crosscheck(crosscheck::Args),
+    /// Write the model as MJCF and URDF next to the model file.
+    Emit(emit::Args),
+    /// Cutting forces of the mechanistic milling model over spindle revolutions.
+    Forces(forces::Args),
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Crosscheck(args) => crosscheck::run(args),
+        Command::Emit(args) => emit::run(args),
+        Command::Forces(args) => forces::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error}");
+            let mut source = std::error::Error::source(&error);
+            while let Some(cause) = source {
+                eprintln!("  caused by: {cause}");
+                source = cause.source();
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

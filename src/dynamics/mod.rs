@@ -1,0 +1,65 @@
+//! Rigid-body dynamics of a [`RobotModel`](crate::model::RobotModel) in the form of the
+//! paper's eq. (1):
+//!
+//! `M(q) q'' + psi(q, q') + G(q) + Q = U`,  `Q = -J_E^T W_E`
+//!
+//! where `W_E` is the external wrench acting **on** the robot at the tool frame E (force, and
+//! moment about E, world axes). The paper writes `Q = J_E^T R_c` with `R_c` the cutting load
+//! the robot carries, i.e. `R_c = -W_E`; [`rnea()`] takes `W_E`, so
+//! `rnea(q, q', q'', W_E) = rnea(q, q', q'', 0) - J_E^T W_E`.
+//!
+//! - [`rnea()`] (`rnea.rs`): inverse dynamics `U` by the recursive Newton–Euler algorithm.
+//! - [`mass_matrix`] (`crba.rs`): `M(q)` by the composite-rigid-body algorithm.
+//! - [`bias_forces`], [`gravity_forces`] (`terms.rs`): `psi(q, q')` (Coriolis and
+//!   centrifugal, gravity off) and `G(q)`, as eq. (1) separates them.
+
+pub mod crba;
+pub mod rnea;
+pub mod terms;
+
+use crate::kinematics::Kinematics;
+use crate::model::RobotModel;
+use crate::spatial::{Force, Motion};
+use nalgebra::{DMatrix, DVector};
+
+pub use crba::mass_matrix;
+pub use rnea::rnea;
+pub use terms::{bias_forces, gravity_forces};
+
+/// Preallocated workspace of the dynamics algorithms: one per model, reused every call so
+/// the per-step path allocates nothing.
+#[derive(Clone, Debug)]
+pub struct Dynamics {
+    pub kinematics: Kinematics,
+    /// Spatial velocity of each body (world Plücker coordinates).
+    pub velocities: Vec<Motion>,
+    /// Spatial acceleration of each body (gravity included when the algorithm asks).
+    pub accelerations: Vec<Motion>,
+    /// Net spatial force each body transmits to its parent through its joint.
+    pub joint_forces: Vec<Force>,
+    /// Spatial inertia about the world origin (CRBA: composite inertia of the subtree).
+    pub inertias: Vec<nalgebra::Matrix6<f64>>,
+    /// Output of [`rnea()`] and the terms: generalized forces, length n.
+    pub tau: DVector<f64>,
+    /// Output of [`mass_matrix`]: n x n.
+    pub mass_matrix: DMatrix<f64>,
+    /// Scratch zeros of length n (q' = 0 or q'' = 0 arguments).
+    zeros: Vec<f64>,
+}
+
+impl Dynamics {
+    pub fn new(model: &RobotModel) -> Self {
+        let bodies = model.bodies.len();
+        let n = model.dof_count();
+        Self {
+            kinematics: Kinematics::new(model),
+            velocities: vec![Motion::zeros(); bodies],
+            accelerations: vec![Motion::zeros(); bodies],
+            joint_forces: vec![Force::zeros(); bodies],
+            inertias: vec![nalgebra::Matrix6::zeros(); bodies],
+            tau: DVector::zeros(n),
+            mass_matrix: DMatrix::zeros(n, n),
+            zeros: vec![0.0; n],
+        }
+    }
+}

@@ -1,0 +1,472 @@
+//! Emission of a [`RobotModel`] as MJCF ([`mjcf`]) and URDF ([`urdf`]), with the visual
+//! scene of the model file (the tool, the workpiece, the clamping platform) as a
+//! [`Scene`].
+//!
+//! Guarantees:
+//! - **Same numbers.** Every number is written with [`xml::fmt_f64`] (MJCF) or Rust's `{}`
+//!   (URDF, through `urdf-rs`), both the shortest text that parses back to the same `f64`:
+//!   masses, centres of mass, inertia tensors, joint placements and axes reach MuJoCo
+//!   and urdfdom bit for bit. The only conversions are the URDF rpy angles (rounding of
+//!   `atan2`, about 1e-16 rad) and whatever the reader does itself (MuJoCo diagonalises a
+//!   `fullinertia` and normalises quaternions).
+//! - **Same dynamics.** Bodies carry their explicit inertia (never one inferred from
+//!   geoms); joints have exactly the passive terms of [`crate::model::JointPassive`]
+//!   (zero unless the model file sets them); visual geoms neither collide nor have mass.
+//! - **Deterministic.** The text depends on the model and the scene only (no time stamp,
+//!   no absolute path), so the committed files are checked byte for byte.
+//! - **Same order.** MuJoCo numbers bodies depth first; emission refuses a model whose
+//!   bodies are not stored in that order, so body and dof indices agree with ours.
+
+pub mod mjcf;
+pub mod urdf;
+pub mod xml;
+
+use crate::model::robot_file::{section, RobotFile};
+use crate::model::{ModelError, RobotModel};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+const MM: f64 = 1e-3;
+
+/// Name of the MJCF site (and of the URDF link) at the tool frame E.
+pub const TOOL_TIP: &str = "tool_tip";
+/// Name of the URDF root link, fixed to the world (the base frame 0).
+pub const URDF_ROOT_LINK: &str = "base_link";
+
+/// Errors of emitting a model. Messages name the element, the attribute and the value.
+#[derive(Debug, thiserror::Error)]
+pub enum EmitError {
+    #[error("{element} attribute `{attribute}` = {values:?}: MJCF and URDF cannot carry a non-finite number")]
+    NotFinite {
+        element: String,
+        attribute: String,
+        values: Vec<f64>,
+    },
+    #[error("name {name:?}: {reason}")]
+    BadName { name: String, reason: String },
+    #[error("two {kind}s are named {name:?}: names must be unique")]
+    DuplicateName { kind: &'static str, name: String },
+    #[error("body '{body}' (index {index}) is out of depth-first order: {reason}")]
+    BodyOrder {
+        body: String,
+        index: usize,
+        reason: String,
+    },
+    #[error("scene: {what} = {value}: {reason}")]
+    BadScene {
+        what: String,
+        value: String,
+        reason: String,
+    },
+    #[error("`{key}` = {value}: {reason}")]
+    BadOption {
+        key: &'static str,
+        value: String,
+        reason: String,
+    },
+    #[error("urdf-rs could not write the URDF: {0}")]
+    Urdf(String),
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// The end mill, drawn as two coaxial cylinders along the tool axis `z_E`, from the tip
+/// (the origin of E) into `+z_E`: the fluted part, then the shank.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ToolGeometry {
+    /// D (D_1 of Table 1), m.
+    pub cutting_diameter_m: f64,
+    /// Length of the fluted part from the tip (L_2 of Table 1), m.
+    pub flute_length_m: f64,
+    /// D_2 of Table 1, m.
+    pub shank_diameter_m: f64,
+    /// Overall length from the tip (L_1 of Table 1), m; at least `flute_length_m`.
+    pub overall_length_m: f64,
+}
+
+/// A box drawn in the scene (the workpiece, the clamping platform).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VisualBox {
+    pub name: String,
+    /// The body it is fixed to, `None` for the world.
+    pub body: Option<usize>,
+    /// Full edge lengths along the box's own x, y, z axes, m.
+    pub size_m: [f64; 3],
+    /// Pose of the box centre (axes along its edges) in the body frame or the world.
+    pub pose: Isometry3<f64>,
+    pub rgba: [f64; 4],
+}
+
+/// What the emitted files show besides the robot: visual only, no mass, no collision.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scene {
+    /// Drawn at the tool frame E of the model.
+    pub tool: Option<ToolGeometry>,
+    pub boxes: Vec<VisualBox>,
+}
+
+/// Simulation options written into the MJCF `<option>`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmitOptions {
+    /// `<option timestep>`, s. The harness may change `mjModel.opt.timestep` at run time;
+    /// the file's value is what a viewer or a plain `mj_step` loop uses.
+    pub timestep_s: f64,
+}
+
+impl Default for EmitOptions {
+    fn default() -> Self {
+        // 1 kHz, a usual robot control rate: about 8 steps per tooth-passing period
+        // (4 teeth at about 1946 rpm, 130 Hz).
+        Self { timestep_s: 1e-3 }
+    }
+}
+
+/// Both files as text, and what the URDF could not carry.
+#[derive(Clone, Debug)]
+pub struct Emitted {
+    pub mjcf: String,
+    pub urdf: String,
+    /// Model data URDF has no place for (for example joint armature), one line each.
+    pub warnings: Vec<String>,
+}
+
+/// Emits both files. `source` names the model file in the header comments (give a file
+/// name, not a path, to keep the output independent of the checkout's location).
+pub fn emit(
+    model: &RobotModel,
+    scene: &Scene,
+    options: &EmitOptions,
+    source: &str,
+) -> Result<Emitted, EmitError> {
+    let mjcf = mjcf::to_string(model, scene, options, source)?;
+    let (urdf, warnings) = urdf::to_string(model, scene, source)?;
+    Ok(Emitted {
+        mjcf,
+        urdf,
+        warnings,
+    })
+}
+
+/// `<robot>.xml` and `<robot>.urdf`, `<robot>` being the model's name.
+pub fn file_names(model: &RobotModel) -> Result<(String, String), EmitError> {
+    let name = &model.name;
+    let bad = |reason: &str| EmitError::BadName {
+        name: name.clone(),
+        reason: format!("the robot's name becomes the file name: {reason}"),
+    };
+    if name.is_empty() || name == "." || name == ".." {
+        return Err(bad("it is empty, '.' or '..'"));
+    }
+    if name.chars().any(|c| c == '/' || c == '\\' || c.is_control()) {
+        return Err(bad("it contains a path separator or a control character"));
+    }
+    Ok((format!("{name}.xml"), format!("{name}.urdf")))
+}
+
+/// Writes `<robot>.xml` and `<robot>.urdf` into `out_dir` (created if missing) and
+/// returns their paths.
+pub fn write_files(
+    model: &RobotModel,
+    emitted: &Emitted,
+    out_dir: &Path,
+) -> Result<[PathBuf; 2], EmitError> {
+    let (mjcf_name, urdf_name) = file_names(model)?;
+    std::fs::create_dir_all(out_dir).map_err(|source| EmitError::Io {
+        path: out_dir.display().to_string(),
+        source,
+    })?;
+    let paths = [out_dir.join(mjcf_name), out_dir.join(urdf_name)];
+    for (path, text) in paths.iter().zip([&emitted.mjcf, &emitted.urdf]) {
+        std::fs::write(path, text).map_err(|source| EmitError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+    }
+    Ok(paths)
+}
+
+/// `[tool]` keys this module reads (the typed, validated `[tool]` lives in
+/// `crate::model::process`; the other keys are left to it).
+#[derive(Deserialize, Debug)]
+struct ToolDims {
+    cutting_diameter_mm: f64,
+    #[serde(default)]
+    shank_diameter_mm: Option<f64>,
+    overall_length_mm: f64,
+    #[serde(default)]
+    flute_length_mm: Option<f64>,
+}
+
+/// `[workpiece]`: a box whose top face centre is given in the base frame, edges along the
+/// base axes (l along x, w along y, c along z). Without `size_mm` or
+/// `top_face_center_mm` nothing is drawn.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct WorkpieceSection {
+    #[serde(default)]
+    #[allow(dead_code)]
+    material: Option<String>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    hardness_hb: Option<f64>,
+    #[serde(default)]
+    size_mm: Option<[f64; 3]>,
+    #[serde(default)]
+    top_face_center_mm: Option<[f64; 3]>,
+}
+
+/// `[platform]`: the clamping platform under the workpiece, the same kind of box.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct PlatformSection {
+    #[serde(default)]
+    #[allow(dead_code)]
+    material: Option<String>,
+    #[serde(default)]
+    size_mm: Option<[f64; 3]>,
+    #[serde(default)]
+    top_face_center_mm: Option<[f64; 3]>,
+}
+
+/// Colours of the scene (visual only).
+const RGBA_WORKPIECE: [f64; 4] = [0.62, 0.64, 0.68, 1.0];
+const RGBA_PLATFORM: [f64; 4] = [0.3, 0.32, 0.36, 1.0];
+pub(crate) const RGBA_FLUTES: [f64; 4] = [0.85, 0.85, 0.9, 1.0];
+pub(crate) const RGBA_SHANK: [f64; 4] = [0.55, 0.55, 0.6, 1.0];
+
+/// Reads the scene out of a loaded model file: `[tool]` (cutting_diameter_mm,
+/// overall_length_mm, and when present shank_diameter_mm, flute_length_mm),
+/// `[workpiece]` and `[platform]` (size_mm, top_face_center_mm; material and, for the
+/// workpiece, hardness_hb are accepted and not used). Absent sections draw nothing.
+/// `path` only labels the messages.
+pub fn scene_from_file(file: &RobotFile, path: &str) -> Result<Scene, ModelError> {
+    let mut scene = Scene::default();
+    if file.table.contains_key("tool") {
+        let dims: ToolDims = section(&file.table, "tool", path)?;
+        scene.tool = Some(tool_geometry(&dims, path)?);
+    }
+    if file.table.contains_key("workpiece") {
+        let w: WorkpieceSection = section(&file.table, "workpiece", path)?;
+        if let Some(b) = top_face_box("workpiece", w.size_mm, w.top_face_center_mm, RGBA_WORKPIECE, path)? {
+            scene.boxes.push(b);
+        }
+    }
+    if file.table.contains_key("platform") {
+        let p: PlatformSection = section(&file.table, "platform", path)?;
+        if let Some(b) = top_face_box("platform", p.size_mm, p.top_face_center_mm, RGBA_PLATFORM, path)? {
+            scene.boxes.push(b);
+        }
+    }
+    Ok(scene)
+}
+
+fn positive(path: &str, key: &str, value: f64) -> Result<f64, ModelError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ModelError::BadValue {
+            path: path.to_string(),
+            key: key.to_string(),
+            value: value.to_string(),
+            reason: "must be a positive finite number".into(),
+        })
+    }
+}
+
+fn tool_geometry(dims: &ToolDims, path: &str) -> Result<ToolGeometry, ModelError> {
+    let cutting = positive(path, "tool.cutting_diameter_mm", dims.cutting_diameter_mm)?;
+    let overall = positive(path, "tool.overall_length_mm", dims.overall_length_mm)?;
+    let shank = match dims.shank_diameter_mm {
+        Some(v) => positive(path, "tool.shank_diameter_mm", v)?,
+        None => cutting,
+    };
+    let flute = match dims.flute_length_mm {
+        Some(v) => positive(path, "tool.flute_length_mm", v)?,
+        None => overall,
+    };
+    if flute > overall {
+        return Err(ModelError::BadValue {
+            path: path.to_string(),
+            key: "tool.flute_length_mm".into(),
+            value: flute.to_string(),
+            reason: format!("longer than tool.overall_length_mm = {overall}"),
+        });
+    }
+    Ok(ToolGeometry {
+        cutting_diameter_m: cutting * MM,
+        flute_length_m: flute * MM,
+        shank_diameter_m: shank * MM,
+        overall_length_m: overall * MM,
+    })
+}
+
+fn top_face_box(
+    name: &str,
+    size_mm: Option<[f64; 3]>,
+    top_face_center_mm: Option<[f64; 3]>,
+    rgba: [f64; 4],
+    path: &str,
+) -> Result<Option<VisualBox>, ModelError> {
+    let (Some(size_mm), Some(top_mm)) = (size_mm, top_face_center_mm) else {
+        return Ok(None);
+    };
+    for (i, v) in size_mm.iter().enumerate() {
+        positive(path, &format!("{name}.size_mm[{i}]"), *v)?;
+    }
+    if let Some(v) = top_mm.iter().find(|v| !v.is_finite()) {
+        return Err(ModelError::BadValue {
+            path: path.to_string(),
+            key: format!("{name}.top_face_center_mm"),
+            value: format!("{top_mm:?}"),
+            reason: format!("{v} is not a finite number"),
+        });
+    }
+    let size_m = size_mm.map(|v| v * MM);
+    let top = Vector3::from(top_mm) * MM;
+    let center = top - Vector3::new(0.0, 0.0, size_m[2] / 2.0);
+    Ok(Some(VisualBox {
+        name: name.to_string(),
+        body: None,
+        size_m,
+        pose: Isometry3::from_parts(Translation3::from(center), UnitQuaternion::identity()),
+        rgba,
+    }))
+}
+
+/// The name a model frame gets in the emitted files: the tool frame is `tool_tip`, the
+/// others keep their names.
+pub fn emitted_frame_name(model: &RobotModel, frame: usize) -> &str {
+    if frame == model.tool_frame {
+        TOOL_TIP
+    } else {
+        &model.frames[frame].name
+    }
+}
+
+/// Checks what both formats need: usable, unique names, bodies in depth-first order, a
+/// valid scene.
+pub(crate) fn check_model_and_scene(model: &RobotModel, scene: &Scene) -> Result<(), EmitError> {
+    file_names(model)?;
+    let mut seen: HashSet<(&'static str, String)> = HashSet::new();
+    let mut unique = |kind: &'static str, name: &str| -> Result<(), EmitError> {
+        if name.is_empty() {
+            return Err(EmitError::BadName {
+                name: name.to_string(),
+                reason: format!("a {kind} needs a non-empty name"),
+            });
+        }
+        xml::escape(name)?;
+        if !seen.insert((kind, name.to_string())) {
+            return Err(EmitError::DuplicateName {
+                kind,
+                name: name.to_string(),
+            });
+        }
+        Ok(())
+    };
+    // MuJoCo's world body and the URDF root take these names.
+    unique("body", "world")?;
+    unique("link", URDF_ROOT_LINK)?;
+    for body in &model.bodies {
+        unique("body", &body.name)?;
+        unique("link", &body.name)?;
+        unique("joint", &body.joint.name)?;
+    }
+    for index in 0..model.frames.len() {
+        let name = emitted_frame_name(model, index);
+        unique("site", name)?;
+        unique("link", name)?;
+        unique("joint", &format!("{name}_joint"))?;
+    }
+    if scene.tool.is_some() {
+        unique("geom", mjcf::GEOM_FLUTES)?;
+        unique("geom", mjcf::GEOM_SHANK)?;
+    }
+    for b in &scene.boxes {
+        unique("geom", &b.name)?;
+        if let Some(body) = b.body {
+            if body >= model.bodies.len() {
+                return Err(EmitError::BadScene {
+                    what: format!("box '{}' body", b.name),
+                    value: body.to_string(),
+                    reason: format!("the model has {} bodies", model.bodies.len()),
+                });
+            }
+        }
+        if b.size_m.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(EmitError::BadScene {
+                what: format!("box '{}' size_m", b.name),
+                value: format!("{:?}", b.size_m),
+                reason: "edges must be positive".into(),
+            });
+        }
+    }
+    if let Some(tool) = &scene.tool {
+        let values = [
+            tool.cutting_diameter_m,
+            tool.flute_length_m,
+            tool.shank_diameter_m,
+            tool.overall_length_m,
+        ];
+        if values.iter().any(|v| !(v.is_finite() && *v > 0.0))
+            || tool.flute_length_m > tool.overall_length_m
+        {
+            return Err(EmitError::BadScene {
+                what: "tool".into(),
+                value: format!("{tool:?}"),
+                reason: "dimensions must be positive, the flutes no longer than the tool".into(),
+            });
+        }
+    }
+    check_depth_first(model)
+}
+
+/// MuJoCo numbers bodies (and dofs) depth first, children in file order. The emitters
+/// write children in index order, so the model must already be in that order.
+fn check_depth_first(model: &RobotModel) -> Result<(), EmitError> {
+    let children = children_of(model);
+    let mut order = Vec::with_capacity(model.bodies.len());
+    let mut stack: Vec<usize> = model
+        .bodies
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.parent.is_none())
+        .map(|(i, _)| i)
+        .rev()
+        .collect();
+    while let Some(body) = stack.pop() {
+        order.push(body);
+        stack.extend(children[body].iter().rev());
+    }
+    for (expected, actual) in order.iter().enumerate() {
+        if *actual != expected {
+            let body = &model.bodies[*actual];
+            return Err(EmitError::BodyOrder {
+                body: body.name.clone(),
+                index: *actual,
+                reason: format!(
+                    "MuJoCo would number it {expected}; store the bodies depth first so that \
+                     body and dof indices agree with MuJoCo's"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Children of every body, in index order.
+pub(crate) fn children_of(model: &RobotModel) -> Vec<Vec<usize>> {
+    let mut children = vec![Vec::new(); model.bodies.len()];
+    for (index, body) in model.bodies.iter().enumerate() {
+        if let Some(parent) = body.parent {
+            children[parent].push(index);
+        }
+    }
+    children
+}

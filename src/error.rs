@@ -1,0 +1,33 @@
+//! The top-level error: one variant per boundary, each module owning its own enum.
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    #[error(transparent)]
+    Plant(#[from] crate::plant::PlantError),
+    #[error(transparent)]
+    Process(#[from] crate::cutting::ProcessError),
+    #[error(transparent)]
+    Emit(#[from] crate::emit::EmitError),
+    #[error("{context}: {source}")]
+    Io {
+        context: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A check the user asked for did not pass (the report has been printed).
+    #[error("{0}")]
+    CheckFailed(String),
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
+        Self::Io {
+            context: context.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,43 @@
+//! Geometric Jacobian of a point frame and the drift term `J'(q, q') q'`.
+//!
+//! Rows are `[linear velocity of the frame origin; angular velocity]`, world axes (the layout
+//! of MuJoCo's `jacp`/`jacr` stacked, and of Pinocchio's LOCAL_WORLD_ALIGNED): the twist
+//! of frame F is `[v_F; omega] = J(q) q'`.
+
+use super::forward::supporting_dofs;
+use super::{frame_pose, Kinematics};
+use crate::model::{Frame, RobotModel};
+use crate::spatial::{angular, linear_at_point, stack, Motion};
+use nalgebra::{DMatrix, Vector6};
+
+/// The 6 x n Jacobian of `frame` at a filled workspace.
+pub fn frame_jacobian(model: &RobotModel, kinematics: &Kinematics, frame: &Frame) -> DMatrix<f64> {
+    let point = frame_pose(kinematics, frame).translation.vector;
+    let mut jacobian = DMatrix::zeros(6, model.dof_count());
+    for (body, dof) in supporting_dofs(model, frame.body) {
+        let axis = &kinematics.joint_motion_axis[body];
+        let column = stack(&linear_at_point(axis, &point), &angular(axis));
+        jacobian.column_mut(dof).copy_from(&column);
+    }
+    jacobian
+}
+
+/// `J'(q, q') q'` of `frame`: the classical acceleration `[a_F; alpha]` of the frame origin
+/// when q'' = 0 and gravity is off. `velocities` and `accelerations` are body motions from
+/// [`super::body_motions`] with `qdd = 0` and zero root acceleration.
+///
+/// The spatial acceleration `[alpha; a_o]` is not the classical one: the origin point's
+/// classical acceleration is `a_o + alpha x p + omega x v_p` (Featherstone §2.11).
+pub fn frame_jacobian_dot_times_qd(
+    kinematics: &Kinematics,
+    frame: &Frame,
+    velocities: &[Motion],
+    accelerations: &[Motion],
+) -> Vector6<f64> {
+    let point = frame_pose(kinematics, frame).translation.vector;
+    let v = &velocities[frame.body];
+    let a = &accelerations[frame.body];
+    let v_point = linear_at_point(v, &point);
+    let classical = linear_at_point(a, &point) + angular(v).cross(&v_point);
+    stack(&classical, &angular(a))
+}

@@ -1,0 +1,26 @@
+//! millsim: a MuJoCo-backed validation harness for robotic milling controllers.
+//!
+//! The tree mirrors the architecture:
+//! - [`model`]: the robot as data (Table 1 TOML file, URDF import), validated, in SI.
+//! - [`spatial`]: spatial (6D) vector algebra shared by kinematics and dynamics.
+//! - [`kinematics`]: forward kinematics, Jacobians.
+//! - [`dynamics`]: RNEA, mass matrix, bias and gravity terms, external wrenches.
+//! - [`cutting`]: the mechanistic milling force model (Table 2) and process timing.
+//! - [`emit`]: MJCF and URDF emission of a model.
+//! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
+//! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
+//! - [`cli`]: the `millsim` command line.
+
+pub mod cli;
+pub mod crosscheck;
+pub mod cutting;
+pub mod dynamics;
+pub mod emit;
+pub mod error;
+pub mod kinematics;
+pub mod model;
+pub mod plant;
+pub mod report;
+pub mod spatial;
+
+pub use error::Error;

@@ -1,0 +1,254 @@
+//! The MuJoCo plant, reached through MuJoCo's Python bindings in an embedded CPython.
+//!
+//! This is the only module that touches pyo3. Everything it returns is plain Rust
+//! (nalgebra types, `String`s), and every number comes from MuJoCo itself
+//! (`python/millsim_plant.py`: `mj_inverse`, `mj_fullM`, `mj_jac`, `mj_applyFT`), so the rest
+//! of millsim can compare its own dynamics against it:
+//!
+//! `tau = M(q) qdd + c(q, qd) + g(q)` (eq. 1 without the load), with
+//! [`Evaluation::qfrc_inverse`] = `tau`, [`Evaluation::mass_matrix`] = `M`,
+//! [`Evaluation::bias`] = `c + g`, [`Evaluation::gravity`] = `g`, and
+//! [`Evaluation::wrench_qfrc`] = `J^T [f; t]` (eq. 10: the generalized force of a wrench at the
+//! tool point, i.e. `Q` of eq. 1 for the cutting wrench `R_c`).
+//!
+//! The interpreter is started once per process as the project venv ([`python_env`]); a
+//! missing or mismatched venv gives a [`PlantError`] that names `python/setup.sh`.
+//!
+//! Do not call into this module from inside a `Python::attach` closure held elsewhere: the
+//! first call starts the interpreter under a lock.
+
+mod convert;
+mod mujoco;
+mod pinocchio;
+mod python_env;
+
+use std::path::PathBuf;
+
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6xX, Vector3};
+use pyo3::{PyErr, Python};
+
+pub use self::mujoco::MujocoPlant;
+pub use self::pinocchio::{pinocchio_available, pinocchio_reference};
+pub use self::python_env::{python_env, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR};
+
+/// Model file formats the plant loads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelFormat {
+    Mjcf,
+    Urdf,
+}
+
+impl std::fmt::Display for ModelFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ModelFormat::Mjcf => "MJCF",
+            ModelFormat::Urdf => "URDF",
+        })
+    }
+}
+
+/// Errors at the plant boundary (Python environment, MuJoCo, Pinocchio).
+///
+/// `Clone` so that the outcome of the one-time interpreter start can be returned to every
+/// caller; Python exceptions are kept as their formatted text.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PlantError {
+    #[error("no Python venv at {} (no bin/python or pyvenv.cfg): run python/setup.sh (or set MILLSIM_VENV to an existing venv)", venv.display())]
+    VenvMissing { venv: PathBuf },
+
+    #[error("CPython could not start as the venv {}: {message}; rebuild the venv with python/setup.sh", venv.display())]
+    InterpreterInit { venv: PathBuf, message: String },
+
+    #[error("the embedded interpreter runs with sys.prefix = {} instead of the venv {}: run python/setup.sh, and do not set PYTHONHOME", prefix.display(), venv.display())]
+    NotInVenv { venv: PathBuf, prefix: PathBuf },
+
+    #[error("libpython {} does not match the venv's base installation {}: {detail}; run python/setup.sh (it rebuilds the venv from /usr/bin/python3.11, the interpreter pyo3 links) and rebuild with PYO3_PYTHON=/usr/bin/python3.11", libpython.display(), base_prefix.display())]
+    LibpythonMismatch {
+        libpython: PathBuf,
+        base_prefix: PathBuf,
+        detail: String,
+    },
+
+    #[error("Python start-up check failed: {check}: found {found}; fix: {fix}")]
+    Guard {
+        check: String,
+        found: String,
+        fix: String,
+    },
+
+    #[error("cannot import Python module '{module}': {message}; fix: run {fix}")]
+    ModuleImport {
+        module: String,
+        message: String,
+        fix: String,
+    },
+
+    #[error(
+        "the venv has mujoco {found}, python/requirements.txt pins {pinned}: run python/setup.sh"
+    )]
+    MujocoVersion { found: String, pinned: String },
+
+    #[error("{format} model file {} not found", path.display())]
+    ModelFileMissing { path: PathBuf, format: ModelFormat },
+
+    #[error("MuJoCo could not load the {format} file {}: {message}", path.display())]
+    Load {
+        path: PathBuf,
+        format: ModelFormat,
+        message: String,
+    },
+
+    #[error("{what} has {got} entries, the plant model needs {expected}")]
+    Dimension {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+
+    #[error("the plant model has no body named '{name}'; bodies: {}", known.join(", "))]
+    UnknownBody { name: String, known: Vec<String> },
+
+    #[error("the plant model has no site named '{name}'; sites: {}", if known.is_empty() { "(none)".to_owned() } else { known.join(", ") })]
+    UnknownSite { name: String, known: Vec<String> },
+
+    #[error("Pinocchio reference: joint '{joint}' of {} is {kind}, which the reference does not map", urdf.display())]
+    UnsupportedJoint {
+        urdf: PathBuf,
+        joint: String,
+        kind: String,
+    },
+
+    #[error("Python raised while {during}: {message}")]
+    Python { during: String, message: String },
+
+    #[error("the plant adapter returned an unexpected '{key}': {detail}")]
+    Output { key: String, detail: String },
+}
+
+impl PlantError {
+    /// A Python exception as text: `Type: message`, with the traceback when there is one.
+    fn python_message(py: Python<'_>, err: &PyErr) -> String {
+        use pyo3::types::{PyAnyMethods, PyStringMethods, PyTypeMethods};
+        let traceback = err.traceback(py).and_then(|tb| {
+            let module = py.import("traceback").ok()?;
+            let lines = module
+                .getattr("format_tb")
+                .ok()?
+                .call1((tb,))
+                .ok()?
+                .extract::<Vec<String>>()
+                .ok()?;
+            Some(lines.concat())
+        });
+        let head = err
+            .value(py)
+            .str()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let kind = err
+            .get_type(py)
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "Exception".into());
+        match traceback {
+            Some(tb) if !tb.is_empty() => format!("{kind}: {head}\n{tb}"),
+            _ => format!("{kind}: {head}"),
+        }
+    }
+
+    fn python(py: Python<'_>, during: impl Into<String>, err: PyErr) -> Self {
+        PlantError::Python {
+            during: during.into(),
+            message: Self::python_message(py, &err),
+        }
+    }
+}
+
+/// A point fixed on a body, where the Jacobian is taken and a wrench is applied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToolPoint {
+    /// Name of the MuJoCo body (for a URDF: the link name).
+    pub body_name: String,
+    /// The point in the body's frame (m).
+    pub point_in_body: [f64; 3],
+}
+
+/// A site's attachment: the body it moves with and its pose in that body's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SiteFrame {
+    pub body_name: String,
+    /// `body_T_site` (MuJoCo `site_pos`, `site_quat`).
+    pub body_from_site: Isometry3<f64>,
+}
+
+impl SiteFrame {
+    /// The site origin as a tool point (for the Jacobian and the wrench).
+    pub fn tool_point(&self) -> ToolPoint {
+        let p = self.body_from_site.translation.vector;
+        ToolPoint {
+            body_name: self.body_name.clone(),
+            point_in_body: [p.x, p.y, p.z],
+        }
+    }
+}
+
+/// MuJoCo joint types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointType {
+    Hinge,
+    Slide,
+    Ball,
+    Free,
+}
+
+/// Sizes and names of a loaded plant model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantInfo {
+    /// Number of generalized coordinates.
+    pub nq: usize,
+    /// Number of degrees of freedom.
+    pub nv: usize,
+    /// Number of actuators.
+    pub nu: usize,
+    /// Bodies in MuJoCo body id order, the world excluded: `body_names[i]` has id `i + 1`.
+    pub body_names: Vec<String>,
+    /// Parent of each body as an index into `body_names`; `None` for a child of the world.
+    pub body_parents: Vec<Option<usize>>,
+    /// Joints that have a dof, ordered by their first dof.
+    pub joint_names: Vec<String>,
+    pub joint_types: Vec<JointType>,
+    /// Body of each joint, as an index into `body_names`.
+    pub joint_bodies: Vec<usize>,
+    pub site_names: Vec<String>,
+    /// `opt.timestep` (s).
+    pub timestep: f64,
+    /// `opt.gravity` (m/s^2, world frame).
+    pub gravity: Vector3<f64>,
+    /// `opt.integrator` as MuJoCo names it in lower case (`euler`, `rk4`, ...).
+    pub integrator: String,
+    /// `mj_versionString()`.
+    pub mujoco_version: String,
+}
+
+/// MuJoCo's dynamics and kinematics at one state `(q, qd, qdd)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// `tau = M qdd + c + g` (`qfrc_inverse` of `mj_inverse`; passive and constraint forces
+    /// included unless the model was reduced with [`MujocoPlant::make_rigid_body`]).
+    pub qfrc_inverse: DVector<f64>,
+    /// `M(q)`, nv x nv (`mj_fullM`).
+    pub mass_matrix: DMatrix<f64>,
+    /// `c(q, qd) + g(q)` (`qfrc_bias`).
+    pub bias: DVector<f64>,
+    /// `g(q)` (`qfrc_bias` at `qd = 0`).
+    pub gravity: DVector<f64>,
+    /// `world_T_body` for every body of [`PlantInfo::body_names`], same order.
+    pub world_from_body: Vec<Isometry3<f64>>,
+    /// The tool point in the world frame.
+    pub point_world: Vector3<f64>,
+    /// `J` at the tool point, 6 x nv: rows 0..3 linear, rows 3..6 angular, world frame.
+    pub jacobian: Matrix6xX<f64>,
+    /// `J^T [f; t]`: the generalized force of the wrench (force at the tool point, torque
+    /// about it), both in the world frame (`mj_applyFT`).
+    pub wrench_qfrc: DVector<f64>,
+}

@@ -1,0 +1,286 @@
+//! [`MujocoPlant`]: a MuJoCo model and its data, owned by the embedded interpreter and driven
+//! through `python/millsim_plant.py`.
+
+use std::path::{Path, PathBuf};
+
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+use super::convert::{self, field};
+use super::{
+    python_env, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame, ToolPoint,
+};
+
+/// Name of the Python adapter module (in [`super::PYTHON_DIR`]).
+const ADAPTER: &str = "millsim_plant";
+
+/// A compiled MuJoCo model (`MjModel`) with its workspace (`MjData`).
+///
+/// The Python objects live as long as this value; nothing else in the process touches them.
+pub struct MujocoPlant {
+    adapter: Py<PyModule>,
+    model: Py<PyAny>,
+    data: Py<PyAny>,
+    info: PlantInfo,
+    source: PathBuf,
+}
+
+impl std::fmt::Debug for MujocoPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MujocoPlant")
+            .field("source", &self.source)
+            .field("info", &self.info)
+            .finish_non_exhaustive()
+    }
+}
+
+fn import_adapter<'py>(py: Python<'py>, module: &str) -> Result<Bound<'py, PyModule>, PlantError> {
+    py.import(module).map_err(|e| PlantError::ModuleImport {
+        module: module.to_owned(),
+        message: PlantError::python_message(py, &e),
+        fix: "python/setup.sh (and check python/ is complete)".into(),
+    })
+}
+
+impl MujocoPlant {
+    /// Compiles an MJCF file as it is (`mujoco.MjModel.from_xml_path`).
+    pub fn load_mjcf(path: &Path) -> Result<Self, PlantError> {
+        Self::load(path, ModelFormat::Mjcf)
+    }
+
+    /// Compiles a URDF file with MuJoCo's own URDF parser, after removing every `<visual>`
+    /// and `<collision>` element (meshes are not needed for the dynamics and usually cannot
+    /// be resolved) and with `fusestatic="false"`, so every URDF link is a body of the same
+    /// name. Joint damping, friction and limits are imported as MuJoCo does: see
+    /// [`MujocoPlant::make_rigid_body`].
+    pub fn load_urdf(path: &Path) -> Result<Self, PlantError> {
+        Self::load(path, ModelFormat::Urdf)
+    }
+
+    fn load(path: &Path, format: ModelFormat) -> Result<Self, PlantError> {
+        if !path.is_file() {
+            return Err(PlantError::ModelFileMissing {
+                path: path.to_path_buf(),
+                format,
+            });
+        }
+        python_env()?;
+        let loader = match format {
+            ModelFormat::Mjcf => "load_mjcf",
+            ModelFormat::Urdf => "load_urdf",
+        };
+        Python::attach(|py| {
+            let adapter = import_adapter(py, ADAPTER)?;
+            let path_text = path.to_string_lossy().into_owned();
+            let loaded = adapter
+                .getattr(loader)
+                .and_then(|f| f.call1((path_text,)))
+                .map_err(|e| PlantError::Load {
+                    path: path.to_path_buf(),
+                    format,
+                    message: PlantError::python_message(py, &e),
+                })?;
+            let loaded = loaded
+                .cast_into::<PyTuple>()
+                .map_err(|e| PlantError::Output {
+                    key: loader.to_owned(),
+                    detail: e.to_string(),
+                })?;
+            let (model, data) = (
+                loaded
+                    .get_item(0)
+                    .map_err(|e| PlantError::python(py, loader, e))?,
+                loaded
+                    .get_item(1)
+                    .map_err(|e| PlantError::python(py, loader, e))?,
+            );
+            let info = read_info(py, &adapter, &model)?;
+            Ok(MujocoPlant {
+                adapter: adapter.unbind(),
+                model: model.unbind(),
+                data: data.unbind(),
+                info,
+                source: path.to_path_buf(),
+            })
+        })
+    }
+
+    /// Sizes and names of the model.
+    pub fn info(&self) -> &PlantInfo {
+        &self.info
+    }
+
+    /// The file the model was loaded from.
+    pub fn source(&self) -> &Path {
+        &self.source
+    }
+
+    /// Reduces the model, in place, to rigid-body dynamics (`millsim_plant.make_rigid_body`):
+    /// joint damping, friction loss, armature, springs, gravity compensation, joint limits,
+    /// contacts and other constraints, fluid forces removed; Euler integrator.
+    /// Needed before comparing `qfrc_inverse` with a rigid-body RNEA (`mj_inverse` otherwise
+    /// adds passive and limit forces).
+    pub fn make_rigid_body(&mut self) -> Result<(), PlantError> {
+        Python::attach(|py| {
+            let adapter = self.adapter.bind(py);
+            adapter
+                .getattr("make_rigid_body")
+                .and_then(|f| f.call1((self.model.bind(py),)))
+                .map_err(|e| {
+                    PlantError::python(py, "reducing the model to rigid-body dynamics", e)
+                })?;
+            self.info = read_info(py, adapter, self.model.bind(py))?;
+            Ok(())
+        })
+    }
+
+    /// The body a site is attached to and its pose in that body.
+    pub fn site_frame(&self, name: &str) -> Result<SiteFrame, PlantError> {
+        if !self.info.site_names.iter().any(|s| s == name) {
+            return Err(PlantError::UnknownSite {
+                name: name.to_owned(),
+                known: self.info.site_names.clone(),
+            });
+        }
+        Python::attach(|py| {
+            let frame = self
+                .adapter
+                .bind(py)
+                .getattr("site_frame")
+                .and_then(|f| f.call1((self.model.bind(py), self.data.bind(py), name)))
+                .map_err(|e| PlantError::python(py, format!("reading site '{name}'"), e))?;
+            Ok(SiteFrame {
+                body_name: field(&frame, "body_name")?,
+                body_from_site: convert::isometry(field(&frame, "pos")?, field(&frame, "quat")?),
+            })
+        })
+    }
+
+    /// MuJoCo's dynamics and kinematics at `(q, qd, qdd)`, with the Jacobian at `tool` and the
+    /// generalized force of the wrench (`force_world` at the tool point, `torque_world` about
+    /// it, both in the world frame). Leaves the plant's data at that state.
+    pub fn evaluate(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        tool: &ToolPoint,
+        force_world: [f64; 3],
+        torque_world: [f64; 3],
+    ) -> Result<Evaluation, PlantError> {
+        let (nq, nv) = (self.info.nq, self.info.nv);
+        check_len("q", q, nq)?;
+        check_len("qd", qd, nv)?;
+        check_len("qdd", qdd, nv)?;
+        if !self.info.body_names.iter().any(|b| b == &tool.body_name) {
+            return Err(PlantError::UnknownBody {
+                name: tool.body_name.clone(),
+                known: self.info.body_names.clone(),
+            });
+        }
+        Python::attach(|py| {
+            let args = (
+                self.model.bind(py),
+                self.data.bind(py),
+                q.to_vec(),
+                qd.to_vec(),
+                qdd.to_vec(),
+                tool.body_name.as_str(),
+                tool.point_in_body,
+                force_world,
+                torque_world,
+            );
+            let result = self
+                .adapter
+                .bind(py)
+                .getattr("evaluate")
+                .and_then(|f| f.call1(args))
+                .map_err(|e| PlantError::python(py, "evaluating the MuJoCo model", e))?;
+            convert::evaluation(&result, nv, self.info.body_names.len())
+        })
+    }
+}
+
+pub(super) fn check_len(
+    what: &'static str,
+    values: &[f64],
+    expected: usize,
+) -> Result<(), PlantError> {
+    if values.len() == expected {
+        Ok(())
+    } else {
+        Err(PlantError::Dimension {
+            what,
+            expected,
+            got: values.len(),
+        })
+    }
+}
+
+fn joint_type(name: &str) -> Result<JointType, PlantError> {
+    match name {
+        "hinge" => Ok(JointType::Hinge),
+        "slide" => Ok(JointType::Slide),
+        "ball" => Ok(JointType::Ball),
+        "free" => Ok(JointType::Free),
+        other => Err(PlantError::Output {
+            key: "joint_types".into(),
+            detail: format!("unknown joint type '{other}'"),
+        }),
+    }
+}
+
+fn read_info(
+    py: Python<'_>,
+    adapter: &Bound<'_, PyModule>,
+    model: &Bound<'_, PyAny>,
+) -> Result<PlantInfo, PlantError> {
+    let info = adapter
+        .getattr("info")
+        .and_then(|f| f.call1((model,)))
+        .map_err(|e| PlantError::python(py, "reading the model's sizes and names", e))?;
+    let body_names: Vec<String> = field(&info, "body_names")?;
+    // Ids count the world as 0; indices into body_names are id - 1.
+    let index = |id: i64, key: &str| -> Result<Option<usize>, PlantError> {
+        match id {
+            0 => Ok(None),
+            id if id > 0 && (id as usize) <= body_names.len() => Ok(Some(id as usize - 1)),
+            id => Err(PlantError::Output {
+                key: key.to_owned(),
+                detail: format!("body id {id} out of range"),
+            }),
+        }
+    };
+    let body_parents = field::<Vec<i64>>(&info, "body_parent_ids")?
+        .into_iter()
+        .map(|id| index(id, "body_parent_ids"))
+        .collect::<Result<Vec<_>, _>>()?;
+    let joint_bodies = field::<Vec<i64>>(&info, "joint_body_ids")?
+        .into_iter()
+        .map(|id| {
+            index(id, "joint_body_ids")?.ok_or_else(|| PlantError::Output {
+                key: "joint_body_ids".into(),
+                detail: "a joint on the world body".into(),
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let joint_types = field::<Vec<String>>(&info, "joint_types")?
+        .iter()
+        .map(|t| joint_type(t))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(PlantInfo {
+        nq: field(&info, "nq")?,
+        nv: field(&info, "nv")?,
+        nu: field(&info, "nu")?,
+        body_parents,
+        joint_names: field(&info, "joint_names")?,
+        joint_types,
+        joint_bodies,
+        site_names: field(&info, "site_names")?,
+        timestep: field(&info, "timestep")?,
+        gravity: convert::vector3(&info, "gravity")?,
+        integrator: field(&info, "integrator")?,
+        mujoco_version: field(&info, "mujoco_version")?,
+        body_names,
+    })
+}

@@ -1,0 +1,134 @@
+//! Spatial (6D) vector algebra in Plücker coordinates expressed in the **world frame, about
+//! the world origin** (Featherstone, *Rigid Body Dynamics Algorithms*, ch. 2).
+//!
+//! - A motion vector is `[omega; v_o]`: angular velocity, and the linear velocity of the
+//!   body-fixed point that coincides with the world origin.
+//! - A force vector is `[n_o; f]`: moment about the world origin, and force.
+//!
+//! Working in one frame lets the recursive algorithms add parent and child quantities
+//! without transforms; the arms handled here span a few metres, so the world-origin
+//! moment arms cost no precision worth speaking of in double precision.
+
+use crate::model::{skew, RigidInertia};
+use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3, Vector6};
+
+pub type Motion = Vector6<f64>;
+pub type Force = Vector6<f64>;
+
+#[inline]
+pub fn angular(v: &Vector6<f64>) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+#[inline]
+pub fn linear(v: &Vector6<f64>) -> Vector3<f64> {
+    Vector3::new(v[3], v[4], v[5])
+}
+
+#[inline]
+pub fn stack(top: &Vector3<f64>, bottom: &Vector3<f64>) -> Vector6<f64> {
+    Vector6::new(top.x, top.y, top.z, bottom.x, bottom.y, bottom.z)
+}
+
+/// `v x m` for motion vectors (Featherstone's crm).
+#[inline]
+pub fn cross_motion(v: &Motion, m: &Motion) -> Motion {
+    let (w, vo) = (angular(v), linear(v));
+    let (mw, mo) = (angular(m), linear(m));
+    stack(&w.cross(&mw), &(w.cross(&mo) + vo.cross(&mw)))
+}
+
+/// `v x* f` for a force vector (Featherstone's crf).
+#[inline]
+pub fn cross_force(v: &Motion, f: &Force) -> Force {
+    let (w, vo) = (angular(v), linear(v));
+    let (n, force) = (angular(f), linear(f));
+    stack(&(w.cross(&n) + vo.cross(&force)), &w.cross(&force))
+}
+
+/// Linear velocity (or spatial-acceleration linear part) of the body point at `point`,
+/// from a motion vector about the world origin: `v_p = v_o + omega x p`.
+#[inline]
+pub fn linear_at_point(m: &Motion, point: &Vector3<f64>) -> Vector3<f64> {
+    linear(m) + angular(m).cross(point)
+}
+
+/// A wrench: a force and the moment about its point of application, world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Wrench {
+    /// N
+    pub force: Vector3<f64>,
+    /// N*m, about the application point.
+    pub moment: Vector3<f64>,
+}
+
+impl Wrench {
+    /// The same wrench as a spatial force about the world origin:
+    /// `n_o = n_p + p x f`.
+    pub fn at_origin(&self, point: &Vector3<f64>) -> Force {
+        stack(&(self.moment + point.cross(&self.force)), &self.force)
+    }
+}
+
+/// The 6x6 spatial inertia of a body about the world origin, world axes:
+/// `[[I_c + m [c]x [c]x^T, m [c]x], [m [c]x^T, m 1]]`, `c` the world position of the
+/// centre of mass.
+pub fn spatial_inertia_world(inertia: &RigidInertia, world_from_body: &Isometry3<f64>) -> Matrix6<f64> {
+    let rotation = world_from_body.rotation.to_rotation_matrix();
+    let r = rotation.matrix();
+    let com = world_from_body.transform_point(&inertia.com.into()).coords;
+    let about_com = r * inertia.inertia_about_com * r.transpose();
+    let m = inertia.mass;
+    let c = skew(&com);
+    let mut out = Matrix6::zeros();
+    out.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(about_com + m * c * c.transpose()));
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(m * c));
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m * c.transpose()));
+    out.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(Matrix3::identity() * m));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn spatial_inertia_gives_momentum_of_a_moving_body() {
+        // A body translating with velocity u and spinning with omega: its linear momentum is
+        // m * v_com and its angular momentum about the origin is I_c omega + c x (m v_com).
+        let inertia = RigidInertia {
+            mass: 2.5,
+            com: Vector3::new(0.1, 0.2, -0.3),
+            inertia_about_com: Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.4, 0.03, 0.02, 0.03, 0.5),
+        };
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.5, -1.0, 2.0),
+            UnitQuaternion::from_euler_angles(0.2, 0.4, -0.6),
+        );
+        let omega = Vector3::new(0.7, -0.2, 1.3);
+        let v_com = Vector3::new(-0.4, 0.9, 0.1);
+        let com = pose.transform_point(&inertia.com.into()).coords;
+        let v_origin = v_com - omega.cross(&com);
+        let momentum = spatial_inertia_world(&inertia, &pose) * stack(&omega, &v_origin);
+        let r = pose.rotation.to_rotation_matrix();
+        let i_world = r.matrix() * inertia.inertia_about_com * r.matrix().transpose();
+        let expected_angular = i_world * omega + com.cross(&(inertia.mass * v_com));
+        // Sums of a few products of O(1) numbers: rounding is ~1e-16; 1e-14 leaves room.
+        assert!((linear(&momentum) - inertia.mass * v_com).norm() < 1e-14);
+        assert!((angular(&momentum) - expected_angular).norm() < 1e-14);
+    }
+
+    #[test]
+    fn force_cross_is_dual_of_motion_cross() {
+        // (v x m) . f = -m . (v x* f) for all v, m, f.
+        let v = Vector6::new(0.1, -0.5, 0.3, 1.0, 2.0, -0.7);
+        let m = Vector6::new(-0.4, 0.2, 0.9, 0.3, -1.1, 0.5);
+        let f = Vector6::new(2.0, 0.1, -0.3, 0.8, 0.6, -1.2);
+        let lhs = cross_motion(&v, &m).dot(&f);
+        let rhs = -m.dot(&cross_force(&v, &f));
+        assert!((lhs - rhs).abs() < 1e-14);
+    }
+}
