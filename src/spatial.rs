@@ -73,7 +73,10 @@ impl Wrench {
 /// The 6x6 spatial inertia of a body about the world origin, world axes:
 /// `[[I_c + m [c]x [c]x^T, m [c]x], [m [c]x^T, m 1]]`, `c` the world position of the
 /// centre of mass.
-pub fn spatial_inertia_world(inertia: &RigidInertia, world_from_body: &Isometry3<f64>) -> Matrix6<f64> {
+pub fn spatial_inertia_world(
+    inertia: &RigidInertia,
+    world_from_body: &Isometry3<f64>,
+) -> Matrix6<f64> {
     let rotation = world_from_body.rotation.to_rotation_matrix();
     let r = rotation.matrix();
     let com = world_from_body.transform_point(&inertia.com.into()).coords;
@@ -84,7 +87,8 @@ pub fn spatial_inertia_world(inertia: &RigidInertia, world_from_body: &Isometry3
     out.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(about_com + m * c * c.transpose()));
     out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(m * c));
-    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(m * c.transpose()));
+    out.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(m * c.transpose()));
     out.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&(Matrix3::identity() * m));
     out

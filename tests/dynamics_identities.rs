@@ -88,10 +88,19 @@ fn mass_matrix_equals_rnea_columns() {
                     .map(|(a, b)| a - b)
                     .collect();
                 let crba: Vec<f64> = m.column(j).iter().copied().collect();
-                assert_close(&format!("{} M column {j}", model.name), &crba, &column, 1e-12, 1e-300);
+                assert_close(
+                    &format!("{} M column {j}", model.name),
+                    &crba,
+                    &column,
+                    1e-12,
+                    1e-300,
+                );
             }
             assert_eq!(m, m.transpose(), "mass matrix must be exactly symmetric");
-            assert!(m.clone().cholesky().is_some(), "mass matrix must be positive definite");
+            assert!(
+                m.clone().cholesky().is_some(),
+                "mass matrix must be positive definite"
+            );
         }
     }
 }
@@ -108,11 +117,20 @@ fn gravity_is_rnea_at_rest_and_bias_is_rnea_without_gravity() {
             let zeros = vec![0.0; n];
             let at_rest = rnea(&model, &mut data, &q, &zeros, &zeros, None).to_vec();
             let gravity = gravity_forces(&model, &mut data, &q).to_vec();
-            assert_eq!(gravity, at_rest, "G(q) and RNEA(q, 0, 0) run the same operations");
+            assert_eq!(
+                gravity, at_rest,
+                "G(q) and RNEA(q, 0, 0) run the same operations"
+            );
             let moving = rnea(&model, &mut data, &q, &qd, &zeros, None).to_vec();
             let bias = bias_forces(&model, &mut data, &q, &qd).to_vec();
             let sum: Vec<f64> = bias.iter().zip(&gravity).map(|(a, b)| a + b).collect();
-            assert_close(&format!("{} psi + G", model.name), &sum, &moving, 1e-12, 1e-300);
+            assert_close(
+                &format!("{} psi + G", model.name),
+                &sum,
+                &moving,
+                1e-12,
+                1e-300,
+            );
         }
     }
 }
@@ -122,13 +140,17 @@ fn single_pendulum_gravity_matches_closed_form() {
     // Table 1 link 6 alone would need the whole arm; a URDF pendulum gives m g l cos(q).
     let text = r#"<robot name="p"><link name="w"/><link name="bob"><inertial><origin xyz="0.7 0 0"/><mass value="3"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
 <joint name="j" type="continuous"><parent link="w"/><child link="bob"/><axis xyz="0 -1 0"/></joint></robot>"#;
-    let model = urdf_import::from_urdf(&urdf_rs::read_from_string(text).unwrap(), "p", None).unwrap();
+    let model =
+        urdf_import::from_urdf(&urdf_rs::read_from_string(text).unwrap(), "p", None).unwrap();
     let mut data = Dynamics::new(&model);
     for q in [-1.0, 0.0, 0.3, 2.5] {
         // Rotation about -y lifts +x towards +z: the bob at angle q holds torque m g l cos(q).
         let expected = 3.0 * 9.81 * 0.7 * f64::cos(q);
         let g = gravity_forces(&model, &mut data, &[q])[0];
-        assert!((g - expected).abs() <= 1e-13 * expected.abs().max(1.0), "q={q}: {g} vs {expected}");
+        assert!(
+            (g - expected).abs() <= 1e-13 * expected.abs().max(1.0),
+            "q={q}: {g} vs {expected}"
+        );
         // M = I_yy + m l^2
         let m = mass_matrix(&model, &mut data, &[q])[(0, 0)];
         assert!((m - (0.01 + 3.0 * 0.49)).abs() < 1e-14);
@@ -160,7 +182,13 @@ fn tool_jacobian_matches_finite_differences_of_fk() {
                 let angular = (plus.rotation * minus.rotation.inverse()).scaled_axis() / (2.0 * h);
                 let fd: Vec<f64> = linear.iter().chain(angular.iter()).copied().collect();
                 let ours: Vec<f64> = jacobian.column(j).iter().copied().collect();
-                assert_close(&format!("{} J column {j}", model.name), &ours, &fd, 1e-7, 1.0);
+                assert_close(
+                    &format!("{} J column {j}", model.name),
+                    &ours,
+                    &fd,
+                    1e-7,
+                    1.0,
+                );
             }
         }
     }
@@ -187,9 +215,23 @@ fn jacobian_dot_times_qd_matches_finite_differences() {
             };
             let fd = (twist_at(h, &mut kin) - twist_at(-h, &mut kin)) / (2.0 * h);
             forward_kinematics(&model, &q, &mut kin);
-            body_motions(&model, &kin, &qd, &vec![0.0; n], &Motion::zeros(), &mut v, &mut a);
+            body_motions(
+                &model,
+                &kin,
+                &qd,
+                &vec![0.0; n],
+                &Motion::zeros(),
+                &mut v,
+                &mut a,
+            );
             let ours = frame_jacobian_dot_times_qd(&kin, model.tool(), &v, &a);
-            assert_close(&format!("{} J'q'", model.name), ours.as_slice(), fd.as_slice(), 1e-7, 1.0);
+            assert_close(
+                &format!("{} J'q'", model.name),
+                ours.as_slice(),
+                fd.as_slice(),
+                1e-7,
+                1.0,
+            );
         }
     }
 }
@@ -217,7 +259,13 @@ fn tip_wrench_enters_as_minus_j_transpose_w() {
             let jacobian = frame_jacobian(&model, &kin, model.tool());
             let w = DVector::from_column_slice(&[f[0], f[1], f[2], m[0], m[1], m[2]]);
             let expected = DVector::from_vec(free) - jacobian.transpose() * w;
-            assert_close(&format!("{} tip wrench", model.name), &loaded, expected.as_slice(), 1e-12, 1e-300);
+            assert_close(
+                &format!("{} tip wrench", model.name),
+                &loaded,
+                expected.as_slice(),
+                1e-12,
+                1e-300,
+            );
         }
     }
 }
@@ -248,7 +296,13 @@ fn coriolis_matches_lagrangian_from_mass_matrix() {
                 expected[k] -= 0.5 * qd_vec.dot(&(&dm_dqk * &qd_vec));
             }
             let psi = bias_forces(&model, &mut data, &q, &qd).to_vec();
-            assert_close(&format!("{} Coriolis", model.name), &psi, expected.as_slice(), 1e-7, 1e-300);
+            assert_close(
+                &format!("{} Coriolis", model.name),
+                &psi,
+                expected.as_slice(),
+                1e-7,
+                1e-300,
+            );
         }
     }
 }

@@ -90,7 +90,11 @@ fn single_case_and_unknown_case() {
 
     let out = forces(&["--model", MODEL, "--case", "3"]);
     assert!(!out.status.success());
-    assert!(text(&out.stderr).contains("no cutting case 3"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("no cutting case 3"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -166,7 +170,12 @@ fn bad_process_parameters_are_refused_naming_the_key() {
             "-1",
         ),
         ("feed_per_tooth_mm", "0.0", "process.feed_per_tooth_mm", "0"),
-        ("milling_mode", "\"sideways\"", "process.milling_mode", "sideways"),
+        (
+            "milling_mode",
+            "\"sideways\"",
+            "process.milling_mode",
+            "sideways",
+        ),
         (
             "kte_n_per_mm",
             "nan",

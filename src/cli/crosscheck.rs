@@ -131,7 +131,8 @@ fn model_references(
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &path_text)?;
     let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, scratch)?;
     let model = file.robot;
-    let mujoco = MujocoReference::new(&model, MujocoPlant::load_mjcf(&mjcf)?, Some(emit::TOOL_TIP))?;
+    let mujoco =
+        MujocoReference::new(&model, MujocoPlant::load_mjcf(&mjcf)?, Some(emit::TOOL_TIP))?;
     let mut references: References = vec![Box::new(mujoco)];
     if use_pinocchio {
         let layout = MujocoPlant::load_urdf(&urdf)?.info().clone();

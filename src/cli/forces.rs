@@ -18,15 +18,6 @@ use std::str::FromStr;
 pub const CSV_HEADER: &str = "case,time_s,spindle_angle_rad,fx_n,fy_n,fz_n,mz_nm";
 
 #[derive(clap::Args, Debug)]
-#[command(
-    long_about = "Cutting forces of the mechanistic milling model over spindle revolutions.\n\n\
-        Evaluates Fx, Fy, Fz (feed, normal, axial) and Mz (about the tool axis) on the tool, \
-        in the feed frame (x along the feed, z along the tool axis toward the spindle, about \
-        the tool tip), for the cutting-coefficient cases of Table 2 in the model file, \
-        sampled uniformly in time. Prints each revolution's mean next to the closed-form \
-        average of the model, and writes a CSV of the samples and a plot (four panels, \
-        every case in each) when asked."
-)]
 pub struct Args {
     /// Model file with the [tool], [process] and [[cutting_case]] sections.
     #[arg(long, value_name = "FILE", default_value = super::DEFAULT_MODEL)]
@@ -47,7 +38,9 @@ pub struct Args {
     pub revolutions: u32,
 
     /// Samples per revolution, evenly spaced in time and angle. The default, 3600
-    /// (0.1 degree), puts the sampled means within 0.5% of the closed form.
+    /// (0.1 degree), puts the means of a helical tool within 0.5% of the closed form; a
+    /// straight-flute tool in up milling needs about 36000 (the edge-force jumps at entry
+    /// and exit are sampled, not integrated).
     #[arg(
         long,
         value_name = "K",
@@ -126,12 +119,12 @@ pub fn run(args: Args) -> Result<(), Error> {
         let figure = ForcesFigure {
             title: "Cutting load on the tool, mechanistic milling model (Table 2 coefficients)"
                 .to_string(),
-            notes: plot_notes(&process, &cutter, &spindle),
+            notes: plot_notes(&process, &cutter, &spindle, &runs),
             revolution_period: Some(spindle.revolution_period()),
             series: runs
                 .iter()
                 .map(|r| ForceSeries {
-                    label: case_label(r.case),
+                    label: format!("case {}", r.case.number),
                     time: &r.time,
                     loads: &r.loads,
                 })
@@ -203,8 +196,13 @@ fn case_label(case: &CuttingCase) -> String {
     )
 }
 
-fn plot_notes(process: &MillingProcess, cutter: &Cutter, spindle: &SpindleTiming) -> Vec<String> {
-    vec![
+fn plot_notes(
+    process: &MillingProcess,
+    cutter: &Cutter,
+    spindle: &SpindleTiming,
+    runs: &[CaseRun],
+) -> Vec<String> {
+    let mut notes = vec![
         format!(
             "{} milling of {}: D = {} mm, Z = {}, helix {}°, B = {} mm, a = {} mm, c = {} mm, \
              n = {:.1} rpm (one revolution = {:.2} ms)",
@@ -222,7 +220,9 @@ fn plot_notes(process: &MillingProcess, cutter: &Cutter, spindle: &SpindleTiming
         "Feed frame: x along the feed, y normal, z along the tool axis toward the spindle; \
          forces on the tool; Mz about +z, at the tool tip"
             .to_string(),
-    ]
+    ];
+    notes.extend(runs.iter().map(|r| case_label(r.case)));
+    notes
 }
 
 /// Removes the noise of unit conversion (2.2e-3 * 1e3 = 2.2000000000000003) for display.
@@ -268,11 +268,8 @@ fn summary(
         spindle.tooth_passing_frequency(),
         spindle.revolution_period() * 1e3
     );
-    let from_velocity = timing::feed_per_tooth_from_feed_velocity(
-        process.feed_velocity,
-        process.tool.teeth,
-        rpm,
-    );
+    let from_velocity =
+        timing::feed_per_tooth_from_feed_velocity(process.feed_velocity, process.tool.teeth, rpm);
     let _ = writeln!(
         out,
         "  chip     c = {:.4} mm (chip_feed_from = \"{}\"); S_z = {} mm, v_r / (Z n) = {:.4} mm",
@@ -351,7 +348,12 @@ fn summary(
         row(
             &mut out,
             "peak",
-            [peak(|l| l.fx), peak(|l| l.fy), peak(|l| l.fz), peak(|l| l.mz)],
+            [
+                peak(|l| l.fx),
+                peak(|l| l.fy),
+                peak(|l| l.fz),
+                peak(|l| l.mz),
+            ],
         );
     }
     out

@@ -14,11 +14,19 @@ impl Accumulator {
     /// One sample of a vector-valued quantity: `abs = max |a - b|`, `rel = abs / max(max |b|,
     /// floor)`. A NaN anywhere makes both errors NaN-proof infinite, so it fails.
     pub fn add_vectors(&mut self, ours: &[f64], reference: &[f64], floor: f64) {
-        let mut abs: f64 = if ours.len() == reference.len() { 0.0 } else { f64::INFINITY };
+        let mut abs: f64 = if ours.len() == reference.len() {
+            0.0
+        } else {
+            f64::INFINITY
+        };
         let mut scale = floor.max(f64::MIN_POSITIVE);
         for (a, b) in ours.iter().zip(reference) {
             let difference = (a - b).abs();
-            abs = if difference.is_nan() { f64::INFINITY } else { abs.max(difference) };
+            abs = if difference.is_nan() {
+                f64::INFINITY
+            } else {
+                abs.max(difference)
+            };
             scale = scale.max(b.abs());
         }
         self.record(abs, abs / scale);

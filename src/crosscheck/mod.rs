@@ -128,7 +128,11 @@ pub fn run(
     let mut data = Dynamics::new(model);
     // Bodies compared: those every reference knows by name.
     let bodies_compared: Vec<usize> = (0..model.bodies.len())
-        .filter(|&b| references.iter().all(|r| r.body_index(&model.bodies[b].name).is_some()))
+        .filter(|&b| {
+            references
+                .iter()
+                .all(|r| r.body_index(&model.bodies[b].name).is_some())
+        })
         .collect();
     let mut accumulators: Vec<Vec<Accumulator>> = references
         .iter()
@@ -139,7 +143,9 @@ pub fn run(
         for (reference, acc) in references.iter_mut().zip(accumulators.iter_mut()) {
             let theirs: ReferenceSample = reference.evaluate(sample)?;
             for &b in &bodies_compared {
-                let Some(index) = reference.body_index(&model.bodies[b].name) else { continue };
+                let Some(index) = reference.body_index(&model.bodies[b].name) else {
+                    continue;
+                };
                 let (mine, other) = (&ours.body_poses[b], &theirs.body_poses[index]);
                 acc[0].add_vectors(
                     mine.translation.vector.as_slice(),
@@ -153,9 +159,16 @@ pub fn run(
                 theirs.tool_pose.translation.vector.as_slice(),
                 1.0,
             );
-            acc[3].add_angle(rotation_angle(&ours.tool_pose.rotation, &theirs.tool_pose.rotation));
+            acc[3].add_angle(rotation_angle(
+                &ours.tool_pose.rotation,
+                &theirs.tool_pose.rotation,
+            ));
             acc[4].add_vectors(ours.jacobian.as_slice(), theirs.jacobian.as_slice(), 0.0);
-            acc[5].add_vectors(ours.mass_matrix.as_slice(), theirs.mass_matrix.as_slice(), 0.0);
+            acc[5].add_vectors(
+                ours.mass_matrix.as_slice(),
+                theirs.mass_matrix.as_slice(),
+                0.0,
+            );
             acc[6].add_vectors(&ours.bias, &theirs.bias, 0.0);
             acc[7].add_vectors(&ours.gravity, &theirs.gravity, 0.0);
             acc[8].add_vectors(&ours.coriolis, &theirs.coriolis, 0.0);
@@ -213,13 +226,22 @@ pub fn format_table(report: &Report) -> String {
     let mut out = String::new();
     let _ = write!(out, "{:<28} {:>7}", "quantity", "samples");
     for name in &names {
-        let _ = write!(out, " {:>13} {:>13}", format!("{name} abs"), format!("{name} rel"));
+        let _ = write!(
+            out,
+            " {:>13} {:>13}",
+            format!("{name} abs"),
+            format!("{name} rel")
+        );
     }
     let _ = writeln!(out, " {:>9}  result", "tolerance");
     for row in &report.rows {
         let _ = write!(out, "{:<28} {:>7}", row.quantity, row.samples);
         for a in &row.references {
-            let _ = write!(out, " {:>13.3e} {:>13.3e}", a.max_abs_error, a.max_rel_error);
+            let _ = write!(
+                out,
+                " {:>13.3e} {:>13.3e}",
+                a.max_abs_error, a.max_rel_error
+            );
         }
         let _ = writeln!(
             out,

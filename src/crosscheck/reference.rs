@@ -206,14 +206,24 @@ pub struct PinocchioReference {
 
 impl PinocchioReference {
     /// `urdf_layout`: the [`PlantInfo`] of `MujocoPlant::load_urdf(urdf)` (names and order).
-    pub fn new(model: &RobotModel, urdf: PathBuf, urdf_layout: PlantInfo) -> Result<Self, crate::Error> {
+    pub fn new(
+        model: &RobotModel,
+        urdf: PathBuf,
+        urdf_layout: PlantInfo,
+    ) -> Result<Self, crate::Error> {
         let tool = model.tool();
         let tool_body = &model.bodies[tool.body].name;
         let point = ToolPoint {
             body_name: tool_body.clone(),
             point_in_body: tool.body_from_frame.translation.vector.into(),
         };
-        let layout = Layout::new(model, &urdf_layout, point, tool.body_from_frame, "Pinocchio")?;
+        let layout = Layout::new(
+            model,
+            &urdf_layout,
+            point,
+            tool.body_from_frame,
+            "Pinocchio",
+        )?;
         Ok(Self {
             urdf,
             info: urdf_layout,

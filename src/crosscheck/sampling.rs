@@ -28,8 +28,13 @@ pub fn samples(model: &RobotModel, count: usize, seed: u64) -> Vec<Sample> {
         .iter()
         .filter(|b| b.dof.is_some())
         .map(|b| match &b.joint.kind {
-            JointKind::Revolute { limits_rad: Some(l), .. } => *l,
-            JointKind::Prismatic { limits_m: Some(l), .. } => *l,
+            JointKind::Revolute {
+                limits_rad: Some(l),
+                ..
+            } => *l,
+            JointKind::Prismatic {
+                limits_m: Some(l), ..
+            } => *l,
             JointKind::Prismatic { limits_m: None, .. } => (-0.5, 0.5),
             _ => (-std::f64::consts::PI, std::f64::consts::PI),
         })

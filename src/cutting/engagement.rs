@@ -18,7 +18,9 @@ use std::f64::consts::{PI, TAU};
 /// on a tool of diameter `diameter` (same unit), `0 < radial_width <= diameter`.
 pub fn immersion_angles(mode: MillingMode, radial_width: f64, diameter: f64) -> (f64, f64) {
     // The engaged arc spans arccos(1 - 2B/D) from the side where the material is.
-    let span = (1.0 - 2.0 * radial_width / diameter).clamp(-1.0, 1.0).acos();
+    let span = (1.0 - 2.0 * radial_width / diameter)
+        .clamp(-1.0, 1.0)
+        .acos();
     match mode {
         MillingMode::Up => (0.0, span),
         MillingMode::Down => (PI - span, PI),

@@ -83,7 +83,9 @@ pub fn cutting_load(
             }
             let (sin, cos) = match trig {
                 // sin(phi - d) = sin cos_d - cos sin_d, cos(phi - d) = cos cos_d + sin sin_d.
-                Some((s, c)) if !wrapped => (s * cos_step - c * sin_step, c * cos_step + s * sin_step),
+                Some((s, c)) if !wrapped => {
+                    (s * cos_step - c * sin_step, c * cos_step + s * sin_step)
+                }
                 _ => phi.sin_cos(),
             };
             trig = Some((sin, cos));
@@ -125,7 +127,12 @@ mod tests {
     }
 
     /// Mean over one revolution of K samples at phi_k = phi_0 + 2 pi k / K.
-    fn sampled_mean(cutter: &Cutter, k: &CuttingCoefficients, start: f64, samples: usize) -> [f64; 4] {
+    fn sampled_mean(
+        cutter: &Cutter,
+        k: &CuttingCoefficients,
+        start: f64,
+        samples: usize,
+    ) -> [f64; 4] {
         let mut sum = [0.0; 4];
         for i in 0..samples {
             let load = cutting_load(cutter, k, start + TAU * i as f64 / samples as f64);
@@ -177,7 +184,10 @@ mod tests {
         assert!((load.fy - ft).abs() < 1e-12);
         assert!((load.fz - fa).abs() < 1e-12);
         assert!((load.mz - 0.5 * spec.diameter * ft).abs() < 1e-12);
-        assert!(load.mz > 0.0, "Mz opposes the rotation: positive about +z_F");
+        assert!(
+            load.mz > 0.0,
+            "Mz opposes the rotation: positive about +z_F"
+        );
         // Out of cut (phi = 3 pi / 2) there is no force.
         assert_eq!(cutting_load(&cutter, &k, 1.5 * PI), CuttingLoad::default());
     }
@@ -190,7 +200,10 @@ mod tests {
         let k = table1().case(1).unwrap().coefficients;
         let up = sampled_mean(&cutter(MillingMode::Up, 0.0), &k, 0.0, 3600);
         let down = sampled_mean(&cutter(MillingMode::Down, 0.0), &k, 0.0, 3600);
-        assert!(up[0] < 0.0 && down[0] > 0.0 && down[1] > 0.0, "{up:?} {down:?}");
+        assert!(
+            up[0] < 0.0 && down[0] > 0.0 && down[1] > 0.0,
+            "{up:?} {down:?}"
+        );
         assert!(up[3] > 0.0 && down[3] > 0.0);
     }
 
@@ -250,7 +263,11 @@ mod tests {
         for case in &p.cases {
             let k = &case.coefficients;
             let err = relative(&sampled_mean(&cutter, k, 0.0, 3600), &reference(&cutter, k));
-            assert!(err.iter().all(|e| *e < 5e-3), "case {}: {err:?}", case.number);
+            assert!(
+                err.iter().all(|e| *e < 5e-3),
+                "case {}: {err:?}",
+                case.number
+            );
         }
     }
 

@@ -48,6 +48,37 @@
 //!   axis, are neglected. [`wrench`] turns it into the tool frame E or the base frame.
 //!
 //! SI inside: m, s, rad, N, N*m, N/m^2, N/m. The force evaluation allocates nothing.
+//!
+//! ```
+//! use millsim::cutting::{average_load, cutting_load, AverageInputs, Cutter, SpindleTiming};
+//! use millsim::model::process::load_process;
+//!
+//! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+//! let process = load_process(std::path::Path::new(path)).unwrap();
+//! let cutter = Cutter::from_process(&process).unwrap();
+//! let spindle = SpindleTiming::from_process(&process);
+//! assert!((spindle.speed_rpm() - 1946.15).abs() < 0.01); // n = 1000 v_c / (pi D)
+//!
+//! // The load 1 ms into the cut, case 1 of Table 2: the torque opposes the rotation.
+//! let k = process.case(1).unwrap().coefficients;
+//! let load = cutting_load(&cutter, &k, spindle.angle_at(1e-3));
+//! assert!(load.mz > 0.0);
+//!
+//! // The mean over a revolution, closed form: Mz = 0.9987 N*m for the Table 1 cut.
+//! let spec = cutter.spec();
+//! let mean = average_load(
+//!     &AverageInputs {
+//!         teeth: spec.teeth,
+//!         diameter: spec.diameter,
+//!         axial_depth: spec.axial_depth,
+//!         feed_per_tooth: spec.feed_per_tooth,
+//!         entry: cutter.entry_angle(),
+//!         exit: cutter.exit_angle(),
+//!     },
+//!     &k,
+//! );
+//! assert!((mean.mz - 0.9987).abs() < 1e-4);
+//! ```
 
 pub mod average;
 pub mod engagement;

@@ -134,10 +134,12 @@ mod tests {
         // Tool frame turned by pi about x_base (z_E = -z_base), feed along +x_base: built
         // directly in the base or as R_base_E * R_EF with the feed written in E, the frames
         // agree.
-        let base_from_tool = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let base_from_tool =
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let feed_base = Vector3::new(1.0, 0.0, 0.0);
         let direct = feed_frame(&base_from_tool, &feed_base).unwrap();
-        let chained = base_from_tool * feed_frame_in_tool(&(base_from_tool.inverse() * feed_base)).unwrap();
+        let chained =
+            base_from_tool * feed_frame_in_tool(&(base_from_tool.inverse() * feed_base)).unwrap();
         assert!(direct.angle_to(&chained) < 1e-12);
         // F in the base is (x, -y, -z): the axial force (toward the spindle) and Mz point
         // along -z_base.
@@ -150,7 +152,8 @@ mod tests {
     fn moving_the_reference_point() {
         // Tip at (0, 0, 0.5) m in X with F = E = X axes: about X's origin the force
         // (100, 200, 80) N adds p x f = (0, 0, 0.5) x (100, 200, 80) = (-100, 50, 0) N*m.
-        let pose = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::identity());
+        let pose =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::identity());
         let w = wrench_about_origin(&pose, &load());
         assert!((w.moment - Vector3::new(-100.0, 50.0, 1.0)).norm() < 1e-12);
         // And back: moving to the tip again recovers (0, 0, Mz).

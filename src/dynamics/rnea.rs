@@ -58,8 +58,7 @@ pub fn rnea_at_kinematics(
     for (i, body) in model.bodies.iter().enumerate() {
         let inertia = spatial_inertia_world(&body.inertia, &data.kinematics.world_from_body[i]);
         let v: &Motion = &data.velocities[i];
-        data.joint_forces[i] =
-            inertia * data.accelerations[i] + cross_force(v, &(inertia * v));
+        data.joint_forces[i] = inertia * data.accelerations[i] + cross_force(v, &(inertia * v));
     }
     if let Some(wrench) = terms.tool_wrench {
         let tool = model.tool();

@@ -8,7 +8,12 @@ use crate::model::RobotModel;
 use nalgebra::Vector3;
 
 /// `psi(q, q')`: Coriolis and centrifugal generalized forces, written to `data.tau`.
-pub fn bias_forces<'d>(model: &RobotModel, data: &'d mut Dynamics, q: &[f64], qd: &[f64]) -> &'d [f64] {
+pub fn bias_forces<'d>(
+    model: &RobotModel,
+    data: &'d mut Dynamics,
+    q: &[f64],
+    qd: &[f64],
+) -> &'d [f64] {
     forward_kinematics(model, q, &mut data.kinematics);
     let zeros = std::mem::take(&mut data.zeros);
     let terms = RneaTerms {

@@ -17,7 +17,9 @@
 //! - Visual geoms: `contype="0" conaffinity="0" group="1" mass="0"`: no contact, no mass.
 
 use super::xml::{Element, XmlWriter};
-use super::{check_model_and_scene, children_of, emitted_frame_name, EmitError, EmitOptions, Scene};
+use super::{
+    check_model_and_scene, children_of, emitted_frame_name, EmitError, EmitOptions, Scene,
+};
 use crate::model::{JointKind, RobotModel};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -126,11 +128,19 @@ fn write_body(
     let i = &inertia.inertia_about_com;
     w.empty(
         Element::new("inertial")
+            .of(format!("body '{}'", body.name))
             .nums("pos", inertia.com.as_slice())
             .num("mass", inertia.mass)
             .nums(
                 "fullinertia",
-                &[i[(0, 0)], i[(1, 1)], i[(2, 2)], i[(0, 1)], i[(0, 2)], i[(1, 2)]],
+                &[
+                    i[(0, 0)],
+                    i[(1, 1)],
+                    i[(2, 2)],
+                    i[(0, 1)],
+                    i[(0, 2)],
+                    i[(1, 2)],
+                ],
             ),
     )?;
     let joint = &body.joint;
@@ -145,7 +155,9 @@ fn write_body(
             .attr("type", kind)
             .nums("axis", axis.as_slice());
         element = match limits {
-            Some((lower, upper)) => element.attr("limited", "true").nums("range", &[lower, upper]),
+            Some((lower, upper)) => element
+                .attr("limited", "true")
+                .nums("range", &[lower, upper]),
             None => element.attr("limited", "false"),
         };
         w.empty(
@@ -203,9 +215,14 @@ fn visual(element: Element) -> Element {
 fn write_box(w: &mut XmlWriter, b: &super::VisualBox) -> Result<(), EmitError> {
     let half = b.size_m.map(|v| v / 2.0);
     w.empty(visual(
-        with_pose(Element::new("geom").attr("name", b.name.as_str()).attr("type", "box"), &b.pose)
-            .nums("size", &half)
-            .nums("rgba", &b.rgba),
+        with_pose(
+            Element::new("geom")
+                .attr("name", b.name.as_str())
+                .attr("type", "box"),
+            &b.pose,
+        )
+        .nums("size", &half)
+        .nums("rgba", &b.rgba),
     ))
 }
 
@@ -216,7 +233,13 @@ fn write_tool(
     tool: &super::ToolGeometry,
 ) -> Result<(), EmitError> {
     let segments = [
-        (GEOM_FLUTES, tool.cutting_diameter_m, 0.0, tool.flute_length_m, super::RGBA_FLUTES),
+        (
+            GEOM_FLUTES,
+            tool.cutting_diameter_m,
+            0.0,
+            tool.flute_length_m,
+            super::RGBA_FLUTES,
+        ),
         (
             GEOM_SHANK,
             tool.shank_diameter_m,
@@ -236,7 +259,9 @@ fn write_tool(
         );
         w.empty(visual(
             with_pose(
-                Element::new("geom").attr("name", name).attr("type", "cylinder"),
+                Element::new("geom")
+                    .attr("name", name)
+                    .attr("type", "cylinder"),
                 &(body_from_tool * center_in_tool),
             )
             .nums("size", &[diameter / 2.0, half_length])

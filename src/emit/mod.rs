@@ -163,7 +163,10 @@ pub fn file_names(model: &RobotModel) -> Result<(String, String), EmitError> {
     if name.is_empty() || name == "." || name == ".." {
         return Err(bad("it is empty, '.' or '..'"));
     }
-    if name.chars().any(|c| c == '/' || c == '\\' || c.is_control()) {
+    if name
+        .chars()
+        .any(|c| c == '/' || c == '\\' || c.is_control())
+    {
         return Err(bad("it contains a path separator or a control character"));
     }
     Ok((format!("{name}.xml"), format!("{name}.urdf")))
@@ -253,13 +256,25 @@ pub fn scene_from_file(file: &RobotFile, path: &str) -> Result<Scene, ModelError
     }
     if file.table.contains_key("workpiece") {
         let w: WorkpieceSection = section(&file.table, "workpiece", path)?;
-        if let Some(b) = top_face_box("workpiece", w.size_mm, w.top_face_center_mm, RGBA_WORKPIECE, path)? {
+        if let Some(b) = top_face_box(
+            "workpiece",
+            w.size_mm,
+            w.top_face_center_mm,
+            RGBA_WORKPIECE,
+            path,
+        )? {
             scene.boxes.push(b);
         }
     }
     if file.table.contains_key("platform") {
         let p: PlatformSection = section(&file.table, "platform", path)?;
-        if let Some(b) = top_face_box("platform", p.size_mm, p.top_face_center_mm, RGBA_PLATFORM, path)? {
+        if let Some(b) = top_face_box(
+            "platform",
+            p.size_mm,
+            p.top_face_center_mm,
+            RGBA_PLATFORM,
+            path,
+        )? {
             scene.boxes.push(b);
         }
     }
@@ -469,4 +484,241 @@ pub(crate) fn children_of(model: &RobotModel) -> Vec<Vec<usize>> {
         }
     }
     children
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::robot_file;
+    use crate::model::{Body, Frame, Joint, JointKind, JointPassive, RigidInertia};
+    use nalgebra::{Matrix3, Unit};
+
+    const TABLE1: &str = include_str!("../../models/table1_robot.toml");
+
+    fn table1() -> RobotFile {
+        robot_file::parse(TABLE1, "table1_robot.toml").expect("the shipped model loads")
+    }
+
+    /// The shipped file without the given sections, plus `extra` appended.
+    fn variant(drop: &[&str], extra: &str) -> Result<Scene, ModelError> {
+        let mut table: toml::Table = toml::from_str(TABLE1).unwrap();
+        for key in drop {
+            table.remove(*key);
+        }
+        let mut text = toml::to_string(&table).unwrap();
+        text.push_str(extra);
+        let file = robot_file::parse(&text, "variant.toml")?;
+        scene_from_file(&file, "variant.toml")
+    }
+
+    fn body(name: &str, parent: Option<usize>) -> Body {
+        Body {
+            name: name.into(),
+            parent,
+            parent_from_joint: Isometry3::translation(0.0, 0.0, 0.1),
+            joint: Joint {
+                name: format!("{name}_j"),
+                kind: JointKind::Revolute {
+                    axis: Unit::new_normalize(Vector3::z()),
+                    limits_rad: None,
+                },
+                passive: JointPassive::default(),
+            },
+            inertia: RigidInertia {
+                mass: 1.0,
+                com: Vector3::zeros(),
+                inertia_about_com: Matrix3::identity() * 0.01,
+            },
+            dof: None,
+        }
+    }
+
+    fn tree(bodies: Vec<Body>) -> Result<RobotModel, ModelError> {
+        let frames = vec![Frame {
+            name: "tool".into(),
+            body: bodies.len() - 1,
+            body_from_frame: Isometry3::identity(),
+        }];
+        RobotModel::new(
+            "tree".into(),
+            bodies,
+            frames,
+            Vector3::new(0.0, 0.0, -9.81),
+            0,
+        )
+    }
+
+    #[test]
+    fn scene_of_the_shipped_file() {
+        let scene = scene_from_file(&table1(), "table1_robot.toml").unwrap();
+        let tool = scene.tool.expect("[tool] is in the file");
+        assert_eq!(tool.cutting_diameter_m, 10.0 * MM);
+        assert_eq!(tool.flute_length_m, 22.0 * MM);
+        assert_eq!(tool.overall_length_m, 70.0 * MM);
+        let names: Vec<&str> = scene.boxes.iter().map(|b| b.name.as_str()).collect();
+        assert_eq!(names, ["workpiece", "platform"]);
+        let workpiece = &scene.boxes[0];
+        // Top face centre (1296.6, -136, 765) mm, 50 mm thick: centre 25 mm lower.
+        let top =
+            workpiece.pose.translation.vector + Vector3::new(0.0, 0.0, workpiece.size_m[2] / 2.0);
+        assert!((top - Vector3::new(1.2966, -0.136, 0.765)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn scene_sections_are_optional_and_checked() {
+        let scene = variant(&["workpiece", "platform", "tool"], "").unwrap();
+        assert_eq!(scene, Scene::default());
+        // A workpiece without its box keys draws nothing.
+        let scene = variant(&["workpiece"], "\n[workpiece]\nmaterial = \"Ti6Al4V\"\n").unwrap();
+        assert_eq!(scene.boxes.len(), 1);
+        let error = variant(
+            &["workpiece"],
+            "\n[workpiece]\nsize_mm = [1.0, 2.0, 3.0]\ncolour = 1\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            error.contains("workpiece") && error.contains("colour"),
+            "{error}"
+        );
+        let error = variant(
+            &["platform"],
+            "\n[platform]\nsize_mm = [1.0, -2.0, 3.0]\ntop_face_center_mm = [0.0, 0.0, 0.0]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            error.contains("platform.size_mm[1]") && error.contains("-2"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn duplicate_and_unusable_names_are_refused() {
+        let file = table1();
+        let scene = Scene::default();
+        let mut model = file.robot.clone();
+        model.bodies[2].name = "link1".into();
+        assert!(matches!(
+            check_model_and_scene(&model, &scene),
+            Err(EmitError::DuplicateName { kind: "body", .. })
+        ));
+        let mut model = file.robot.clone();
+        model.frames[0].name = TOOL_TIP.into();
+        assert!(matches!(
+            check_model_and_scene(&model, &scene),
+            Err(EmitError::DuplicateName { kind: "site", .. })
+        ));
+        let mut model = file.robot.clone();
+        model.bodies[0].name = "world".into();
+        assert!(check_model_and_scene(&model, &scene).is_err());
+        let mut model = file.robot.clone();
+        model.bodies[1].joint.name = "bell\u{7}".into();
+        assert!(matches!(
+            check_model_and_scene(&model, &scene),
+            Err(EmitError::BadName { .. })
+        ));
+        let mut model = file.robot.clone();
+        model.name = "../escape".into();
+        assert!(matches!(file_names(&model), Err(EmitError::BadName { .. })));
+    }
+
+    #[test]
+    fn non_finite_numbers_are_refused_with_their_place() {
+        let mut model = table1().robot;
+        model.bodies[3].inertia.mass = f64::NAN;
+        let scene = Scene::default();
+        let error = mjcf::to_string(&model, &scene, &EmitOptions::default(), "t").unwrap_err();
+        let message = error.to_string();
+        assert!(
+            message.contains("link4") && message.contains("mass"),
+            "{message}"
+        );
+        assert!(urdf::to_string(&model, &scene, "t").is_err());
+        let options = EmitOptions { timestep_s: 0.0 };
+        assert!(mjcf::to_string(&table1().robot, &scene, &options, "t").is_err());
+    }
+
+    #[test]
+    fn bodies_must_be_in_depth_first_order() {
+        // a -> b -> d and a -> c: depth first is a, b, d, c.
+        let good = tree(vec![
+            body("a", None),
+            body("b", Some(0)),
+            body("d", Some(1)),
+            body("c", Some(0)),
+        ])
+        .unwrap();
+        assert!(check_model_and_scene(&good, &Scene::default()).is_ok());
+        let bad = tree(vec![
+            body("a", None),
+            body("b", Some(0)),
+            body("c", Some(0)),
+            body("d", Some(1)),
+        ])
+        .unwrap();
+        let error = check_model_and_scene(&bad, &Scene::default()).unwrap_err();
+        assert!(
+            matches!(error, EmitError::BodyOrder { ref body, .. } if body == "d"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn emission_is_deterministic() {
+        let file = table1();
+        let scene = scene_from_file(&file, "t").unwrap();
+        let options = EmitOptions::default();
+        let first = emit(&file.robot, &scene, &options, "table1_robot.toml").unwrap();
+        let second = emit(&file.robot, &scene, &options, "table1_robot.toml").unwrap();
+        assert_eq!(first.mjcf, second.mjcf);
+        assert_eq!(first.urdf, second.urdf);
+        assert!(first.warnings.is_empty(), "{:?}", first.warnings);
+    }
+
+    #[test]
+    fn fixed_and_limited_joints_and_passive_terms() {
+        let mut model = table1().robot;
+        model.bodies[5].joint.kind = JointKind::Fixed;
+        model.bodies[4].joint.kind = JointKind::Revolute {
+            axis: Unit::new_normalize(Vector3::z()),
+            limits_rad: Some((-2.0, 2.5)),
+        };
+        model.bodies[1].joint.passive = JointPassive {
+            damping: 3.5,
+            friction: 1.25,
+            armature: 0.75,
+        };
+        let model = RobotModel::new(
+            model.name.clone(),
+            model.bodies,
+            model.frames,
+            model.gravity,
+            model.tool_frame,
+        )
+        .unwrap();
+        let scene = Scene::default();
+        let text = mjcf::to_string(&model, &scene, &EmitOptions::default(), "t").unwrap();
+        assert!(
+            !text.contains("name=\"joint6\""),
+            "a fixed joint has no <joint>"
+        );
+        assert_eq!(text.matches("<motor ").count(), 5);
+        assert!(text
+            .contains(r#"name="joint5" type="hinge" axis="0 0 1" limited="true" range="-2 2.5""#));
+        assert!(text.contains(r#"armature="0.75" damping="3.5" frictionloss="1.25""#));
+        let (urdf_text, warnings) = urdf::to_string(&model, &scene, "t").unwrap();
+        let robot = urdf_rs::read_from_string(&urdf_text).unwrap();
+        let joint = |name: &str| robot.joints.iter().find(|j| j.name == name).unwrap();
+        assert_eq!(joint("joint6").joint_type, urdf_rs::JointType::Fixed);
+        assert_eq!(joint("joint5").joint_type, urdf_rs::JointType::Revolute);
+        assert_eq!(
+            (joint("joint5").limit.lower, joint("joint5").limit.upper),
+            (-2.0, 2.5)
+        );
+        let dynamics = joint("joint2").dynamics.as_ref().unwrap();
+        assert_eq!((dynamics.damping, dynamics.friction), (3.5, 1.25));
+        assert_eq!(warnings.len(), 1);
+        assert!(warnings[0].contains("armature"), "{warnings:?}");
+    }
 }

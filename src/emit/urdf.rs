@@ -30,22 +30,23 @@ use urdf_rs::{
 /// Range written for a prismatic joint without limits (URDF requires one), m.
 const UNLIMITED_PRISMATIC_M: f64 = 1e6;
 
-/// Below this `cos(pitch)` the rotation is treated as gimbal locked (pitch = +-pi/2).
-const GIMBAL_COS_PITCH: f64 = 1e-12;
-
 /// rpy angles `[roll, pitch, yaw]` with `R = Rz(yaw) Ry(pitch) Rx(roll)`, pitch in
-/// `[-pi/2, pi/2]`. At gimbal lock (pitch = +-pi/2) roll is 0 and yaw takes the whole
-/// rotation about the vertical. Rebuilding R from the angles gives it back to about 1e-16.
+/// `[-pi/2, pi/2]`.
+///
+/// Yaw first, from the first column; then pitch and roll from `Rz(-yaw) R = Ry(pitch)
+/// Rx(roll)`, whose entries used here are all of order one. Near gimbal lock (pitch close
+/// to +-pi/2) yaw is ill-determined, but roll is computed for that very yaw, so the
+/// angles still rebuild R to a few 1e-16 (reading roll and yaw separately from the small
+/// entries `R21, R22` and `R10, R00` would lose digits as 1 / cos(pitch)). At exact
+/// gimbal lock yaw is 0.
 pub fn rpy_from_rotation(rotation: &Rotation3<f64>) -> [f64; 3] {
     let r = rotation.matrix();
-    let cos_pitch = r[(0, 0)].hypot(r[(1, 0)]);
-    let pitch = (-r[(2, 0)]).atan2(cos_pitch);
-    if cos_pitch < GIMBAL_COS_PITCH {
-        // R = Rz(yaw) Ry(+-pi/2) with roll = 0: R01 = -sin(yaw), R11 = cos(yaw).
-        [0.0, pitch, (-r[(0, 1)]).atan2(r[(1, 1)])]
-    } else {
-        [r[(2, 1)].atan2(r[(2, 2)]), pitch, r[(1, 0)].atan2(r[(0, 0)])]
-    }
+    let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+    let (s, c) = yaw.sin_cos();
+    // Rz(-yaw) R = [[cp, sp sr, sp cr], [0, cr, -sr], [-sp, cp sr, cp cr]].
+    let pitch = (-r[(2, 0)]).atan2(c * r[(0, 0)] + s * r[(1, 0)]);
+    let roll = (s * r[(0, 2)] - c * r[(1, 2)]).atan2(c * r[(1, 1)] - s * r[(0, 1)]);
+    [roll, pitch, yaw]
 }
 
 /// `Rz(yaw) Ry(pitch) Rx(roll)`, the URDF reading of rpy.
@@ -178,7 +179,10 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
             ],
         )?;
         let (joint_type, axis, limits) = match &joint.kind {
-            JointKind::Revolute { axis, limits_rad: None } => (JointType::Continuous, Some(axis), None),
+            JointKind::Revolute {
+                axis,
+                limits_rad: None,
+            } => (JointType::Continuous, Some(axis), None),
             JointKind::Revolute {
                 axis,
                 limits_rad: Some(l),
@@ -295,7 +299,13 @@ fn box_visual(b: &super::VisualBox) -> Result<Visual, EmitError> {
 /// The end mill in the tool frame: cylinders are centred on their origin, axis along z.
 fn tool_visuals(tool: &super::ToolGeometry) -> Vec<Visual> {
     let segments = [
-        (super::mjcf::GEOM_FLUTES, tool.cutting_diameter_m, 0.0, tool.flute_length_m, super::RGBA_FLUTES),
+        (
+            super::mjcf::GEOM_FLUTES,
+            tool.cutting_diameter_m,
+            0.0,
+            tool.flute_length_m,
+            super::RGBA_FLUTES,
+        ),
         (
             super::mjcf::GEOM_SHANK,
             tool.shank_diameter_m,
@@ -337,7 +347,8 @@ pub fn to_string(
         model.name
     )
     .replace("--", "- -");
-    let mut text = format!("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<!-- {comment} -->\n{body}");
+    let mut text =
+        format!("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<!-- {comment} -->\n{body}");
     if !text.ends_with('\n') {
         text.push('\n');
     }
@@ -367,7 +378,11 @@ mod tests {
             let r = q.to_rotation_matrix();
             let back = rotation_from_rpy(rpy_from_rotation(&r)).to_rotation_matrix();
             // A few roundings in the matrix, atan2, sin and cos: several 1e-16.
-            assert!(max_difference(&r, &back) < 2e-15, "{q:?}");
+            assert!(
+                max_difference(&r, &back) < 2e-15,
+                "{q:?} {:e}",
+                max_difference(&r, &back)
+            );
         }
     }
 
@@ -384,9 +399,28 @@ mod tests {
                 }
             }
         }
+        // Close to gimbal lock, where reading roll and yaw from the small entries fails.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for k in 2..=15 {
+            for sign in [1.0, -1.0] {
+                let pitch = sign * (FRAC_PI_2 - 10f64.powi(-k));
+                let roll = rng.random_range(-3.0..3.0);
+                let yaw = rng.random_range(-3.0..3.0);
+                let r = rotation_from_rpy([roll, pitch, yaw]).to_rotation_matrix();
+                let back = rotation_from_rpy(rpy_from_rotation(&r)).to_rotation_matrix();
+                assert!(
+                    max_difference(&r, &back) < 2e-15,
+                    "pitch {pitch}: {:e}",
+                    max_difference(&r, &back)
+                );
+            }
+        }
         // Rx(90 deg) is the DH twist of link 1: roll pi/2 (to rounding), no pitch or yaw.
         let rx = UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), FRAC_PI_2);
         let rpy = rpy_from_rotation(&rx.to_rotation_matrix());
-        assert!((rpy[0] - FRAC_PI_2).abs() < 1e-15 && rpy[1] == 0.0 && rpy[2] == 0.0, "{rpy:?}");
+        assert!(
+            (rpy[0] - FRAC_PI_2).abs() < 1e-15 && rpy[1] == 0.0 && rpy[2] == 0.0,
+            "{rpy:?}"
+        );
     }
 }

@@ -80,6 +80,7 @@ pub fn escape(text: &str) -> Result<String, EmitError> {
 pub struct Element {
     tag: &'static str,
     name: Option<String>,
+    owner: Option<String>,
     attributes: Vec<(&'static str, String)>,
     error: Option<EmitError>,
 }
@@ -89,6 +90,7 @@ impl Element {
         Self {
             tag,
             name: None,
+            owner: None,
             attributes: Vec::new(),
             error: None,
         }
@@ -104,6 +106,13 @@ impl Element {
         self
     }
 
+    /// Names what the element belongs to in error messages (`body 'link3'`), for
+    /// elements without a name of their own.
+    pub fn of(mut self, owner: impl Into<String>) -> Self {
+        self.owner = Some(owner.into());
+        self
+    }
+
     /// A number attribute.
     pub fn num(self, key: &'static str, value: f64) -> Self {
         self.nums(key, &[value])
@@ -115,11 +124,15 @@ impl Element {
             Some(text) => self.attributes.push((key, text)),
             None => {
                 if self.error.is_none() {
+                    let mut element = match &self.name {
+                        Some(name) => format!("<{} name=\"{name}\">", self.tag),
+                        None => format!("<{}>", self.tag),
+                    };
+                    if let Some(owner) = &self.owner {
+                        element.push_str(&format!(" of {owner}"));
+                    }
                     self.error = Some(EmitError::NotFinite {
-                        element: match &self.name {
-                            Some(name) => format!("<{} name=\"{name}\">", self.tag),
-                            None => format!("<{}>", self.tag),
-                        },
+                        element,
                         attribute: key.to_string(),
                         values: values.to_vec(),
                     });
@@ -161,14 +174,19 @@ impl XmlWriter {
 
     /// `<?xml version="1.0" encoding="utf-8"?>`
     pub fn declaration(&mut self) {
-        self.text.push_str("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n");
+        self.text
+            .push_str("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n");
     }
 
     /// A comment; `--` inside it is broken up, since XML forbids it in comments.
     pub fn comment(&mut self, comment: &str) {
         self.indent();
         let safe = comment.replace("--", "- -");
-        let safe = if safe.ends_with('-') { format!("{safe} ") } else { safe };
+        let safe = if safe.ends_with('-') {
+            format!("{safe} ")
+        } else {
+            safe
+        };
         writeln!(self.text, "<!-- {safe} -->").expect("writing to a String");
     }
 
@@ -277,7 +295,10 @@ mod tests {
         assert_eq!(fmt_f64(-0.0).unwrap(), "0");
         assert_eq!(fmt_f64(1.0).unwrap(), "1");
         assert_eq!(fmt_f64(-9.81).unwrap(), "-9.81");
-        assert_eq!(fmt_f64(6.123233995736766e-17).unwrap(), "6.123233995736766e-17");
+        assert_eq!(
+            fmt_f64(6.123233995736766e-17).unwrap(),
+            "6.123233995736766e-17"
+        );
         assert_eq!(fmt_f64(2.5e20).unwrap(), "2.5e20");
         assert_eq!(fmt_f64(f64::NAN), None);
         assert_eq!(fmt_f64(f64::INFINITY), None);
@@ -299,7 +320,8 @@ mod tests {
     fn writer_indents_and_reports_non_finite_numbers() {
         let mut w = XmlWriter::new();
         w.open(Element::new("a").attr("name", "x&y")).unwrap();
-        w.empty(Element::new("b").nums("pos", &[1.0, 2.0, 0.5])).unwrap();
+        w.empty(Element::new("b").nums("pos", &[1.0, 2.0, 0.5]))
+            .unwrap();
         w.comment("no -- here");
         let text = w.finish();
         assert_eq!(
@@ -308,9 +330,16 @@ mod tests {
         );
         let mut w = XmlWriter::new();
         let error = w
-            .empty(Element::new("body").attr("name", "link3").nums("pos", &[0.0, f64::NAN, 1.0]))
+            .empty(
+                Element::new("body")
+                    .attr("name", "link3")
+                    .nums("pos", &[0.0, f64::NAN, 1.0]),
+            )
             .unwrap_err();
         let message = error.to_string();
-        assert!(message.contains("link3") && message.contains("pos"), "{message}");
+        assert!(
+            message.contains("link3") && message.contains("pos"),
+            "{message}"
+        );
     }
 }

@@ -44,9 +44,10 @@ pub fn forward_kinematics(model: &RobotModel, q: &[f64], kinematics: &mut Kinema
                 let p = world_from_body.translation.vector;
                 stack(&u, &p.cross(&u))
             }
-            (JointKind::Prismatic { .. }, Some(axis)) => {
-                stack(&Vector3::zeros(), &(world_from_body.rotation * axis.into_inner()))
-            }
+            (JointKind::Prismatic { .. }, Some(axis)) => stack(
+                &Vector3::zeros(),
+                &(world_from_body.rotation * axis.into_inner()),
+            ),
             _ => Motion::zeros(),
         };
     }
@@ -58,7 +59,10 @@ pub fn frame_pose(kinematics: &Kinematics, frame: &Frame) -> Isometry3<f64> {
 }
 
 /// Dof indices that move `body`, from the body up to the root.
-pub fn supporting_dofs(model: &RobotModel, body: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+pub fn supporting_dofs(
+    model: &RobotModel,
+    body: usize,
+) -> impl Iterator<Item = (usize, usize)> + '_ {
     std::iter::successors(Some(body), move |&b| model.bodies[b].parent)
         .filter_map(move |b| model.bodies[b].dof.map(|dof| (b, dof)))
 }

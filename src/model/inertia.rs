@@ -136,16 +136,25 @@ mod tests {
 
         let mut negative = good.clone();
         negative.mass = -1.0;
-        assert_eq!(negative.check(false), Err(InertiaDefect::NegativeMass(-1.0)));
+        assert_eq!(
+            negative.check(false),
+            Err(InertiaDefect::NegativeMass(-1.0))
+        );
 
         let mut not_pd = good.clone();
         not_pd.inertia_about_com[(2, 2)] = -0.01;
-        assert!(matches!(not_pd.check(false), Err(InertiaDefect::NotPositiveDefinite(_))));
+        assert!(matches!(
+            not_pd.check(false),
+            Err(InertiaDefect::NotPositiveDefinite(_))
+        ));
 
         // Principal moments 1, 0.1, 0.1: positive definite but no body has them.
         let mut triangle = good.clone();
         triangle.inertia_about_com = Matrix3::from_diagonal(&Vector3::new(1.0, 0.1, 0.1));
-        assert!(matches!(triangle.check(false), Err(InertiaDefect::TriangleInequality(_))));
+        assert!(matches!(
+            triangle.check(false),
+            Err(InertiaDefect::TriangleInequality(_))
+        ));
 
         let mut nan = good;
         nan.com.x = f64::NAN;

@@ -253,10 +253,14 @@ pub fn process_from_sections(
             "must be from 0 (straight flutes) up to, not including, 75 degrees (right-hand helix)",
         ));
     }
-    let cutting_speed =
-        positive("process.cutting_speed_m_per_min", process.cutting_speed_m_per_min)? * M_PER_MIN;
-    let feed_velocity =
-        positive("process.feed_velocity_mm_per_s", process.feed_velocity_mm_per_s)? * MM;
+    let cutting_speed = positive(
+        "process.cutting_speed_m_per_min",
+        process.cutting_speed_m_per_min,
+    )? * M_PER_MIN;
+    let feed_velocity = positive(
+        "process.feed_velocity_mm_per_s",
+        process.feed_velocity_mm_per_s,
+    )? * MM;
     let feed_per_tooth = positive("process.feed_per_tooth_mm", process.feed_per_tooth_mm)? * MM;
     let chip_feed_from = match process.chip_feed_from.as_str() {
         "feed_per_tooth_mm" => ChipFeedSource::FeedPerTooth,
@@ -349,7 +353,11 @@ pub fn process_from_sections(
             if value.is_finite() {
                 Ok(value)
             } else {
-                Err(bad(&key(field), value.to_string(), "must be a finite number"))
+                Err(bad(
+                    &key(field),
+                    value.to_string(),
+                    "must be a finite number",
+                ))
             }
         };
         let ktc = finite("ktc_n_per_mm2", case.ktc_n_per_mm2)?;
@@ -606,6 +614,9 @@ mod tests {
     fn duplicate_case_number_is_refused() {
         let text = model_text().replacen("case = 2", "case = 1", 1);
         let (key, value) = bad_key(&text);
-        assert_eq!((key.as_str(), value.as_str()), ("cutting_case[1].case", "1"));
+        assert_eq!(
+            (key.as_str(), value.as_str()),
+            ("cutting_case[1].case", "1")
+        );
     }
 }

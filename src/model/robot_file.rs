@@ -15,8 +15,16 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use std::path::Path;
 
-const MM: f64 = 1e-3;
-const KG_MM2: f64 = 1e-6;
+/// mm -> m and kg*mm^2 -> kg*m^2 by division: the exact integers 1e3 and 1e6 give the
+/// double nearest to the decimal value (700 mm -> 0.7 m), where multiplying by the inexact
+/// 1e-3 would not (0.7000000000000001).
+fn mm(value: f64) -> f64 {
+    value / 1e3
+}
+
+fn kg_mm2(value: f64) -> f64 {
+    value / 1e6
+}
 
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
@@ -72,8 +80,22 @@ pub struct Reading {
     pub why: String,
 }
 
+/// The sections this loader reads; the others are kept in [`RobotFile::table`] for their
+/// own loaders.
+#[derive(Deserialize, Debug)]
+struct RobotSections {
+    robot: RobotSection,
+    link: Vec<LinkSection>,
+    tool_frame: ToolFrameSection,
+    #[serde(default)]
+    reading: Vec<Reading>,
+    #[serde(flatten)]
+    #[allow(dead_code)]
+    others: toml::Table,
+}
+
 /// Sections of the file and who reads them. Anything else is an unknown key.
-const KNOWN_SECTIONS: [&str; 9] = [
+const KNOWN_SECTIONS: [&str; 10] = [
     "robot",
     "link",
     "tool_frame",
@@ -82,6 +104,7 @@ const KNOWN_SECTIONS: [&str; 9] = [
     "cutting_case",
     "workpiece",
     "platform",
+    "path",
     "reading",
 ];
 
@@ -120,13 +143,18 @@ pub fn parse(text: &str, path: &str) -> Result<RobotFile, ModelError> {
             ),
         });
     }
-    let robot: RobotSection = section(&table, "robot", path)?;
-    let links: Vec<LinkSection> = section(&table, "link", path)?;
-    let tool_frame: ToolFrameSection = section(&table, "tool_frame", path)?;
-    let readings: Vec<Reading> = match table.get("reading") {
-        Some(_) => section(&table, "reading", path)?,
-        None => Vec::new(),
-    };
+    // Deserialising the text itself (not the table) keeps line and column in the messages.
+    let sections: RobotSections = toml::from_str(text).map_err(|e| ModelError::Syntax {
+        path: path.to_string(),
+        message: e.to_string(),
+    })?;
+    let RobotSections {
+        robot,
+        link: links,
+        tool_frame,
+        reading: readings,
+        ..
+    } = sections;
     let model = build_model(path, &robot, &links, &tool_frame)?;
     Ok(RobotFile {
         robot: model,
@@ -145,10 +173,13 @@ pub fn section<T: serde::de::DeserializeOwned>(
         path: path.to_string(),
         message: format!("missing section `{key}`"),
     })?;
-    value.clone().try_into().map_err(|e: toml::de::Error| ModelError::Syntax {
-        path: path.to_string(),
-        message: format!("in `{key}`: {}", e.message()),
-    })
+    value
+        .clone()
+        .try_into()
+        .map_err(|e: toml::de::Error| ModelError::Syntax {
+            path: path.to_string(),
+            message: format!("in `{key}`: {}", e.message()),
+        })
 }
 
 fn finite(path: &str, key: String, values: &[f64]) -> Result<(), ModelError> {
@@ -183,7 +214,11 @@ fn build_model(
     links: &[LinkSection],
     tool_frame: &ToolFrameSection,
 ) -> Result<RobotModel, ModelError> {
-    finite(path, "robot.gravity_m_per_s2".into(), &robot.gravity_m_per_s2)?;
+    finite(
+        path,
+        "robot.gravity_m_per_s2".into(),
+        &robot.gravity_m_per_s2,
+    )?;
     if links.is_empty() {
         return Err(ModelError::Syntax {
             path: path.to_string(),
@@ -226,7 +261,7 @@ fn build_model(
                 reason: "a link's mass must be positive".into(),
             });
         }
-        let mut elements = link.inertia_kg_mm2.map(|v| v * KG_MM2);
+        let mut elements = link.inertia_kg_mm2.map(kg_mm2);
         if robot.inertia_products == InertiaProducts::ProductIntegral {
             for product in &mut elements[3..] {
                 *product = -*product;
@@ -234,7 +269,7 @@ fn build_model(
         }
         let in_dh_frame = RigidInertia {
             mass: link.mass_kg,
-            com: Vector3::from(link.com_mm) * MM,
+            com: Vector3::from(link.com_mm.map(mm)),
             inertia_about_com: RigidInertia::tensor_from_elements(elements),
         };
         in_dh_frame
@@ -246,15 +281,14 @@ fn build_model(
                 reason: defect.to_string(),
             })?;
         let joint_from_dh_frame =
-            dh_fixed_part(link.d_mm * MM, link.a_mm * MM, link.alpha_deg.to_radians());
-        let offset = UnitQuaternion::from_axis_angle(
-            &Vector3::z_axis(),
-            link.theta_offset_deg.to_radians(),
-        );
+            dh_fixed_part(mm(link.d_mm), mm(link.a_mm), link.alpha_deg.to_radians());
+        let offset =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), link.theta_offset_deg.to_radians());
         bodies.push(Body {
             name: link.name.clone(),
             parent: index.checked_sub(1),
-            parent_from_joint: next_placement * Isometry3::from_parts(Translation3::identity(), offset),
+            parent_from_joint: next_placement
+                * Isometry3::from_parts(Translation3::identity(), offset),
             joint: Joint {
                 name: format!("joint{}", index + 1),
                 kind: JointKind::Revolute {
@@ -277,10 +311,18 @@ fn build_model(
         });
         next_placement = joint_from_dh_frame;
     }
-    finite(path, "tool_frame.position_mm".into(), &tool_frame.position_mm)?;
-    finite(path, "tool_frame.cardan_xyz_deg".into(), &tool_frame.cardan_xyz_deg)?;
+    finite(
+        path,
+        "tool_frame.position_mm".into(),
+        &tool_frame.position_mm,
+    )?;
+    finite(
+        path,
+        "tool_frame.cardan_xyz_deg".into(),
+        &tool_frame.cardan_xyz_deg,
+    )?;
     let last_from_tool = Isometry3::from_parts(
-        Translation3::from(Vector3::from(tool_frame.position_mm) * MM),
+        Translation3::from(Vector3::from(tool_frame.position_mm.map(mm))),
         cardan_xyz(tool_frame.cardan_xyz_deg.map(f64::to_radians)),
     );
     let last = links.len() - 1;

@@ -69,7 +69,10 @@ pub fn from_urdf(
                 joint.child.link, joint.name
             )));
         }
-        children.entry(joint.parent.link.as_str()).or_default().push(joint);
+        children
+            .entry(joint.parent.link.as_str())
+            .or_default()
+            .push(joint);
     }
     let roots: Vec<&str> = robot
         .links
@@ -108,15 +111,20 @@ pub fn from_urdf(
     let mut stack: Vec<(usize, &str)> = vec![(0, root)];
     let mut depth = vec![0usize];
     while let Some((parent_index, link_name)) = stack.pop() {
-        let Some(joints) = children.get(link_name) else { continue };
+        let Some(joints) = children.get(link_name) else {
+            continue;
+        };
         for joint in joints.iter().rev() {
             let child = link_by_name[joint.child.link.as_str()];
             let kind = joint_kind(joint, path)?;
-            let passive = joint.dynamics.as_ref().map_or_else(JointPassive::default, |d| JointPassive {
-                damping: d.damping,
-                friction: d.friction,
-                armature: 0.0,
-            });
+            let passive = joint
+                .dynamics
+                .as_ref()
+                .map_or_else(JointPassive::default, |d| JointPassive {
+                    damping: d.damping,
+                    friction: d.friction,
+                    armature: 0.0,
+                });
             bodies.push(Body {
                 name: child.name.clone(),
                 parent: Some(parent_index),
@@ -134,10 +142,13 @@ pub fn from_urdf(
         }
     }
     let tool_body = match tool_link {
-        Some(name) => bodies.iter().position(|b| b.name == name).ok_or_else(|| {
-            error(format!("tool link '{name}' is not a link of this URDF"))
-        })?,
-        None => (0..bodies.len()).max_by_key(|&i| (depth[i], std::cmp::Reverse(i))).unwrap_or(0),
+        Some(name) => bodies
+            .iter()
+            .position(|b| b.name == name)
+            .ok_or_else(|| error(format!("tool link '{name}' is not a link of this URDF")))?,
+        None => (0..bodies.len())
+            .max_by_key(|&i| (depth[i], std::cmp::Reverse(i)))
+            .unwrap_or(0),
     };
     let frames = vec![Frame {
         name: bodies[tool_body].name.clone(),
@@ -165,7 +176,10 @@ fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelErro
         if axis.iter().all(|v| v.is_finite()) && axis.norm() > 1e-12 {
             Ok(Unit::new_normalize(axis))
         } else {
-            Err(bad(format!("axis {:?} is not a usable direction", joint.axis.xyz.0)))
+            Err(bad(format!(
+                "axis {:?} is not a usable direction",
+                joint.axis.xyz.0
+            )))
         }
     };
     let limits = || {

@@ -106,8 +106,14 @@ type Panel = (&'static str, &'static str, fn(&CuttingLoad) -> f64);
 const PANELS: [Panel; 4] = [
     ("Fx: feed force on the tool", "Fx [N]", |l| l.fx),
     ("Fy: normal force on the tool", "Fy [N]", |l| l.fy),
-    ("Fz: axial force on the tool (+ toward the spindle)", "Fz [N]", |l| l.fz),
-    ("Mz: torque on the tool about its axis", "Mz [N·m]", |l| l.mz),
+    (
+        "Fz: axial force on the tool (+ toward the spindle)",
+        "Fz [N]",
+        |l| l.fz,
+    ),
+    ("Mz: torque on the tool about its axis", "Mz [N·m]", |l| {
+        l.mz
+    }),
 ];
 
 /// Tick labels with as many decimals as a fifth of the axis span needs: "250", "1.5".
@@ -187,11 +193,11 @@ fn draw<DB: DrawingBackend>(
                 let t = revolution as f64 * period_ms;
                 chart.draw_series(std::iter::once(PathElement::new(
                     vec![(t, y_lo), (t, y_hi)],
-                    BLACK.mix(0.35).stroke_width(1),
+                    BLACK.mix(0.5).stroke_width(1),
                 )))?;
                 chart.draw_series(std::iter::once(Text::new(
                     format!("revolution {}", revolution + 1),
-                    (t, y_hi - 0.04 * (y_hi - y_lo)),
+                    (t + 0.004 * (t_max - t_min), y_hi - 0.03 * (y_hi - y_lo)),
                     ("sans-serif", 14).into_font().color(&BLACK.mix(0.6)),
                 )))?;
                 revolution += 1;
@@ -222,7 +228,7 @@ fn draw<DB: DrawingBackend>(
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(SeriesLabelPosition::UpperLeft)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.4))
             .label_font(("sans-serif", 15))
@@ -237,8 +243,14 @@ mod tests {
 
     #[test]
     fn format_from_extension() {
-        assert_eq!(PlotFormat::from_path(Path::new("a.png")).unwrap(), PlotFormat::Png);
-        assert_eq!(PlotFormat::from_path(Path::new("a.SVG")).unwrap(), PlotFormat::Svg);
+        assert_eq!(
+            PlotFormat::from_path(Path::new("a.png")).unwrap(),
+            PlotFormat::Png
+        );
+        assert_eq!(
+            PlotFormat::from_path(Path::new("a.SVG")).unwrap(),
+            PlotFormat::Svg
+        );
         assert!(PlotFormat::from_path(Path::new("a.pdf")).is_err());
         assert!(PlotFormat::from_path(Path::new("a")).is_err());
     }
