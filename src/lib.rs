@@ -12,6 +12,7 @@
 //! - [`cli`]: the `millsim` command line.
 
 pub mod cli;
+pub mod control;
 pub mod crosscheck;
 pub mod cutting;
 pub mod dynamics;

@@ -53,7 +53,8 @@ pub fn linear_at_point(m: &Motion, point: &Vector3<f64>) -> Vector3<f64> {
     linear(m) + angular(m).cross(point)
 }
 
-/// A wrench: a force and the moment about its point of application, world frame.
+/// A wrench: a force and a moment about a stated point, in the axes of a stated frame
+/// (for the dynamics: about the tool tip, world axes).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Wrench {
     /// N
@@ -63,6 +64,15 @@ pub struct Wrench {
 }
 
 impl Wrench {
+    /// The same wrench about `new_point`, where it was about `point` (both in the same
+    /// axes): `m_new = m + (point - new_point) x f`.
+    pub fn moved_to(&self, point: &Vector3<f64>, new_point: &Vector3<f64>) -> Wrench {
+        Wrench {
+            force: self.force,
+            moment: self.moment + (point - new_point).cross(&self.force),
+        }
+    }
+
     /// The same wrench as a spatial force about the world origin:
     /// `n_o = n_p + p x f`.
     pub fn at_origin(&self, point: &Vector3<f64>) -> Force {

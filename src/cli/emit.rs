@@ -1,20 +1,19 @@
-//! `millsim emit`: writes the model as MJCF and URDF.
+//! `millsim emit`: writes the model as MJCF (`<robot>.xml`, for MuJoCo) and URDF
+//! (`<robot>.urdf`), `<robot>` being `robot.name` of the model file.
+//!
+//! Both files carry the model's numbers exactly (shortest round-trip decimal text):
+//! explicit inertias, joint placements and axes, passive joint terms only where the model
+//! file sets them. The MJCF has one torque motor per joint, the Euler integrator, sites at
+//! the DH frames and at the tool tip (frame E), and the tool and the workpiece as visual
+//! geoms without mass or contact. The output is deterministic: the files in `models/` are
+//! checked byte for byte by `tests/emit_golden.rs`, so run this after changing the model
+//! file (`--check` tells whether the files on disk are current).
 
 use crate::emit::{self, EmitOptions};
 use crate::model::robot_file;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
-#[command(
-    long_about = "Write the robot model as MJCF (<robot>.xml, for MuJoCo) and URDF \
-    (<robot>.urdf), <robot> being `robot.name` of the model file.\n\n\
-    Both files carry the model's numbers exactly (shortest round-trip decimal text): explicit \
-    inertias, joint placements and axes, passive joint terms only where the model file sets \
-    them. The MJCF has one torque motor per joint, the Euler integrator, sites at the DH \
-    frames and at the tool tip (frame E), and the tool and the workpiece as visual geoms \
-    without mass or contact. The output is deterministic: the files in models/ are checked \
-    byte for byte by the tests, so run this after changing the model file."
-)]
 pub struct Args {
     /// Robot model file (TOML).
     #[arg(long, value_name = "FILE", default_value = super::DEFAULT_MODEL)]

@@ -83,14 +83,15 @@
 pub mod average;
 pub mod engagement;
 pub mod force;
+pub mod load_model;
 pub mod timing;
 pub mod wrench;
 
 pub use average::{average_load, AverageInputs};
 pub use engagement::{immersion_angles, Cutter};
 pub use force::{cutting_load, CuttingLoad};
+pub use load_model::CuttingModel;
 pub use timing::SpindleTiming;
-pub use wrench::Wrench;
 
 /// Errors of the process model: parameters given in code (not through the model file,
 /// whose loader reports [`crate::model::ModelError`]) and requests it cannot serve.

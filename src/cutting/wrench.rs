@@ -14,27 +14,8 @@
 //! at the tip with [`wrench_about_tip`].
 
 use super::{CuttingLoad, ProcessError};
+use crate::spatial::Wrench;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
-
-/// A force and a moment about a stated point, in the axes of a stated frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Wrench {
-    /// N.
-    pub force: Vector3<f64>,
-    /// N*m.
-    pub moment: Vector3<f64>,
-}
-
-impl Wrench {
-    /// The same wrench about `new_point`, where it was about `point` (both in the same
-    /// axes): `m_new = m + (point - new_point) x f`.
-    pub fn moved_to(&self, point: &Vector3<f64>, new_point: &Vector3<f64>) -> Wrench {
-        Wrench {
-            force: self.force,
-            moment: self.moment + (point - new_point).cross(&self.force),
-        }
-    }
-}
 
 impl CuttingLoad {
     /// The load as a wrench in F about the tip: `(Fx, Fy, Fz)`, `(0, 0, Mz)`.

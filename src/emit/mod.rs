@@ -6,9 +6,9 @@
 //! - **Same numbers.** Every number is written with [`xml::fmt_f64`] (MJCF) or Rust's `{}`
 //!   (URDF, through `urdf-rs`), both the shortest text that parses back to the same `f64`:
 //!   masses, centres of mass, inertia tensors, joint placements and axes reach MuJoCo
-//!   and urdfdom bit for bit. The only conversions are the URDF rpy angles (rounding of
-//!   `atan2`, about 1e-16 rad) and whatever the reader does itself (MuJoCo diagonalises a
-//!   `fullinertia` and normalises quaternions).
+//!   and urdfdom bit for bit. The only conversions are the URDF rpy angles (the rotation
+//!   they rebuild agrees with ours to a few 1e-16) and whatever the reader does itself
+//!   (MuJoCo diagonalises a `fullinertia` and normalises quaternions).
 //! - **Same dynamics.** Bodies carry their explicit inertia (never one inferred from
 //!   geoms); joints have exactly the passive terms of [`crate::model::JointPassive`]
 //!   (zero unless the model file sets them); visual geoms neither collide nor have mass.

@@ -65,12 +65,15 @@ fn vec3(v: [f64; 3]) -> Vec3 {
     Vec3(v.map(clean))
 }
 
-fn pose(isometry: &Isometry3<f64>) -> Pose {
+/// `<origin>` of a pose; `element` names it in the error for a non-finite pose.
+fn pose(isometry: &Isometry3<f64>, element: impl Fn() -> String) -> Result<Pose, EmitError> {
     let t = &isometry.translation.vector;
-    Pose {
+    let q = isometry.rotation.quaternion();
+    check_finite(element(), "origin", &[t.x, t.y, t.z, q.w, q.i, q.j, q.k])?;
+    Ok(Pose {
         xyz: vec3([t.x, t.y, t.z]),
         rpy: vec3(rpy_from_rotation(&isometry.rotation.to_rotation_matrix())),
-    }
+    })
 }
 
 fn massless_link(name: &str) -> Link {
@@ -117,13 +120,13 @@ fn fixed_joint(name: String, parent: &str, child: &str, origin: Pose) -> Joint {
     }
 }
 
-fn check_finite(what: String, values: &[f64]) -> Result<(), EmitError> {
+fn check_finite(element: String, attribute: &str, values: &[f64]) -> Result<(), EmitError> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
         Err(EmitError::NotFinite {
-            element: what,
-            attribute: String::new(),
+            element,
+            attribute: attribute.to_string(),
             values: values.to_vec(),
         })
     }
@@ -140,11 +143,10 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
     for (index, body) in model.bodies.iter().enumerate() {
         let inertia = &body.inertia;
         let i = &inertia.inertia_about_com;
-        check_finite(
-            format!("link '{}' inertial", body.name),
-            &[inertia.mass, inertia.com.x, inertia.com.y, inertia.com.z],
-        )?;
-        check_finite(format!("link '{}' inertia", body.name), i.as_slice())?;
+        let inertial_of = || format!("<inertial> of link '{}'", body.name);
+        check_finite(inertial_of(), "mass", &[inertia.mass])?;
+        check_finite(inertial_of(), "origin", inertia.com.as_slice())?;
+        check_finite(inertial_of(), "inertia", i.as_slice())?;
         let mut link = massless_link(&body.name);
         link.inertial = Inertial {
             origin: Pose {
@@ -170,14 +172,6 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
 
         let joint = &body.joint;
         let placement = &body.parent_from_joint;
-        check_finite(
-            format!("joint '{}' origin", joint.name),
-            &[
-                placement.translation.x,
-                placement.translation.y,
-                placement.translation.z,
-            ],
-        )?;
         let (joint_type, axis, limits) = match &joint.kind {
             JointKind::Revolute {
                 axis,
@@ -194,7 +188,11 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
         };
         let mut limit = JointLimit::default();
         if let Some((lower, upper)) = limits {
-            check_finite(format!("joint '{}' limit", joint.name), &[lower, upper])?;
+            check_finite(
+                format!("<joint name=\"{}\">", joint.name),
+                "limit",
+                &[lower, upper],
+            )?;
             limit.lower = clean(lower);
             limit.upper = clean(upper);
         } else if joint_type == JointType::Prismatic {
@@ -225,7 +223,7 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
         joints.push(Joint {
             name: joint.name.clone(),
             joint_type,
-            origin: pose(placement),
+            origin: pose(placement, || format!("<joint name=\"{}\">", joint.name))?,
             parent: LinkName {
                 link: parent.to_string(),
             },
@@ -248,8 +246,6 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
 
     for (index, frame) in model.frames.iter().enumerate() {
         let name = emitted_frame_name(model, index);
-        let t = &frame.body_from_frame.translation;
-        check_finite(format!("frame '{name}'"), &[t.x, t.y, t.z])?;
         let mut link = massless_link(name);
         if index == model.tool_frame {
             if let Some(tool) = &scene.tool {
@@ -261,7 +257,9 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
             format!("{name}_joint"),
             &model.bodies[frame.body].name,
             name,
-            pose(&frame.body_from_frame),
+            pose(&frame.body_from_frame, || {
+                format!("<joint name=\"{name}_joint\">")
+            })?,
         ));
     }
 
@@ -284,11 +282,9 @@ pub fn to_robot(model: &RobotModel, scene: &Scene) -> Result<(Robot, Vec<String>
 }
 
 fn box_visual(b: &super::VisualBox) -> Result<Visual, EmitError> {
-    let t = &b.pose.translation;
-    check_finite(format!("box '{}' pose", b.name), &[t.x, t.y, t.z])?;
     Ok(visual(
         &b.name,
-        pose(&b.pose),
+        pose(&b.pose, || format!("<visual name=\"{}\">", b.name))?,
         Geometry::Box {
             size: vec3(b.size_m),
         },

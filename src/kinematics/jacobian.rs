@@ -12,14 +12,25 @@ use nalgebra::{DMatrix, Vector6};
 
 /// The 6 x n Jacobian of `frame` at a filled workspace.
 pub fn frame_jacobian(model: &RobotModel, kinematics: &Kinematics, frame: &Frame) -> DMatrix<f64> {
-    let point = frame_pose(kinematics, frame).translation.vector;
     let mut jacobian = DMatrix::zeros(6, model.dof_count());
+    frame_jacobian_into(model, kinematics, frame, &mut jacobian);
+    jacobian
+}
+
+/// [`frame_jacobian`] into a preallocated 6 x n matrix (no allocation).
+pub fn frame_jacobian_into(
+    model: &RobotModel,
+    kinematics: &Kinematics,
+    frame: &Frame,
+    jacobian: &mut DMatrix<f64>,
+) {
+    let point = frame_pose(kinematics, frame).translation.vector;
+    jacobian.fill(0.0);
     for (body, dof) in supporting_dofs(model, frame.body) {
         let axis = &kinematics.joint_motion_axis[body];
         let column = stack(&linear_at_point(axis, &point), &angular(axis));
         jacobian.column_mut(dof).copy_from(&column);
     }
-    jacobian
 }
 
 /// `J'(q, q') q'` of `frame`: the classical acceleration `[a_F; alpha]` of the frame origin

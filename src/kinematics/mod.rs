@@ -15,7 +15,7 @@ use crate::spatial::Motion;
 use nalgebra::Isometry3;
 
 pub use forward::{forward_kinematics, frame_pose};
-pub use jacobian::{frame_jacobian, frame_jacobian_dot_times_qd};
+pub use jacobian::{frame_jacobian, frame_jacobian_dot_times_qd, frame_jacobian_into};
 pub use motion::body_motions;
 
 /// Workspace filled by [`forward_kinematics`] for one configuration q.

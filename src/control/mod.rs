@@ -1,0 +1,160 @@
+//! Joint-space controllers of the paper, behind one interface the lockstep loop calls.
+//!
+//! Both compute the split control law of eqs. (2)-(3):
+//!
+//! `U = M(q) u + psi(q, q') + G(q) + Q_hat`,  `u = q''_d + K_D e' + K_P e`,  `e = q_d - q`
+//!
+//! and differ in the load estimate `Q_hat`:
+//! - [`Idpd`]: the empirical cutting model with the controller's coefficients, at the
+//!   measured tool pose (`Q_hat = -J_E^T W_hat`, W_hat the wrench on the tool);
+//! - [`IdpdHc`]: eqs. (10)-(11): the load reconstructed from the previous step's measured
+//!   q, q', q'' and applied U, `Q = U - (M q'' + psi + G)`, turned into a wrench
+//!   `R_c = J_E^{-T} Q` and applied through the current Jacobian; the first step falls back to
+//!   the empirical estimate.
+//!
+//! A controller sees [`Measurement`]s only, never the plant's truth. With the exact model and
+//! load, eq. (9) holds per joint: `e'' + k_D e' + k_P e = 0`.
+
+pub mod idpd;
+pub mod idpd_hc;
+
+pub use idpd::Idpd;
+pub use idpd_hc::IdpdHc;
+
+use crate::spatial::Wrench;
+
+/// The diagonal gains of eq. (5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gains {
+    /// k_P,i, 1/s^2.
+    pub kp: Vec<f64>,
+    /// k_D,i, 1/s.
+    pub kd: Vec<f64>,
+}
+
+impl Gains {
+    /// The paper's gains: K_P = diag(22500 x4, 16900 x2), K_D = diag(300 x4, 260 x2) —
+    /// critically damped pairs (300 = 2 sqrt(22500), 260 = 2 sqrt(16900)).
+    pub fn paper() -> Self {
+        Self {
+            kp: vec![22500.0, 22500.0, 22500.0, 22500.0, 16900.0, 16900.0],
+            kd: vec![300.0, 300.0, 300.0, 300.0, 260.0, 260.0],
+        }
+    }
+}
+
+/// The joint sensors' reading of the previous plant step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LastStep {
+    /// q at the start of the previous step, rad.
+    pub q: Vec<f64>,
+    /// q' at the start of the previous step, rad/s.
+    pub qd: Vec<f64>,
+    /// q'' that the previous step produced, rad/s^2.
+    pub qdd: Vec<f64>,
+    /// The joint torques applied during the previous step, N*m.
+    pub torque: Vec<f64>,
+}
+
+/// What the controller is given at a control instant.
+#[derive(Clone, Copy, Debug)]
+pub struct Measurement<'a> {
+    /// s
+    pub time: f64,
+    pub q: &'a [f64],
+    pub qd: &'a [f64],
+    /// `None` on the very first step.
+    pub last_step: Option<&'a LastStep>,
+}
+
+/// The desired joint trajectory at the control instant.
+#[derive(Clone, Copy, Debug)]
+pub struct Desired<'a> {
+    pub q: &'a [f64],
+    pub qd: &'a [f64],
+    pub qdd: &'a [f64],
+}
+
+/// How the controller estimated the cutting load in its last update.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LoadEstimate {
+    /// The wrench on the tool (at the tip, world axes) the controller compensates.
+    pub wrench: Wrench,
+    /// Its generalized force as the paper's Q (eq. 1): `Q = -J_E^T W`.
+    pub generalized: Vec<f64>,
+    /// True when the estimate came from the previous step's measurements (IDPD-HC), false
+    /// for the empirical model.
+    pub reconstructed: bool,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ControlError {
+    #[error("controller '{controller}': the tool Jacobian is singular at t = {time} s (smallest |pivot| {pivot:e}): J^-T cannot reconstruct the cutting wrench")]
+    SingularJacobian {
+        controller: &'static str,
+        time: f64,
+        pivot: f64,
+    },
+    #[error("controller '{controller}' needs a {expected}-DOF robot, the model has {got}")]
+    Dimension {
+        controller: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
+    BadGain {
+        name: &'static str,
+        index: usize,
+        value: f64,
+    },
+}
+
+/// A controller the lockstep loop calls: one update per control period.
+pub trait Controller {
+    /// `idpd`, `idpd-hc`, ...: the key of the run in logs and metrics.
+    fn name(&self) -> &'static str;
+    /// Computes U into `torque` (length n).
+    fn update(
+        &mut self,
+        measurement: &Measurement,
+        desired: &Desired,
+        torque: &mut [f64],
+    ) -> Result<(), ControlError>;
+    /// The load estimate of the last update.
+    fn load_estimate(&self) -> &LoadEstimate;
+    /// For a controller that reconstructs the load from the previous step (IDPD-HC): the
+    /// generalized load `Q_{k-1}` of eq. (10) found in the last update, for the loop's
+    /// self-check against what the plant applied. `None` otherwise or on the first step.
+    fn reconstructed_load(&self) -> Option<&[f64]> {
+        None
+    }
+}
+
+/// `u = q''_d + K_D e' + K_P e` (eq. 3), written to `u`.
+pub fn pd_acceleration(gains: &Gains, measurement: &Measurement, desired: &Desired, u: &mut [f64]) {
+    for i in 0..u.len() {
+        let e = desired.q[i] - measurement.q[i];
+        let e_dot = desired.qd[i] - measurement.qd[i];
+        u[i] = desired.qdd[i] + gains.kd[i] * e_dot + gains.kp[i] * e;
+    }
+}
+
+pub(crate) fn check_gains(gains: &Gains, dof: usize) -> Result<(), ControlError> {
+    for (name, values) in [("K_P", &gains.kp), ("K_D", &gains.kd)] {
+        if values.len() != dof {
+            return Err(ControlError::Dimension {
+                controller: "gains",
+                expected: dof,
+                got: values.len(),
+            });
+        }
+        if let Some((index, &value)) = values
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v > 0.0))
+        {
+            return Err(ControlError::BadGain { name, index, value });
+        }
+    }
+    Ok(())
+}
