@@ -132,10 +132,10 @@ pub trait Controller {
 
 /// `u = q''_d + K_D e' + K_P e` (eq. 3), written to `u`.
 pub fn pd_acceleration(gains: &Gains, measurement: &Measurement, desired: &Desired, u: &mut [f64]) {
-    for i in 0..u.len() {
+    for (i, u_i) in u.iter_mut().enumerate() {
         let e = desired.q[i] - measurement.q[i];
         let e_dot = desired.qd[i] - measurement.qd[i];
-        u[i] = desired.qdd[i] + gains.kd[i] * e_dot + gains.kp[i] * e;
+        *u_i = desired.qdd[i] + gains.kd[i] * e_dot + gains.kp[i] * e;
     }
 }
 
