@@ -259,3 +259,101 @@ def evaluate(
         "jacobian": np.vstack([jacp, jacr]).tolist(),
         "wrench_qfrc": wrench_qfrc.tolist(),
     }
+
+
+# --- stepping ------------------------------------------------------------------------------
+#
+# The lockstep loop drives mj_step1 / mj_step2 itself (see src/plant/stepping.rs). The
+# functions here set the plant up; the per-step work is two calls, mj_step1(model, data) and
+# mj_step2(model, data), with Rust reading and writing the numpy views returned by
+# stepping_views directly (they alias mjData memory, so no Python code runs for that).
+#
+# Checked against the documentation shipped with mujoco 4.0.1 (and, where marked, by
+# experiment with that version):
+#   mj_step1 / mj_step2       not for RK4 (mj_step2 then integrates with Euler)
+#   mj_checkPos/Vel/Acc       reset the state (mj_resetData) when a value is NaN or above
+#                             mjMAXVAL = 1e10 and raise mjWARN_BADQPOS/QVEL/QACC; the reset
+#                             zeroes every warning counter before counting the new one
+#                             (experiment), so a counter can also go down
+#   mjWARN_BADCTRL            (experiment) a ctrl that is NaN or above 1e10 is ignored for that
+#                             step: zero actuator force, no reset, the step goes on
+#   xfrc_applied              (force, torque) per body, acting at the body's centre of mass
+#                             xipos; persists between steps (mj_resetData clears it)
+#   mujoco.FatalError         what the bindings raise when MuJoCo calls mju_error
+
+_DIVERGENCE_WARNINGS = {
+    "mjWARN_BADQPOS": int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    "mjWARN_BADQVEL": int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    "mjWARN_BADQACC": int(mujoco.mjtWarning.mjWARN_BADQACC),
+    "mjWARN_BADCTRL": int(mujoco.mjtWarning.mjWARN_BADCTRL),
+}
+
+
+def set_timestep(model: mujoco.MjModel, dt: float) -> None:
+    """opt.timestep = dt (s); dt must be finite and positive."""
+    dt = float(dt)
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"timestep {dt!r}: must be a finite positive number of seconds")
+    model.opt.timestep = dt
+
+
+def set_gravity(model: mujoco.MjModel, gravity: Sequence[float]) -> None:
+    """opt.gravity = gravity (m/s^2, world frame)."""
+    model.opt.gravity[:] = _vector(gravity, 3, "gravity")
+
+
+def reset(
+    model: mujoco.MjModel, data: mujoco.MjData, q: Sequence[float], qd: Sequence[float]
+) -> None:
+    """mj_resetData (time = 0; ctrl, applied forces, warnings and solver state cleared), then
+    qpos = q, qvel = qd and mj_forward, so every derived quantity matches the new state."""
+    q = _vector(q, model.nq, "q")
+    qd = _vector(qd, model.nv, "qd")
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = q
+    data.qvel[:] = qd
+    mujoco.mj_forward(model, data)
+
+
+def log_to_console_only() -> None:
+    """Stop MuJoCo's default log handler writing MUJOCO_LOG.TXT into the current directory
+    (it does so for every warning); warnings still go to the console. Process-wide."""
+    config = mujoco.MjLogConfig.get()
+    config.logto_file = False
+    config.set()
+
+
+def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -> dict[str, Any]:
+    """What the Rust stepping loop needs, for the tool site `site_name`.
+
+    Numpy views into mjData (valid while `data` lives; MuJoCo never reallocates them):
+    qpos, qvel, qacc, ctrl; site_xpos (3) and site_xmat (9, row-major) of the site;
+    body_xipos (3, the centre of mass) and body_xfrc_applied (6: force, torque) of the
+    site's body; warning_number and warning_lastinfo (int32, one per mjtWarning).
+    Also the step functions (mujoco.mj_step1, mujoco.mj_step2), the indices of the
+    divergence warnings by name, the site's body name and the actuator names.
+    """
+    site = mujoco.mj_name2id(model, _OBJ_SITE, site_name)
+    if site < 0:
+        sites = [_name(model, _OBJ_SITE, s) for s in range(model.nsite)]
+        raise KeyError(f"no site named {site_name!r}; sites: {sites}")
+    body = int(model.site_bodyid[site])
+    return {
+        "step1": mujoco.mj_step1,
+        "step2": mujoco.mj_step2,
+        "qpos": data.qpos,
+        "qvel": data.qvel,
+        "qacc": data.qacc,
+        "ctrl": data.ctrl,
+        "site_xpos": data.site_xpos[site],
+        "site_xmat": data.site_xmat[site],
+        "body_xipos": data.xipos[body],
+        "body_xfrc_applied": data.xfrc_applied[body],
+        "warning_number": data.warning.number,
+        "warning_lastinfo": data.warning.lastinfo,
+        "divergence_warnings": dict(_DIVERGENCE_WARNINGS),
+        "body_name": _name(model, _OBJ_BODY, body),
+        "actuator_names": [
+            _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)
+        ],
+    }

@@ -10,6 +10,12 @@ pub enum Error {
     Process(#[from] crate::cutting::ProcessError),
     #[error(transparent)]
     Emit(#[from] crate::emit::EmitError),
+    #[error(transparent)]
+    // Boxed: the path's errors carry a place on the path and the IK figures, which would
+    // make every `Result<_, Error>` large.
+    Path(Box<crate::path::PathError>),
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
     #[error("{context}: {source}")]
     Io {
         context: String,
@@ -21,6 +27,12 @@ pub enum Error {
     CheckFailed(String),
     #[error("{0}")]
     Usage(String),
+}
+
+impl From<crate::path::PathError> for Error {
+    fn from(error: crate::path::PathError) -> Self {
+        Self::Path(Box::new(error))
+    }
 }
 
 impl Error {

@@ -7,6 +7,7 @@
 //! - [`dynamics`]: RNEA, mass matrix, bias and gravity terms, external wrenches.
 //! - [`cutting`]: the mechanistic milling force model (Table 2) and process timing.
 //! - [`emit`]: MJCF and URDF emission of a model.
+//! - [`path`]: the tool path (inward spiral on the workpiece) and its inverse kinematics.
 //! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
 //! - [`cli`]: the `millsim` command line.
@@ -19,9 +20,14 @@ pub mod dynamics;
 pub mod emit;
 pub mod error;
 pub mod kinematics;
+pub mod lockstep;
+pub mod metrics;
 pub mod model;
+pub mod path;
 pub mod plant;
 pub mod report;
+pub mod scenario;
+pub mod sinks;
 pub mod spatial;
 
 pub use error::Error;

@@ -4,6 +4,8 @@
 mod crosscheck;
 mod emit;
 mod forces;
+mod path;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -34,6 +36,12 @@ enum Command {
     Emit(emit::Args),
     /// Cutting forces of the mechanistic milling model over spindle revolutions.
     Forces(forces::Args),
+    /// Run one controller in lockstep with the MuJoCo plant on a scenario.
+    Run(run::RunArgs),
+    /// Run IDPD and IDPD-HC on the scenario, compare them, draw the paper's Fig. 7.
+    Compare(run::CompareArgs),
+    /// The tool path (inward spiral on the workpiece) and its inverse kinematics, checked.
+    Path(path::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -42,6 +50,9 @@ pub fn main() -> ExitCode {
         Command::Crosscheck(args) => crosscheck::run(args),
         Command::Emit(args) => emit::run(args),
         Command::Forces(args) => forces::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Compare(args) => run::compare(args),
+        Command::Path(args) => path::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

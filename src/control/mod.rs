@@ -15,9 +15,11 @@
 //! A controller sees [`Measurement`]s only, never the plant's truth. With the exact model and
 //! load, eq. (9) holds per joint: `e'' + k_D e' + k_P e = 0`.
 
+pub mod factory;
 pub mod idpd;
 pub mod idpd_hc;
 
+pub use factory::{controller_by_name, CONTROLLER_NAMES};
 pub use idpd::Idpd;
 pub use idpd_hc::IdpdHc;
 
@@ -101,6 +103,8 @@ pub enum ControlError {
         expected: usize,
         got: usize,
     },
+    #[error("unknown controller '{name}' (known: {known})")]
+    UnknownController { name: String, known: String },
     #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
     BadGain {
         name: &'static str,

@@ -32,7 +32,10 @@ pub fn arm_reach(model: &RobotModel) -> (Vector3<f64>, f64) {
         .skip(1)
         .map(|b| b.parent_from_joint.translation.vector.norm())
         .sum();
-    (origin, links + model.tool().body_from_frame.translation.vector.norm())
+    (
+        origin,
+        links + model.tool().body_from_frame.translation.vector.norm(),
+    )
 }
 
 /// A value and where along the path it occurs.
@@ -76,10 +79,16 @@ pub struct PathReport {
     /// Per joint, the range of q_d, rad.
     pub q_min: Joints,
     pub q_max: Joints,
-    /// Largest |psi'| of the tool (rotation about its axis), rad/s.
+    /// Largest |psi_E'|: the tool frame's rotation rate about its axis, rad/s (zero for a
+    /// fixed heading).
     pub peak_heading_rate: Located,
-    /// Largest |psi''|, rad/s^2.
+    /// Largest |psi_E''|, rad/s^2.
     pub peak_heading_acceleration: Located,
+    /// Largest |psi'| = |kappa s'|: how fast the feed direction turns, rad/s (in E too, for a
+    /// fixed heading: the cutting force turns with it).
+    pub peak_feed_turn_rate: Located,
+    /// Largest |psi''| = |kappa s'' + kappa' s'^2|, rad/s^2.
+    pub peak_feed_turn_acceleration: Located,
     /// Largest distance of a path point from joint 1's origin, and the reach bound, m.
     pub farthest: f64,
     pub reach: f64,
@@ -102,6 +111,8 @@ pub(crate) struct Accumulator {
     pub q_max: Joints,
     pub peak_heading_rate: Option<Located>,
     pub peak_heading_acceleration: Option<Located>,
+    pub peak_feed_turn_rate: Option<Located>,
+    pub peak_feed_turn_acceleration: Option<Located>,
     pub farthest: f64,
     pub min_shoulder: f64,
     pub min_elbow: f64,
@@ -127,6 +138,8 @@ impl Accumulator {
             q_max: Joints::repeat(f64::NEG_INFINITY),
             peak_heading_rate: None,
             peak_heading_acceleration: None,
+            peak_feed_turn_rate: None,
+            peak_feed_turn_acceleration: None,
             farthest: 0.0,
             min_shoulder: f64::INFINITY,
             min_elbow: f64::INFINITY,
@@ -136,7 +149,10 @@ impl Accumulator {
 
     pub fn sigma(&mut self, sigma: f64, place: PathPlace) {
         if self.sigma_min.is_none_or(|l| sigma < l.value) {
-            self.sigma_min = Some(Located { value: sigma, place });
+            self.sigma_min = Some(Located {
+                value: sigma,
+                place,
+            });
         }
     }
 
@@ -149,9 +165,12 @@ impl Accumulator {
         self.q_max = self.q_max.sup(q);
     }
 
-    pub fn heading(&mut self, rate: f64, acceleration: f64, place: PathPlace) {
-        keep_max(&mut self.peak_heading_rate, rate.abs(), place);
-        keep_max(&mut self.peak_heading_acceleration, acceleration.abs(), place);
+    /// psi_E', psi_E'' of the tool and psi', psi'' of the feed direction.
+    pub fn heading(&mut self, tool: (f64, f64), feed: (f64, f64), place: PathPlace) {
+        keep_max(&mut self.peak_heading_rate, tool.0.abs(), place);
+        keep_max(&mut self.peak_heading_acceleration, tool.1.abs(), place);
+        keep_max(&mut self.peak_feed_turn_rate, feed.0.abs(), place);
+        keep_max(&mut self.peak_feed_turn_acceleration, feed.1.abs(), place);
     }
 
     /// The report; `None` if no sample was recorded.
@@ -196,6 +215,8 @@ impl Accumulator {
             q_max: self.q_max,
             peak_heading_rate: self.peak_heading_rate?,
             peak_heading_acceleration: self.peak_heading_acceleration?,
+            peak_feed_turn_rate: self.peak_feed_turn_rate?,
+            peak_feed_turn_acceleration: self.peak_feed_turn_acceleration?,
             farthest: self.farthest,
             reach,
             min_shoulder: self.min_shoulder,

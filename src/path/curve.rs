@@ -10,7 +10,7 @@
 //! ```
 //!
 //! so each turn moves the curve inward by one pitch. Its arc length is closed-form in
-//! `rho = r / b`: `ds = b^2 sqrt(1 + rho^2) d(-rho)`, so `s = b^2 (F(rho_start) - F(rho))`
+//! `rho = r / b`: `ds = b sqrt(1 + rho^2) d(-rho)`, so `s = b (F(rho_start) - F(rho))`
 //! with `F(rho) = (rho sqrt(1 + rho^2) + asinh rho) / 2`; [`Spiral::at`] inverts it by
 //! Newton's method (monotone, 3 to 5 iterations, no allocation).
 //!
@@ -93,7 +93,7 @@ pub struct Spiral {
 }
 
 /// `F(rho) = (rho sqrt(1 + rho^2) + asinh rho) / 2`, the arc length of `r = b u` from the
-/// pole in units of b^2.
+/// pole in units of b.
 fn arc_function(rho: f64) -> f64 {
     0.5 * (rho * (1.0 + rho * rho).sqrt() + rho.asinh())
 }
@@ -121,12 +121,20 @@ impl Spiral {
                 })
             }
         };
-        for (name, value) in [("centre.x", centre.x), ("centre.y", centre.y), ("centre.z", centre.z)]
-        {
+        for (name, value) in [
+            ("centre.x", centre.x),
+            ("centre.y", centre.y),
+            ("centre.z", centre.z),
+        ] {
             check(name, value, true, "must be a finite number")?;
         }
         check("pitch", pitch, pitch > 0.0, "must be positive")?;
-        check("end_radius", end_radius, end_radius > 0.0, "must be positive")?;
+        check(
+            "end_radius",
+            end_radius,
+            end_radius > 0.0,
+            "must be positive",
+        )?;
         check(
             "start_radius",
             start_radius,
@@ -138,7 +146,7 @@ impl Spiral {
         let rho_start = start_radius / b;
         let rho_end = end_radius / b;
         let f_start = arc_function(rho_start);
-        let length = b * b * (f_start - arc_function(rho_end));
+        let length = b * (f_start - arc_function(rho_end));
         Ok(Self {
             centre,
             start_radius,
@@ -185,13 +193,13 @@ impl Spiral {
     }
 
     /// `rho = r / b` at arc length s (clamped to [0, length]): the root of
-    /// `b^2 (F(rho_start) - F(rho)) = s`. F is increasing and convex, so Newton's method
+    /// `b (F(rho_start) - F(rho)) = s`. F is increasing and convex, so Newton's method
     /// from the right of the root converges monotonically; the start `sqrt(rho_start^2 -
-    /// 2 s / b^2)` is within ~1/rho of it, and 3 to 5 iterations reach rounding.
+    /// 2 s / b)` is within ~1/rho of it, and 3 to 5 iterations reach rounding.
     fn rho_at(&self, s: f64) -> f64 {
         let s = s.clamp(0.0, self.length);
-        let target = self.f_start - s / (self.b * self.b);
-        let guess = (self.rho_start * self.rho_start - 2.0 * s / (self.b * self.b)).max(0.0);
+        let target = self.f_start - s / self.b;
+        let guess = (self.rho_start * self.rho_start - 2.0 * s / self.b).max(0.0);
         // F(rho) > rho^2 / 2 for rho > 0, so the guess lies at or left of the root; one step
         // from any point lands right of it (convexity), after which the steps shrink.
         let mut rho = guess.sqrt().max(self.rho_end);
@@ -237,7 +245,15 @@ mod tests {
     use super::*;
 
     fn spiral(turn: Turn) -> Spiral {
-        Spiral::new(Vector3::new(1.3, -0.136, 0.762), 0.025, 0.015, 0.0022, 0.4, turn).unwrap()
+        Spiral::new(
+            Vector3::new(1.3, -0.136, 0.762),
+            0.025,
+            0.015,
+            0.0022,
+            0.4,
+            turn,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -256,7 +272,11 @@ mod tests {
             sum += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * du);
         }
         let length = sum * du / 3.0;
-        assert!((length - sp.length()).abs() < 1e-12, "{length} vs {}", sp.length());
+        assert!(
+            (length - sp.length()).abs() < 1e-12,
+            "{length} vs {}",
+            sp.length()
+        );
         // Newton returns the start and the end radius at s = 0 and s = length.
         assert!((sp.at(0.0).radius - 0.025).abs() < 1e-17);
         assert!((sp.at(sp.length()).radius - 0.015).abs() < 1e-16);

@@ -49,12 +49,12 @@
 
 use super::PathError;
 use crate::kinematics::{
-    body_motions, forward_kinematics, frame_jacobian, frame_jacobian_dot_times_qd, frame_pose,
+    body_motions, forward_kinematics, frame_jacobian_dot_times_qd, frame_jacobian_into, frame_pose,
     Kinematics,
 };
 use crate::model::{JointKind, RobotModel};
 use crate::spatial::{angular, Motion};
-use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, Isometry3, Matrix6, Vector3, Vector6};
 
 /// Joint-space vectors of the 6-joint arm.
 pub type Joints = Vector6<f64>;
@@ -163,13 +163,14 @@ impl BranchIndicators {
     }
 }
 
-/// The solver and its workspace: one FK workspace and the body-motion buffers of `J' q'`,
-/// allocated once in [`PoseIk::new`].
+/// The solver and its workspace: one FK workspace, the Jacobian and the body-motion buffers
+/// of `J' q'`, allocated once in [`PoseIk::new`]; solving allocates nothing.
 #[derive(Clone, Debug)]
 pub struct PoseIk<'m> {
     model: &'m RobotModel,
     settings: IkSettings,
     kinematics: Kinematics,
+    jacobian: DMatrix<f64>,
     velocities: Vec<Motion>,
     accelerations: Vec<Motion>,
     zero_qdd: Vec<f64>,
@@ -201,8 +202,7 @@ impl<'m> PoseIk<'m> {
                 dof: model.dof_count(),
             });
         }
-        if !(settings.characteristic_length.is_finite() && settings.characteristic_length > 0.0)
-        {
+        if !(settings.characteristic_length.is_finite() && settings.characteristic_length > 0.0) {
             return Err(PathError::Parameter {
                 name: "characteristic_length",
                 value: settings.characteristic_length,
@@ -214,6 +214,7 @@ impl<'m> PoseIk<'m> {
             model,
             settings,
             kinematics: Kinematics::new(model),
+            jacobian: DMatrix::zeros(6, 6),
             velocities: vec![Motion::zeros(); n],
             accelerations: vec![Motion::zeros(); n],
             zero_qdd: vec![0.0; model.dof_count()],
@@ -243,9 +244,14 @@ impl<'m> PoseIk<'m> {
     }
 
     /// J (6 x 6, [linear; angular], world axes) at the configuration of the last FK call.
-    fn jacobian_here(&self) -> Matrix6<f64> {
-        let dynamic = frame_jacobian(self.model, &self.kinematics, self.model.tool());
-        Matrix6::from_iterator(dynamic.iter().copied())
+    fn jacobian_here(&mut self) -> Matrix6<f64> {
+        frame_jacobian_into(
+            self.model,
+            &self.kinematics,
+            self.model.tool(),
+            &mut self.jacobian,
+        );
+        Matrix6::from_iterator(self.jacobian.iter().copied())
     }
 
     /// J of the tool frame at `q`.
@@ -370,11 +376,7 @@ impl<'m> PoseIk<'m> {
             &self.accelerations,
         );
         let qdd = lu.solve(&(acceleration - drift))?;
-        Some(JointRates {
-            qd,
-            qdd,
-            sigma_min,
-        })
+        Some(JointRates { qd, qdd, sigma_min })
     }
 
     /// The branch indicators of `q` (see the module docs).

@@ -51,7 +51,7 @@ pub use plan::{plan, PlannedPath};
 pub use spec::{PathSpec, Workpiece};
 pub use table::{JointReference, JointSample, JointTrajectory};
 pub use timing::{PathProgress, SpeedRamp};
-pub use trajectory::{ToolReference, ToolTrajectory};
+pub use trajectory::{ToolHeading, ToolReference, ToolTrajectory};
 
 use crate::model::ModelError;
 
@@ -128,10 +128,10 @@ pub enum PathError {
         value: String,
     },
     #[error(
-        "{file}: no joint configuration reaches the tool pose at {place} (tool axis vertical, \
-         x_E along the feed): Newton's method stopped {:.3e} mm and {:.3e} deg away after \
-         {iterations} iterations; the path leaves the workspace, check \
-         `workpiece.top_face_center_mm` and `path.start_radius_mm`",
+        "{file}: no joint configuration reaches the tool pose at {place} (tool axis vertical): \
+         Newton's method stopped {:.3} mm and {:.3} deg away after {iterations} iterations; \
+         the path leaves the workspace, check `workpiece.top_face_center_mm` and \
+         `path.start_radius_mm`",
         .position_error_m * 1e3,
         .orientation_error_rad.to_degrees()
     )]
@@ -160,9 +160,7 @@ pub enum PathError {
         elbow: f64,
         wrist: f64,
     },
-    #[error(
-        "{file}: the configuration changes branch at {place}: from {expected} to {found}"
-    )]
+    #[error("{file}: the configuration changes branch at {place}: from {expected} to {found}")]
     BranchFlip {
         file: String,
         place: PathPlace,

@@ -9,7 +9,7 @@
 use super::curve::{Spiral, Turn};
 use super::ik::{Branch, IkSettings, Joints};
 use super::timing::SpeedRamp;
-use super::trajectory::ToolTrajectory;
+use super::trajectory::{ToolHeading, ToolTrajectory};
 use super::PathError;
 use crate::model::process::{process_from_table, MillingMode};
 use crate::model::robot_file::{section, RobotFile};
@@ -30,6 +30,11 @@ pub struct PathSection {
     pub start_angle_deg: f64,
     /// "clockwise" or "counterclockwise", seen from above.
     pub turn: String,
+    /// "feed" (x_E along the tangent) or "fixed" (x_E at `fixed_heading_deg`).
+    pub tool_heading: String,
+    /// Heading of x_E from +x of the base for `tool_heading = "fixed"`.
+    #[serde(default)]
+    pub fixed_heading_deg: Option<f64>,
     pub ramp_up_s: f64,
     pub ramp_down_s: f64,
     /// Depth of the tool tip below the top face. Default: `process.axial_depth_mm`.
@@ -79,6 +84,8 @@ pub struct PathSpec {
     /// Polar angle of the start point about the centre, from +x of the base, rad.
     pub start_angle: f64,
     pub turn: Turn,
+    /// How E turns about its axis.
+    pub heading: ToolHeading,
     /// v_r, m/s.
     pub feed_velocity: f64,
     pub ramp_up: f64,
@@ -103,7 +110,7 @@ impl PathSpec {
     /// Reads the path out of a loaded model file; `file` labels the messages.
     pub fn from_file(robot_file: &RobotFile, file: &str) -> Result<Self, PathError> {
         let table = &robot_file.table;
-        let section: PathSection = section(table, "path", file)?;
+        let keys: PathSection = section(table, "path", file)?;
         // Unknown keys of [workpiece] (material, hardness) are left to their readers.
         let workpiece: WorkpieceKeys = section(table, "workpiece", file)?;
         let process = process_from_table(table, file)?;
@@ -141,25 +148,25 @@ impl PathSpec {
         };
 
         // [path]
-        let start_radius = positive("path.start_radius_mm", section.start_radius_mm)? * MM;
-        let end_radius = positive("path.end_radius_mm", section.end_radius_mm)? * MM;
+        let start_radius = positive("path.start_radius_mm", keys.start_radius_mm)? * MM;
+        let end_radius = positive("path.end_radius_mm", keys.end_radius_mm)? * MM;
         if end_radius >= start_radius {
             return Err(bad(
                 "path.end_radius_mm",
-                section.end_radius_mm.to_string(),
+                keys.end_radius_mm.to_string(),
                 &format!(
                     "must be smaller than path.start_radius_mm = {}: the spiral runs from \
                      outside to inside",
-                    section.start_radius_mm
+                    keys.start_radius_mm
                 ),
             ));
         }
-        let (pitch, pitch_key) = match section.pitch_mm {
+        let (pitch, pitch_key) = match keys.pitch_mm {
             Some(p) => (positive("path.pitch_mm", p)? * MM, "path.pitch_mm"),
             None => (process.radial_width, "process.radial_width_mm"),
         };
-        let start_angle = finite("path.start_angle_deg", section.start_angle_deg)?.to_radians();
-        let turn = match section.turn.as_str() {
+        let start_angle = finite("path.start_angle_deg", keys.start_angle_deg)?.to_radians();
+        let turn = match keys.turn.as_str() {
             "clockwise" => Turn::Clockwise,
             "counterclockwise" => Turn::Counterclockwise,
             other => {
@@ -170,9 +177,30 @@ impl PathSpec {
                 ))
             }
         };
-        let ramp_up = positive("path.ramp_up_s", section.ramp_up_s)?;
-        let ramp_down = positive("path.ramp_down_s", section.ramp_down_s)?;
-        let (tip_depth, tip_depth_key) = match section.tip_depth_mm {
+        let heading = match (keys.tool_heading.as_str(), keys.fixed_heading_deg) {
+            ("feed", _) => ToolHeading::Feed,
+            ("fixed", Some(deg)) => {
+                ToolHeading::Fixed(finite("path.fixed_heading_deg", deg)?.to_radians())
+            }
+            ("fixed", None) => {
+                return Err(bad(
+                    "path.fixed_heading_deg",
+                    "(missing)".into(),
+                    "is needed with path.tool_heading = \"fixed\"",
+                ))
+            }
+            (other, _) => {
+                return Err(bad(
+                    "path.tool_heading",
+                    format!("{other:?}"),
+                    "must be \"feed\" (x_E along the feed) or \"fixed\" (x_E at \
+                     path.fixed_heading_deg)",
+                ))
+            }
+        };
+        let ramp_up = positive("path.ramp_up_s", keys.ramp_up_s)?;
+        let ramp_down = positive("path.ramp_down_s", keys.ramp_down_s)?;
+        let (tip_depth, tip_depth_key) = match keys.tip_depth_mm {
             Some(d) => {
                 if finite("path.tip_depth_mm", d)? < 0.0 {
                     return Err(bad(
@@ -201,7 +229,7 @@ impl PathSpec {
         if start_radius + 0.5 * tool_diameter > half_face + 1e-12 {
             return Err(bad(
                 "path.start_radius_mm",
-                section.start_radius_mm.to_string(),
+                keys.start_radius_mm.to_string(),
                 &format!(
                     "the tool (D = {} mm) would leave the top face, {} mm from its centre to \
                      the nearest edge (workpiece.size_mm)",
@@ -211,7 +239,7 @@ impl PathSpec {
             ));
         }
         let mut seed = Joints::zeros();
-        for (i, v) in section.seed_joint_deg.iter().enumerate() {
+        for (i, v) in keys.seed_joint_deg.iter().enumerate() {
             seed[i] = finite(&format!("path.seed_joint_deg[{i}]"), *v)?.to_radians();
         }
         let choice = |key: &str, value: &str, yes: &str, no: &str| -> Result<bool, PathError> {
@@ -228,15 +256,15 @@ impl PathSpec {
             }
         };
         let branch = Branch {
-            shoulder_front: choice("path.shoulder", &section.shoulder, "front", "back")?,
-            elbow_up: choice("path.elbow", &section.elbow, "up", "down")?,
-            wrist_positive: choice("path.wrist", &section.wrist, "positive", "negative")?,
+            shoulder_front: choice("path.shoulder", &keys.shoulder, "front", "back")?,
+            elbow_up: choice("path.elbow", &keys.elbow, "up", "down")?,
+            wrist_positive: choice("path.wrist", &keys.wrist, "positive", "negative")?,
         };
         let characteristic_length = positive(
             "path.characteristic_length_mm",
-            section.characteristic_length_mm,
+            keys.characteristic_length_mm,
         )? * MM;
-        let margin = positive("path.singular_value_margin", section.singular_value_margin)?;
+        let margin = positive("path.singular_value_margin", keys.singular_value_margin)?;
 
         let centre = workpiece.top_face_center - Vector3::z() * tip_depth;
         let spec = Self {
@@ -249,6 +277,7 @@ impl PathSpec {
             pitch_key,
             start_angle,
             turn,
+            heading,
             feed_velocity: process.feed_velocity,
             ramp_up,
             ramp_down,
@@ -267,7 +296,7 @@ impl PathSpec {
         if ramps > curve.length() {
             return Err(bad(
                 "path.ramp_up_s",
-                section.ramp_up_s.to_string(),
+                keys.ramp_up_s.to_string(),
                 &format!(
                     "the ramps (path.ramp_up_s + path.ramp_down_s at v_r = {} mm/s) cover {:.3} \
                      mm, more than the spiral's {:.3} mm",
@@ -301,7 +330,11 @@ impl PathSpec {
             self.ramp_up,
             self.ramp_down,
         )?;
-        Ok(ToolTrajectory { curve, timing })
+        Ok(ToolTrajectory {
+            curve,
+            timing,
+            heading: self.heading,
+        })
     }
 
     /// The Newton settings of this spec (tolerances 1e-12 m and 1e-12 rad).

@@ -75,17 +75,18 @@ impl JointTrajectory {
     }
 
     /// q_d, q'_d, q''_d at `t` (s). Before the first node and after the last the arm rests
-    /// at the end configuration with zero rates (the path starts and ends at rest).
+    /// at the end configuration with zero rates (the path starts and ends at rest, so this
+    /// continues it smoothly); a NaN time gives the start.
     pub fn sample(&self, t: f64) -> JointReference {
         let (first, last) = (&self.samples[0], &self.samples[self.samples.len() - 1]);
-        if t.is_nan() || t <= first.time {
+        if t.is_nan() || t < first.time {
             return JointReference {
                 q: first.q,
                 qd: Joints::zeros(),
                 qdd: Joints::zeros(),
             };
         }
-        if t >= last.time {
+        if t > last.time {
             return JointReference {
                 q: last.q,
                 qd: Joints::zeros(),
@@ -112,9 +113,8 @@ impl JointTrajectory {
             let c4 = -15.0 * d + 8.0 * v0 + 7.0 * v1 + 1.5 * a0 - a1;
             let c5 = 6.0 * d - 3.0 * v0 - 3.0 * v1 - 0.5 * a0 + 0.5 * a1;
             out.q[j] = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))));
-            out.qd[j] = (c1
-                + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5))))
-                / h;
+            out.qd[j] =
+                (c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))) / h;
             out.qdd[j] =
                 (2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5))) / (h * h);
         }
@@ -129,7 +129,7 @@ mod tests {
     #[test]
     fn hermite_reproduces_a_quintic_and_the_nodes() {
         // A quintic in t is reproduced exactly (to rounding) by the interpolation.
-        let f = |t: f64| (0.3 + t * (0.2 + t * (-0.1 + t * (0.05 + t * (0.01 - 0.002 * t)))));
+        let f = |t: f64| 0.3 + t * (0.2 + t * (-0.1 + t * (0.05 + t * (0.01 - 0.002 * t))));
         let df = |t: f64| 0.2 + t * (-0.2 + t * (0.15 + t * (0.04 - 0.01 * t)));
         let ddf = |t: f64| -0.2 + t * (0.3 + t * (0.12 - 0.04 * t));
         let step = 0.25;

@@ -172,19 +172,24 @@ mod tests {
             let t = -0.5 + (ramp.duration() + 1.0) * i as f64 / n as f64;
             let (a, c, z) = (ramp.at(t - h), ramp.at(t), ramp.at(t + h));
             assert!(((z.s - a.s) / (2.0 * h) - c.speed).abs() < 1e-10, "t = {t}");
-            assert!(((z.speed - a.speed) / (2.0 * h) - c.acceleration).abs() < 1e-9, "t = {t}");
+            assert!(
+                ((z.speed - a.speed) / (2.0 * h) - c.acceleration).abs() < 1e-9,
+                "t = {t}"
+            );
         }
         // The ends: at rest, at s = 0 and s = L, and cruising at v_r in between.
         let end = ramp.at(ramp.duration());
         assert_eq!(end.s, 0.5);
         assert!((ramp.at(ramp.duration() - 1e-12).s - 0.5).abs() < 1e-15);
         assert_eq!(ramp.at(1.5).speed, 6.7e-3);
-        // Values meet at the ramp ends (continuity of s, s', s'').
+        // Values meet at the ramp ends (continuity of s, s', s''): over 2e-12 s, s moves by
+        // at most v_r * 2e-12 = 1.3e-14 m, s' by s'' * 2e-12 (s'' = 0 there), and s'' by
+        // s''' * 2e-12 (also 0); rounding of s ~ 1e-16 * 0.5 m.
         for t in ramp.breakpoints() {
             let (a, z) = (ramp.at(t - 1e-12), ramp.at(t + 1e-12));
-            assert!((a.s - z.s).abs() < 1e-14);
-            assert!((a.speed - z.speed).abs() < 1e-13);
-            assert!((a.acceleration - z.acceleration).abs() < 1e-10);
+            assert!((a.s - z.s).abs() < 2e-14 + 1e-16);
+            assert!((a.speed - z.speed).abs() < 1e-15);
+            assert!((a.acceleration - z.acceleration).abs() < 1e-14);
         }
     }
 

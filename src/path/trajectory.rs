@@ -1,24 +1,38 @@
 //! The desired motion of the tool frame E along the path: pose, twist and acceleration as
 //! pure functions of time.
 //!
-//! Orientation (the choice of this harness): the tool axis z_E is the face normal, +z of
-//! the world (the spindle above the tip); x_E is the feed direction, the curve's tangent T;
-//! y_E = z_E x x_E is the curve's left normal N. E then coincides with the feed frame F of
-//! [`crate::cutting`], so the cutting wrench computed there acts in E unchanged. Since x_E
-//! follows the tangent, E turns about z_E at the heading rate:
+//! Orientation: the tool axis z_E is the face normal, +z of the world (the spindle above the
+//! tip). About that axis the model file chooses ([`ToolHeading`], `path.tool_heading`):
 //!
-//! ```text
-//! world_from_tool = (p(s), Rz(psi(s)))
-//! twist        [v; omega]  = [s' T;  kappa s' z]
-//! acceleration [a; alpha]  = [s'' T + kappa s'^2 N;  (kappa s'' + kappa' s'^2) z]
-//! ```
+//! - **feed**: x_E along the feed direction, the curve's tangent T, and y_E = z_E x x_E the
+//!   curve's left normal N. E is then the feed frame F of [`crate::cutting`], and E turns
+//!   about z_E at the heading rate of the curve:
 //!
-//! (classical acceleration of the origin of E, world axes: the layout of
-//! [`crate::kinematics::frame_jacobian`] and `J' q'`).
+//!   ```text
+//!   world_from_tool = (p(s), Rz(psi(s)))
+//!   twist        [v; omega]  = [s' T;  kappa s' z]
+//!   acceleration [a; alpha]  = [s'' T + kappa s'^2 N;  (kappa s'' + kappa' s'^2) z]
+//!   ```
+//!
+//! - **fixed**: x_E keeps a constant heading psi_E, so E only translates
+//!   (`omega = alpha = 0`) and the feed frame turns in E about z_E by `psi(s) - psi_E`
+//!   ([`ToolReference::feed_frame_in_tool`], for [`crate::cutting::wrench`]).
+//!
+//! Accelerations are the classical acceleration of the origin of E, world axes: the layout
+//! of [`crate::kinematics::frame_jacobian`] and `J' q'`.
 
 use super::curve::{CurvePoint, Spiral};
 use super::timing::{PathProgress, SpeedRamp};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+
+/// How the tool frame E turns about its axis along the path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ToolHeading {
+    /// x_E along the feed direction (the tangent): E is the feed frame.
+    Feed,
+    /// x_E at this constant heading, rad from +x of the world.
+    Fixed(f64),
+}
 
 /// The desired state of the tool frame E at one time, world frame, SI.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,8 +41,11 @@ pub struct ToolReference {
     pub time: f64,
     /// s, s', s''.
     pub progress: PathProgress,
-    /// The curve at s.
+    /// The curve at s; `curve.tangent` is the feed direction (world), `curve.heading` its
+    /// angle psi.
     pub curve: CurvePoint,
+    /// psi_E: the heading of x_E, rad (= `curve.heading` for [`ToolHeading::Feed`]).
+    pub tool_heading: f64,
     /// x_d: pose of E.
     pub world_from_tool: Isometry3<f64>,
     /// x'_d = [v; omega] of E (m/s, rad/s).
@@ -38,9 +55,25 @@ pub struct ToolReference {
 }
 
 impl ToolReference {
-    /// psi' = kappa s': the rate at which the feed direction (and E) turns, rad/s.
+    /// psi_E': the rate at which E turns about its axis, rad/s (zero for a fixed heading).
     pub fn heading_rate(&self) -> f64 {
         self.twist[5]
+    }
+
+    /// psi' = kappa s': the rate at which the feed direction turns, rad/s.
+    pub fn feed_turn_rate(&self) -> f64 {
+        self.curve.curvature * self.progress.speed
+    }
+
+    /// R_WF: the feed frame F in the world, `Rz(psi)` (z_F = z_E = +z).
+    pub fn world_from_feed(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.curve.heading)
+    }
+
+    /// R_EF: the feed frame F in the tool frame E, a rotation about z_E by
+    /// `psi - psi_E` (the identity for [`ToolHeading::Feed`]).
+    pub fn feed_frame_in_tool(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.curve.heading - self.tool_heading)
     }
 }
 
@@ -50,6 +83,7 @@ impl ToolReference {
 pub struct ToolTrajectory {
     pub curve: Spiral,
     pub timing: SpeedRamp,
+    pub heading: ToolHeading,
 }
 
 impl ToolTrajectory {
@@ -63,17 +97,23 @@ impl ToolTrajectory {
         let curve = self.curve.at(progress.s);
         let (sd, sdd) = (progress.speed, progress.acceleration);
         let z = Vector3::z();
-        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), curve.heading);
-        let world_from_tool =
-            Isometry3::from_parts(Translation3::from(curve.position), rotation);
         let v = curve.tangent * sd;
-        let omega = z * (curve.curvature * sd);
         let a = curve.tangent * sdd + curve.normal * (curve.curvature * sd * sd);
-        let alpha = z * (curve.curvature * sdd + curve.curvature_rate * sd * sd);
+        let (tool_heading, omega, alpha) = match self.heading {
+            ToolHeading::Feed => (
+                curve.heading,
+                z * (curve.curvature * sd),
+                z * (curve.curvature * sdd + curve.curvature_rate * sd * sd),
+            ),
+            ToolHeading::Fixed(psi) => (psi, Vector3::zeros(), Vector3::zeros()),
+        };
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tool_heading);
+        let world_from_tool = Isometry3::from_parts(Translation3::from(curve.position), rotation);
         ToolReference {
             time: t,
             progress,
             curve,
+            tool_heading,
             world_from_tool,
             twist: Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z),
             acceleration: Vector6::new(a.x, a.y, a.z, alpha.x, alpha.y, alpha.z),
@@ -98,23 +138,37 @@ mod tests {
         )
         .unwrap();
         let timing = SpeedRamp::new(curve.length(), 6.7e-3, 1.0, 1.0).unwrap();
-        let path = ToolTrajectory { curve, timing };
-        // Central differences, h = 1e-4 s: the pose moves ~7e-7 m per step; truncation
-        // h^2 |x'''| ~ 1e-8 * 1e-2 and rounding 1e-16 * 1.3 / 1e-4 ~ 1e-12: 1e-9 tolerance on
-        // velocities (~7e-3 m/s, 0.4 rad/s) and 1e-7 on accelerations.
+        for heading in [ToolHeading::Feed, ToolHeading::Fixed(0.3)] {
+            let path = ToolTrajectory {
+                curve: curve.clone(),
+                timing: timing.clone(),
+                heading,
+            };
+            // Central differences, h = 1e-4 s; truncation h^2/6 |x'''|, rounding ~1e-16 * 1.3 m / h
+        // = 1e-12. On the ramps s''' <= 60 v_r / T^2 * 0.0962 = 0.039 m/s^3 and kappa <= 1/r
+        // = 67 1/m, so |v''| < 0.06 m/s^3 (bound 1e-10 m/s) and |omega''| ~ kappa s''' < 2.6
+        // rad/s^3 (bound 4.3e-9 rad/s); one derivative higher, s'''' <= 60 v_r / T^3 = 0.4
+        // m/s^4 gives 7e-10 m/s^2 and 4.5e-8 rad/s^2. Tolerances: 1e-9 m/s, 2e-8 rad/s,
+        // 2e-7 for the accelerations.
         let h = 1e-4;
-        for i in 0..=200 {
-            let t = path.duration() * i as f64 / 200.0;
-            let (a, c, z) = (path.at(t - h), path.at(t), path.at(t + h));
-            let dp = (z.world_from_tool.translation.vector - a.world_from_tool.translation.vector)
-                / (2.0 * h);
-            let dr = (z.world_from_tool.rotation * a.world_from_tool.rotation.inverse())
-                .scaled_axis()
-                / (2.0 * h);
-            assert!((dp - c.twist.fixed_rows::<3>(0)).norm() < 1e-9, "t = {t}");
-            assert!((dr - c.twist.fixed_rows::<3>(3)).norm() < 1e-9, "t = {t}");
-            let dtwist = (z.twist - a.twist) / (2.0 * h);
-            assert!((dtwist - c.acceleration).norm() < 1e-7, "t = {t}");
+            for i in 0..=200 {
+                let t = path.duration() * i as f64 / 200.0;
+                let (a, c, z) = (path.at(t - h), path.at(t), path.at(t + h));
+                let dp = (z.world_from_tool.translation.vector
+                    - a.world_from_tool.translation.vector)
+                    / (2.0 * h);
+                let dr = (z.world_from_tool.rotation * a.world_from_tool.rotation.inverse())
+                    .scaled_axis()
+                    / (2.0 * h);
+                assert!((dp - c.twist.fixed_rows::<3>(0)).norm() < 1e-9, "t = {t}");
+                assert!((dr - c.twist.fixed_rows::<3>(3)).norm() < 2e-8, "t = {t}");
+                let dtwist = (z.twist - a.twist) / (2.0 * h);
+                assert!((dtwist - c.acceleration).norm() < 2e-7, "t = {t}");
+                // The feed frame in E has x along the tangent.
+                let feed_x = c.world_from_tool.rotation * (c.feed_frame_in_tool() * Vector3::x());
+                // Two rotations of a unit vector: a few roundings of 1.1e-16.
+                assert!((feed_x - c.curve.tangent).norm() < 1e-14);
+            }
         }
     }
 }

@@ -11,6 +11,11 @@
 //! [`Evaluation::wrench_qfrc`] = `J^T [f; t]` (eq. 10: the generalized force of a wrench at the
 //! tool point, i.e. `Q` of eq. 1 for the cutting wrench `R_c`).
 //!
+//! For a controller in lockstep, [`MujocoPlant::begin_step`] / [`MujocoPlant::finish_step`]
+//! split MuJoCo's step around it (`stepping.rs`: `mj_step1`, sensors, controller, `ctrl` and
+//! the tool wrench, `mj_step2`), with [`MujocoPlant::reset`], [`MujocoPlant::set_timestep`]
+//! and divergence reported as [`PlantError::Diverged`].
+//!
 //! The interpreter is started once per process as the project venv ([`python_env`]); a
 //! missing or mismatched venv gives a [`PlantError`] that names `python/setup.sh`.
 //!
@@ -21,6 +26,7 @@ mod convert;
 mod mujoco;
 mod pinocchio;
 mod python_env;
+mod stepping;
 
 use std::path::PathBuf;
 
@@ -30,6 +36,7 @@ use pyo3::{PyErr, Python};
 pub use self::mujoco::MujocoPlant;
 pub use self::pinocchio::{pinocchio_available, pinocchio_reference};
 pub use self::python_env::{python_env, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR};
+pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
 
 /// Model file formats the plant loads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,6 +130,30 @@ pub enum PlantError {
 
     #[error("the plant adapter returned an unexpected '{key}': {detail}")]
     Output { key: String, detail: String },
+
+    #[error("{what} {value}: must be {requirement}")]
+    InvalidInput {
+        what: &'static str,
+        value: String,
+        requirement: &'static str,
+    },
+
+    /// The plant's state stopped being a valid simulation in the step that started at
+    /// `time` (step index `step`); the plant steps again only after `reset`.
+    #[error("the plant diverged in the step from t = {time} s (step {step}): {detail}; reset the plant before stepping again")]
+    Diverged {
+        time: f64,
+        step: u64,
+        detail: String,
+    },
+
+    /// MuJoCo called `mju_error`; the Python bindings raised `mujoco.FatalError` instead of
+    /// letting MuJoCo's default handler exit the process.
+    #[error("MuJoCo failed (mju_error) while {during}: {message}; reset the plant before stepping again")]
+    MujocoFatal { during: String, message: String },
+
+    #[error("stepping out of order: {detail}")]
+    StepSequence { detail: &'static str },
 }
 
 impl PlantError {

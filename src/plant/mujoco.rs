@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::convert::{self, field};
+use super::stepping::{Stepper, DEFAULT_TOOL_SITE};
 use super::{
     python_env, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame, ToolPoint,
 };
@@ -18,11 +19,15 @@ const ADAPTER: &str = "millsim_plant";
 ///
 /// The Python objects live as long as this value; nothing else in the process touches them.
 pub struct MujocoPlant {
-    adapter: Py<PyModule>,
-    model: Py<PyAny>,
-    data: Py<PyAny>,
-    info: PlantInfo,
+    pub(super) adapter: Py<PyModule>,
+    pub(super) model: Py<PyAny>,
+    pub(super) data: Py<PyAny>,
+    pub(super) info: PlantInfo,
     source: PathBuf,
+    /// The site where the stepping API reads the tool pose and applies the tool wrench.
+    pub(super) tool_site: String,
+    /// Views and buffers of the stepping API, made on first use (`stepping.rs`).
+    pub(super) stepper: Option<Stepper>,
 }
 
 impl std::fmt::Debug for MujocoPlant {
@@ -101,6 +106,8 @@ impl MujocoPlant {
                 data: data.unbind(),
                 info,
                 source: path.to_path_buf(),
+                tool_site: DEFAULT_TOOL_SITE.to_owned(),
+                stepper: None,
             })
         })
     }
@@ -158,7 +165,8 @@ impl MujocoPlant {
 
     /// MuJoCo's dynamics and kinematics at `(q, qd, qdd)`, with the Jacobian at `tool` and the
     /// generalized force of the wrench (`force_world` at the tool point, `torque_world` about
-    /// it, both in the world frame). Leaves the plant's data at that state.
+    /// it, both in the world frame). Leaves the plant's data at that state, so a stepping
+    /// plant must be [`MujocoPlant::reset`] before its next step.
     pub fn evaluate(
         &mut self,
         q: &[f64],
@@ -177,6 +185,11 @@ impl MujocoPlant {
                 name: tool.body_name.clone(),
                 known: self.info.body_names.clone(),
             });
+        }
+        if let Some(stepper) = self.stepper.as_mut() {
+            stepper.state_overwritten(
+                "evaluate() moved the plant's state: reset() the plant before stepping again",
+            );
         }
         Python::attach(|py| {
             let args = (

@@ -4,13 +4,13 @@
 //! The format follows the file name: `.png` (raster; text drawn with DejaVu Sans from the
 //! `dejavu` crate, so no system font is needed) or `.svg`.
 
+use super::plot_common::{register_fonts, tick_formatter};
 use super::ReportError;
 use crate::cutting::CuttingLoad;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::{register_font, FontStyle};
+use plotters::style::FontStyle;
 use std::path::Path;
-use std::sync::Once;
 
 /// One curve per case.
 pub struct ForceSeries<'a> {
@@ -55,16 +55,6 @@ const PALETTE: [RGBColor; 4] = [
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
 ];
-
-static FONTS: Once = Once::new();
-
-fn register_fonts() {
-    FONTS.call_once(|| {
-        // The bundled fonts are valid TrueType files; a failure here would only lose text.
-        let _ = register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
-        let _ = register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
-    });
-}
 
 /// What to draw.
 pub struct ForcesFigure<'a> {
@@ -115,12 +105,6 @@ const PANELS: [Panel; 4] = [
         l.mz
     }),
 ];
-
-/// Tick labels with as many decimals as a fifth of the axis span needs: "250", "1.5".
-fn tick_formatter(span: f64) -> impl Fn(&f64) -> String {
-    let decimals = (-(span / 5.0).log10().floor()).clamp(0.0, 6.0) as usize;
-    move |v: &f64| format!("{v:.decimals$}")
-}
 
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,

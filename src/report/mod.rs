@@ -2,8 +2,15 @@
 //!
 //! - [`forces_plot`]: the cutting load over spindle revolutions, one panel per component,
 //!   in the manner of Fig. 6 of the seed paper.
+//! - [`joint_errors_plot`]: the joint errors of each controller over time, one row per joint
+//!   (convergence and after the transient), in the manner of Fig. 7 of the seed paper.
+//! - [`path_plot`]: the tool path on the workpiece (top view) and the joint reference q_d(t).
+//! - [`plot_common`]: fonts, tick labels and axis ranges shared by the plots.
 
 pub mod forces_plot;
+pub mod joint_errors_plot;
+pub mod path_plot;
+pub mod plot_common;
 
 /// Errors of writing a report file.
 #[derive(Debug, thiserror::Error)]

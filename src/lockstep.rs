@@ -1,0 +1,264 @@
+//! The closed loop: our controller and the MuJoCo plant stepping together, one plant step at
+//! a time (MuJoCo's `mj_step1` / `mj_step2` split is the seam):
+//!
+//! 1. sensors from the plant: q, q' now, and the q'' the previous step produced;
+//! 2. the reference from the path: q_d, q'_d, q''_d and the desired tool pose;
+//! 3. the controller's U (every `control_period_steps` plant steps; held in between);
+//! 4. the plant's inputs: U through the motors, and the true cutting wrench at the tool tip
+//!    (the process's coefficients, the plant's actual tool pose, the spindle angle);
+//! 5. the step; then every sink (metrics, plots, logs) sees the step's record.
+//!
+//! The controller only ever sees [`Measurement`]s. The loop also runs the self-check of the
+//! chain: a controller that reconstructs the previous step's load (IDPD-HC) must find the
+//! generalized force the plant applied, `Q_{k-1} = -J_E(q_{k-1})^T W_{k-1}`.
+
+use crate::control::{Controller, Desired, LastStep, LoadEstimate, Measurement};
+use crate::cutting::CuttingModel;
+use crate::kinematics::{forward_kinematics, frame_jacobian_into, Kinematics};
+use crate::model::RobotModel;
+use crate::path::{JointReference, PlannedPath};
+use crate::plant::{MujocoPlant, PlantError};
+use crate::spatial::Wrench;
+use nalgebra::{DMatrix, Isometry3};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The fixed inputs of a run.
+pub struct RunSetup<'a> {
+    pub model: &'a RobotModel,
+    pub path: &'a PlannedPath,
+    /// The process as the plant cuts it (the true coefficients).
+    pub plant_cutting: &'a CuttingModel,
+    pub steps: usize,
+    pub control_period_steps: u32,
+    /// q(0) = q_d(0) - offset.
+    pub initial_offset: &'a [f64],
+}
+
+/// Everything one step produced, for the sinks.
+pub struct StepRecord<'a> {
+    pub step: usize,
+    pub time: f64,
+    pub q: &'a [f64],
+    pub qd: &'a [f64],
+    /// q'' of the previous step (zeros on the first).
+    pub qdd_last: &'a [f64],
+    pub desired: &'a JointReference,
+    pub torque: &'a [f64],
+    pub estimate: &'a LoadEstimate,
+    /// The wrench the plant applies on the tool this step (at the tip, world axes).
+    pub true_wrench: &'a Wrench,
+    /// The paper's Q of the true wrench, `-J_E^T W`.
+    pub true_load: &'a [f64],
+    pub spindle_angle: f64,
+    pub tool_actual: &'a Isometry3<f64>,
+    pub tool_desired: &'a Isometry3<f64>,
+    /// The self-check, when the controller reconstructed the previous step's load:
+    /// `|Q_rec - Q_applied|_inf / max(|Q_applied|_inf, 1 N*m)`.
+    pub reconstruction_rel_error: Option<f64>,
+}
+
+/// A consumer of step records (metrics, plot series, the MCAP log, a progress bar).
+pub trait StepSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error>;
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Completed,
+    /// Stopped by a signal before `step`.
+    Interrupted {
+        step: usize,
+    },
+    /// The plant or the controller produced a non-finite or huge value at `step`.
+    Diverged {
+        step: usize,
+        time: f64,
+        detail: String,
+    },
+}
+
+impl Outcome {
+    pub fn label(&self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Interrupted { .. } => "interrupted",
+            Outcome::Diverged { .. } => "diverged",
+        }
+    }
+}
+
+/// Floor of the reconstruction check's scale, N*m: the joint loads are ~1e2 N*m while a
+/// tooth is in cut, and zero between teeth.
+pub const RECONSTRUCTION_SCALE_FLOOR: f64 = 1.0;
+
+/// Runs one controller on the plant. The plant must be loaded from the MJCF emitted from
+/// `setup.model` (same joints, same order) with its timestep set.
+pub fn run(
+    setup: &RunSetup,
+    plant: &mut MujocoPlant,
+    controller: &mut dyn Controller,
+    sinks: &mut [&mut dyn StepSink],
+    interrupt: &AtomicBool,
+) -> Result<Outcome, crate::Error> {
+    let model = setup.model;
+    let n = model.dof_count();
+    check_layout(model, plant)?;
+    let (_, start) = setup.path.reference(0.0);
+    let q0: Vec<f64> = (0..n)
+        .map(|i| start.q[i] - setup.initial_offset[i])
+        .collect();
+    let qd0: Vec<f64> = (0..n).map(|i| start.qd[i]).collect();
+    plant.reset(&q0, &qd0)?;
+
+    let mut kinematics = Kinematics::new(model);
+    let mut jacobian = DMatrix::zeros(6, n);
+    let mut torque = vec![0.0; n];
+    let mut true_load = vec![0.0; n];
+    let mut previous_true_load: Option<Vec<f64>> = None;
+    let mut last_step: Option<LastStep> = None;
+    let (mut q, mut qd, mut qdd_last) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (mut q_d, mut qd_d, mut qdd_d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let period = setup.control_period_steps.max(1) as usize;
+
+    for step in 0..setup.steps {
+        if interrupt.load(Ordering::Relaxed) {
+            return Ok(Outcome::Interrupted { step });
+        }
+        // 1. Sensors.
+        let sensors = match plant.begin_step() {
+            Ok(sensors) => sensors,
+            Err(PlantError::Diverged { detail, time, .. }) => {
+                return Ok(Outcome::Diverged { step, time, detail })
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let time = sensors.time;
+        q.copy_from_slice(&sensors.q);
+        qd.copy_from_slice(&sensors.qd);
+        qdd_last.copy_from_slice(&sensors.qdd_last);
+        let tool_actual = sensors.world_from_tool;
+        if let Some(last) = last_step.as_mut() {
+            last.qdd.copy_from_slice(&qdd_last);
+        }
+        // 2. Reference.
+        let (tool_reference, desired) = setup.path.reference(time);
+        for i in 0..n {
+            q_d[i] = desired.q[i];
+            qd_d[i] = desired.qd[i];
+            qdd_d[i] = desired.qdd[i];
+        }
+        // 3. Controller.
+        let mut reconstruction_rel_error = None;
+        if step % period == 0 {
+            let measurement = Measurement {
+                time,
+                q: &q,
+                qd: &qd,
+                last_step: last_step.as_ref(),
+            };
+            let reference = Desired {
+                q: &q_d,
+                qd: &qd_d,
+                qdd: &qdd_d,
+            };
+            controller.update(&measurement, &reference, &mut torque)?;
+            if let Some(bad) = torque.iter().position(|u| !u.is_finite()) {
+                return Ok(Outcome::Diverged {
+                    step,
+                    time,
+                    detail: format!(
+                        "controller '{}' produced U[{bad}] = {} (joint {})",
+                        controller.name(),
+                        torque[bad],
+                        bad + 1
+                    ),
+                });
+            }
+            if let (Some(reconstructed), Some(applied)) =
+                (controller.reconstructed_load(), previous_true_load.as_ref())
+            {
+                reconstruction_rel_error = Some(relative_difference(reconstructed, applied));
+            }
+        }
+        // 4. The plant's inputs: the true wrench at the actual tool pose.
+        let true_wrench = setup
+            .plant_cutting
+            .wrench_on_tool(time, &tool_actual.rotation);
+        forward_kinematics(model, &q, &mut kinematics);
+        frame_jacobian_into(model, &kinematics, model.tool(), &mut jacobian);
+        crate::control::idpd::generalized_load(&jacobian, &true_wrench, &mut true_load);
+        // 5. Sinks, then the step.
+        let record = StepRecord {
+            step,
+            time,
+            q: &q,
+            qd: &qd,
+            qdd_last: &qdd_last,
+            desired: &desired,
+            torque: &torque,
+            estimate: controller.load_estimate(),
+            true_wrench: &true_wrench,
+            true_load: &true_load,
+            spindle_angle: setup.plant_cutting.spindle().angle_at(time),
+            tool_actual: &tool_actual,
+            tool_desired: &tool_reference.world_from_tool,
+            reconstruction_rel_error,
+        };
+        for sink in sinks.iter_mut() {
+            sink.record(&record)?;
+        }
+        match plant.finish_step(&torque, &true_wrench) {
+            Ok(()) => {}
+            Err(PlantError::Diverged { detail, time, .. }) => {
+                return Ok(Outcome::Diverged { step, time, detail })
+            }
+            Err(e) => return Err(e.into()),
+        }
+        match last_step.as_mut() {
+            Some(last) => {
+                last.q.copy_from_slice(&q);
+                last.qd.copy_from_slice(&qd);
+                last.torque.copy_from_slice(&torque);
+            }
+            None => {
+                last_step = Some(LastStep {
+                    q: q.clone(),
+                    qd: qd.clone(),
+                    qdd: vec![0.0; n],
+                    torque: torque.clone(),
+                })
+            }
+        }
+        match previous_true_load.as_mut() {
+            Some(previous) => previous.copy_from_slice(&true_load),
+            None => previous_true_load = Some(true_load.clone()),
+        }
+    }
+    Ok(Outcome::Completed)
+}
+
+/// `|a - b|_inf / max(|b|_inf, RECONSTRUCTION_SCALE_FLOOR)`.
+pub fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b
+        .iter()
+        .fold(RECONSTRUCTION_SCALE_FLOOR, |m, v| m.max(v.abs()));
+    let error = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    error / scale
+}
+
+fn check_layout(model: &RobotModel, plant: &MujocoPlant) -> Result<(), crate::Error> {
+    let ours = model.dof_joint_names();
+    let theirs = &plant.info().joint_names;
+    if ours.len() != theirs.len() || ours.iter().zip(theirs).any(|(a, b)| a != b) {
+        return Err(crate::Error::CheckFailed(format!(
+            "the plant's joints ({}) are not the model's ({}) in the same order: load the MJCF emitted from this model",
+            theirs.join(", "),
+            ours.join(", ")
+        )));
+    }
+    Ok(())
+}

@@ -1,0 +1,217 @@
+//! Metrics of a closed-loop run, accumulated step by step (no storage of the whole run):
+//! joint errors (RMS and max after the transient and overall), convergence time, tool-tip
+//! position and orientation errors, the error of the controller's load estimate, and the
+//! IDPD-HC reconstruction self-check.
+
+use serde::{Deserialize, Serialize};
+
+/// The fraction of the initial joint error the error must stay under to count as converged.
+pub const CONVERGENCE_FRACTION: f64 = 0.05;
+
+/// What one run measured. Units in the names; joint arrays in dof order.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunMetrics {
+    pub controller: String,
+    pub steps: usize,
+    pub plant_dt_s: f64,
+    pub control_period_steps: u32,
+    pub duration_s: f64,
+    pub transient_s: f64,
+    /// How the run ended: "completed", "interrupted" or "diverged".
+    pub outcome: String,
+    /// Per joint, after the transient.
+    pub rms_error_rad: Vec<f64>,
+    pub max_error_rad: Vec<f64>,
+    /// Per joint, the whole run.
+    pub rms_error_overall_rad: Vec<f64>,
+    pub max_error_overall_rad: Vec<f64>,
+    /// The last time max_i |e_i| exceeded `CONVERGENCE_FRACTION` of its value at t = 0;
+    /// `None` if it still did at the end.
+    pub convergence_time_s: Option<f64>,
+    /// |p_tool - p_tool_desired| after the transient, mm.
+    pub tool_position_rms_mm: f64,
+    pub tool_position_max_mm: f64,
+    /// Angle of R_tool R_desired^T after the transient, mrad.
+    pub tool_orientation_rms_mrad: f64,
+    pub tool_orientation_max_mrad: f64,
+    /// |F_estimated - F_true| and |M_estimated - M_true| of the wrench on the tool, after the
+    /// transient, N and N*m.
+    pub wrench_force_error_rms_n: f64,
+    pub wrench_moment_error_rms_nm: f64,
+    /// IDPD-HC self-check: max over steps of |Q_reconstructed(k-1) - Q_applied(k-1)|_inf /
+    /// max(|Q_applied(k-1)|_inf, 1 N*m); `None` for a controller that does not reconstruct.
+    pub reconstruction_rel_error_max: Option<f64>,
+}
+
+/// One step's errors, as the loop hands them to the accumulator.
+pub struct StepErrors<'a> {
+    pub time: f64,
+    pub joint_error: &'a [f64],
+    pub tool_position_error_m: f64,
+    pub tool_orientation_error_rad: f64,
+    pub wrench_force_error_n: f64,
+    pub wrench_moment_error_nm: f64,
+    pub reconstruction_rel_error: Option<f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct MetricsAccumulator {
+    transient_s: f64,
+    initial_error: Option<f64>,
+    last_unconverged: Option<f64>,
+    steps: usize,
+    steps_after: usize,
+    sum_sq: Vec<f64>,
+    max_abs: Vec<f64>,
+    sum_sq_all: Vec<f64>,
+    max_abs_all: Vec<f64>,
+    position_sq: f64,
+    position_max: f64,
+    orientation_sq: f64,
+    orientation_max: f64,
+    force_sq: f64,
+    moment_sq: f64,
+    reconstruction_max: Option<f64>,
+    final_time: f64,
+}
+
+impl MetricsAccumulator {
+    pub fn new(dof: usize, transient_s: f64) -> Self {
+        Self {
+            transient_s,
+            initial_error: None,
+            last_unconverged: None,
+            steps: 0,
+            steps_after: 0,
+            sum_sq: vec![0.0; dof],
+            max_abs: vec![0.0; dof],
+            sum_sq_all: vec![0.0; dof],
+            max_abs_all: vec![0.0; dof],
+            position_sq: 0.0,
+            position_max: 0.0,
+            orientation_sq: 0.0,
+            orientation_max: 0.0,
+            force_sq: 0.0,
+            moment_sq: 0.0,
+            reconstruction_max: None,
+            final_time: 0.0,
+        }
+    }
+
+    pub fn add(&mut self, step: &StepErrors) {
+        let worst = step.joint_error.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+        let initial = *self.initial_error.get_or_insert(worst);
+        if worst > CONVERGENCE_FRACTION * initial {
+            self.last_unconverged = Some(step.time);
+        }
+        self.steps += 1;
+        self.final_time = step.time;
+        for (i, e) in step.joint_error.iter().enumerate() {
+            self.sum_sq_all[i] += e * e;
+            self.max_abs_all[i] = self.max_abs_all[i].max(e.abs());
+        }
+        if let Some(r) = step.reconstruction_rel_error {
+            self.reconstruction_max = Some(self.reconstruction_max.map_or(r, |m: f64| m.max(r)));
+        }
+        if step.time < self.transient_s {
+            return;
+        }
+        self.steps_after += 1;
+        for (i, e) in step.joint_error.iter().enumerate() {
+            self.sum_sq[i] += e * e;
+            self.max_abs[i] = self.max_abs[i].max(e.abs());
+        }
+        self.position_sq += step.tool_position_error_m.powi(2);
+        self.position_max = self.position_max.max(step.tool_position_error_m);
+        self.orientation_sq += step.tool_orientation_error_rad.powi(2);
+        self.orientation_max = self.orientation_max.max(step.tool_orientation_error_rad);
+        self.force_sq += step.wrench_force_error_n.powi(2);
+        self.moment_sq += step.wrench_moment_error_nm.powi(2);
+    }
+
+    pub fn finish(&self, header: RunHeader) -> RunMetrics {
+        let rms = |sum: f64, n: usize| {
+            if n == 0 {
+                f64::NAN
+            } else {
+                (sum / n as f64).sqrt()
+            }
+        };
+        let after = self.steps_after;
+        RunMetrics {
+            controller: header.controller,
+            steps: self.steps,
+            plant_dt_s: header.plant_dt_s,
+            control_period_steps: header.control_period_steps,
+            duration_s: header.duration_s,
+            transient_s: self.transient_s,
+            outcome: header.outcome,
+            rms_error_rad: self.sum_sq.iter().map(|s| rms(*s, after)).collect(),
+            max_error_rad: self.max_abs.clone(),
+            rms_error_overall_rad: self
+                .sum_sq_all
+                .iter()
+                .map(|s| rms(*s, self.steps))
+                .collect(),
+            max_error_overall_rad: self.max_abs_all.clone(),
+            convergence_time_s: match self.last_unconverged {
+                Some(t) if t >= self.final_time => None,
+                other => Some(other.unwrap_or(0.0)),
+            },
+            tool_position_rms_mm: 1e3 * rms(self.position_sq, after),
+            tool_position_max_mm: 1e3 * self.position_max,
+            tool_orientation_rms_mrad: 1e3 * rms(self.orientation_sq, after),
+            tool_orientation_max_mrad: 1e3 * self.orientation_max,
+            wrench_force_error_rms_n: rms(self.force_sq, after),
+            wrench_moment_error_rms_nm: rms(self.moment_sq, after),
+            reconstruction_rel_error_max: self.reconstruction_max,
+        }
+    }
+}
+
+/// The run's identity, given to [`MetricsAccumulator::finish`].
+pub struct RunHeader {
+    pub controller: String,
+    pub plant_dt_s: f64,
+    pub control_period_steps: u32,
+    pub duration_s: f64,
+    pub outcome: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rms_max_and_convergence_of_a_decaying_error() {
+        let mut acc = MetricsAccumulator::new(2, 0.5);
+        for k in 0..100 {
+            let t = k as f64 * 0.01;
+            let e = [(-10.0 * t).exp(), -0.5 * (-10.0 * t).exp()];
+            acc.add(&StepErrors {
+                time: t,
+                joint_error: &e,
+                tool_position_error_m: 1e-3,
+                tool_orientation_error_rad: 2e-3,
+                wrench_force_error_n: 3.0,
+                wrench_moment_error_nm: 4.0,
+                reconstruction_rel_error: None,
+            });
+        }
+        let m = acc.finish(RunHeader {
+            controller: "x".into(),
+            plant_dt_s: 0.01,
+            control_period_steps: 1,
+            duration_s: 1.0,
+            outcome: "completed".into(),
+        });
+        // exp(-10 t) < 0.05 from t > ln(20)/10 = 0.2996 s: the last step above is t = 0.29.
+        assert_eq!(m.convergence_time_s, Some(0.29));
+        assert!((m.max_error_rad[0] - (-5.0f64).exp()).abs() < 1e-15);
+        assert!((m.max_error_overall_rad[1] - 0.5).abs() < 1e-15);
+        assert!((m.tool_position_rms_mm - 1.0).abs() < 1e-12);
+        assert!((m.tool_orientation_max_mrad - 2.0).abs() < 1e-12);
+        assert_eq!(m.reconstruction_rel_error_max, None);
+        assert_eq!(m.steps, 100);
+    }
+}

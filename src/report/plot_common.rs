@@ -1,0 +1,60 @@
+//! Helpers shared by the plots: the bundled fonts and tick labels.
+//!
+//! Text is drawn with DejaVu Sans from the `dejavu` crate, registered once per process
+//! under the family name "sans-serif", so no system font is needed.
+
+use plotters::style::{register_font, FontStyle};
+use std::sync::Once;
+
+static FONTS: Once = Once::new();
+
+/// Registers DejaVu Sans (regular and bold) as "sans-serif". Call before drawing text.
+pub fn register_fonts() {
+    FONTS.call_once(|| {
+        // The bundled fonts are valid TrueType files; a failure here would only lose text.
+        let _ = register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+        let _ = register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+/// Tick labels with as many decimals as a fifth of the axis span needs: "250", "1.5".
+pub fn tick_formatter(span: f64) -> impl Fn(&f64) -> String {
+    let decimals = if span.is_finite() && span > 0.0 {
+        (-(span / 5.0).log10().floor()).clamp(0.0, 6.0) as usize
+    } else {
+        0
+    };
+    move |v: &f64| format!("{v:.decimals$}")
+}
+
+/// `(lo, hi)` of the values, widened to at least `min_span` about their middle and padded by
+/// `pad` of the span on each side; `(0, 1)` when there are no finite values.
+pub fn padded_range(values: impl Iterator<Item = f64>, min_span: f64, pad: f64) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if lo > hi {
+        return (0.0, 1.0);
+    }
+    let (mid, span) = (0.5 * (lo + hi), (hi - lo).max(min_span));
+    let half = 0.5 * span * (1.0 + 2.0 * pad);
+    (mid - half, mid + half)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_and_ranges() {
+        assert_eq!(tick_formatter(1000.0)(&250.0), "250");
+        assert_eq!(tick_formatter(2.0)(&1.5), "1.5");
+        let (lo, hi) = padded_range([1.0, 3.0].into_iter(), 0.0, 0.1);
+        assert!((lo - 0.8).abs() < 1e-12 && (hi - 3.2).abs() < 1e-12);
+        let (lo, hi) = padded_range([5.0].into_iter(), 1.0, 0.0);
+        assert!((lo - 4.5).abs() < 1e-12 && (hi - 5.5).abs() < 1e-12);
+        assert_eq!(padded_range(std::iter::empty(), 1.0, 0.0), (0.0, 1.0));
+    }
+}

@@ -1,0 +1,112 @@
+//! Step sinks of the lockstep loop: the metrics accumulator, the decimated joint-error
+//! series for the Fig. 7 plot, and a progress bar.
+
+use crate::crosscheck::compare::rotation_angle;
+use crate::lockstep::{StepRecord, StepSink};
+use crate::metrics::{MetricsAccumulator, StepErrors};
+
+/// Feeds [`MetricsAccumulator`].
+pub struct MetricsSink {
+    pub accumulator: MetricsAccumulator,
+    joint_error: Vec<f64>,
+}
+
+impl MetricsSink {
+    pub fn new(dof: usize, transient_s: f64) -> Self {
+        Self {
+            accumulator: MetricsAccumulator::new(dof, transient_s),
+            joint_error: vec![0.0; dof],
+        }
+    }
+}
+
+impl StepSink for MetricsSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        for (i, e) in self.joint_error.iter_mut().enumerate() {
+            *e = step.desired.q[i] - step.q[i];
+        }
+        let position =
+            (step.tool_actual.translation.vector - step.tool_desired.translation.vector).norm();
+        let orientation = rotation_angle(&step.tool_actual.rotation, &step.tool_desired.rotation);
+        let estimate = &step.estimate.wrench;
+        self.accumulator.add(&StepErrors {
+            time: step.time,
+            joint_error: &self.joint_error,
+            tool_position_error_m: position,
+            tool_orientation_error_rad: orientation,
+            wrench_force_error_n: (estimate.force - step.true_wrench.force).norm(),
+            wrench_moment_error_nm: (estimate.moment - step.true_wrench.moment).norm(),
+            reconstruction_rel_error: step.reconstruction_rel_error,
+        });
+        Ok(())
+    }
+}
+
+/// Every `every`-th step's joint errors, for plots.
+pub struct ErrorSeriesSink {
+    every: usize,
+    pub time_s: Vec<f64>,
+    pub errors: Vec<[f64; 6]>,
+}
+
+impl ErrorSeriesSink {
+    /// Keeps at most about `points` samples of a run of `steps` steps.
+    pub fn new(steps: usize, points: usize) -> Self {
+        let every = steps.div_ceil(points.max(1)).max(1);
+        Self {
+            every,
+            time_s: Vec::with_capacity(steps / every + 1),
+            errors: Vec::with_capacity(steps / every + 1),
+        }
+    }
+}
+
+impl StepSink for ErrorSeriesSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        if step.step % self.every == 0 {
+            let mut e = [0.0; 6];
+            for (i, value) in e.iter_mut().enumerate().take(step.q.len()) {
+                *value = step.desired.q[i] - step.q[i];
+            }
+            self.time_s.push(step.time);
+            self.errors.push(e);
+        }
+        Ok(())
+    }
+}
+
+/// A progress bar on stderr, updated every 1% of the run.
+pub struct ProgressSink {
+    bar: indicatif::ProgressBar,
+    every: usize,
+}
+
+impl ProgressSink {
+    pub fn new(label: &str, steps: usize) -> Self {
+        let bar = indicatif::ProgressBar::new(steps as u64);
+        let style = indicatif::ProgressStyle::with_template(
+            "{prefix:>8} [{bar:40}] {pos}/{len} steps ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ");
+        bar.set_style(style);
+        bar.set_prefix(label.to_string());
+        Self {
+            bar,
+            every: (steps / 100).max(1),
+        }
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish();
+    }
+}
+
+impl StepSink for ProgressSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        if step.step % self.every == 0 {
+            self.bar.set_position(step.step as u64);
+        }
+        Ok(())
+    }
+}
