@@ -141,8 +141,9 @@ pub fn run(
         if let Some(last) = last_step.as_mut() {
             last.qdd.copy_from_slice(&qdd_last);
         }
-        // 2. Reference.
+        // 2. Reference, and the feed direction it prescribes relative to the tool.
         let (tool_reference, desired) = setup.path.reference(time);
+        let feed_in_tool = tool_reference.feed_frame_in_tool();
         for i in 0..n {
             q_d[i] = desired.q[i];
             qd_d[i] = desired.qd[i];
@@ -161,6 +162,7 @@ pub fn run(
                 q: &q_d,
                 qd: &qd_d,
                 qdd: &qdd_d,
+                feed_in_tool,
             };
             controller.update(&measurement, &reference, &mut torque)?;
             if let Some(bad) = torque.iter().position(|u| !u.is_finite()) {
@@ -181,10 +183,11 @@ pub fn run(
                 reconstruction_rel_error = Some(relative_difference(reconstructed, applied));
             }
         }
-        // 4. The plant's inputs: the true wrench at the actual tool pose.
+        // 4. The plant's inputs: the true wrench at the actual tool pose, its feed frame
+        //    turned from the actual tool frame as the path prescribes.
         let true_wrench = setup
             .plant_cutting
-            .wrench_on_tool(time, &tool_actual.rotation);
+            .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool));
         forward_kinematics(model, &q, &mut kinematics);
         frame_jacobian_into(model, &kinematics, model.tool(), &mut jacobian);
         crate::control::idpd::generalized_load(&jacobian, &true_wrench, &mut true_load);

@@ -15,13 +15,17 @@ pub struct Scenario {
     pub start: StartSection,
     pub plant: PlantSection,
     pub controller: ControllerSection,
+    /// Directory `scenario.model` is relative to (the scenario file's; not serialised, so a
+    /// metrics file stays valid on another checkout).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
 }
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSection {
     pub name: String,
-    /// The robot file, relative to the scenario file.
+    /// The robot file, relative to the scenario file (see [`Scenario::model_path`]).
     pub model: PathBuf,
 }
 
@@ -72,10 +76,7 @@ impl Scenario {
             path: path_text.clone(),
             message: e.to_string(),
         })?;
-        if scenario.scenario.model.is_relative() {
-            let base = path.parent().unwrap_or(Path::new("."));
-            scenario.scenario.model = base.join(&scenario.scenario.model);
-        }
+        scenario.base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         scenario.validate(&path_text)?;
         Ok(scenario)
     }
@@ -172,6 +173,11 @@ impl Scenario {
             ));
         }
         Ok(())
+    }
+
+    /// The robot file: `scenario.model` resolved against [`Scenario::base_dir`].
+    pub fn model_path(&self) -> PathBuf {
+        self.base_dir.join(&self.scenario.model)
     }
 
     pub fn gains(&self) -> Gains {

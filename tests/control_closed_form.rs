@@ -98,6 +98,7 @@ fn run(
         q: &Q0,
         qd: &zeros,
         qdd: &zeros,
+        feed_in_tool: nalgebra::UnitQuaternion::identity(),
     };
     let mut torque = vec![0.0; 6];
     let mut last: Option<LastStep> = None;

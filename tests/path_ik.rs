@@ -207,7 +207,10 @@ fn rates_with_a_turning_tool_agree_with_central_differences() {
         worst_qdd = worst_qdd.max(((r_plus.qd - r_minus.qd) / (2.0 * h) - r.qdd).amax());
         compared += 1;
     }
-    println!("turning tool, {compared} times: q'_d {worst_qd:.3e} (relative), q''_d {worst_qdd:.3e} rad/s^2");
+    println!(
+        "turning tool, {compared} times: q'_d {worst_qd:.3e} (relative), \
+         q''_d {worst_qdd:.3e} rad/s^2"
+    );
     assert!(compared > 100);
     assert!(worst_qd < 1e-6 && worst_qdd < 1e-4);
 }

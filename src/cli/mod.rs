@@ -1,6 +1,7 @@
 //! The `millsim` command line. Each subcommand lives in its own file with its arguments;
 //! this file only dispatches and turns errors into a message and a non-zero exit.
 
+mod check;
 mod crosscheck;
 mod emit;
 mod forces;
@@ -40,6 +41,8 @@ enum Command {
     Run(run::RunArgs),
     /// Run IDPD and IDPD-HC on the scenario, compare them, draw the paper's Fig. 7.
     Compare(run::CompareArgs),
+    /// Rerun the scenario of a metrics file and fail when a metric drifts (a CI gate).
+    Check(check::Args),
     /// The tool path (inward spiral on the workpiece) and its inverse kinematics, checked.
     Path(path::Args),
 }
@@ -52,6 +55,7 @@ pub fn main() -> ExitCode {
         Command::Forces(args) => forces::run(args),
         Command::Run(args) => run::run(args),
         Command::Compare(args) => run::compare(args),
+        Command::Check(args) => check::run(args),
         Command::Path(args) => path::run(args),
     };
     match result {

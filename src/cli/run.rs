@@ -71,8 +71,8 @@ pub struct CompareArgs {
 }
 
 /// Everything a run needs, loaded once.
-struct Prepared {
-    scenario: Scenario,
+pub(super) struct Prepared {
+    pub scenario: Scenario,
     file: RobotFile,
     process: MillingProcess,
     path: PlannedPath,
@@ -80,7 +80,7 @@ struct Prepared {
     out: PathBuf,
 }
 
-fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
+pub(super) fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
     let scenario_path = args
         .scenario
         .clone()
@@ -109,8 +109,18 @@ fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
         "{} with the command-line overrides",
         scenario_path.display()
     ))?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("logs")
+            .join(&scenario.scenario.name)
+    });
+    prepare_scenario(scenario, out)
+}
 
-    let model_path = scenario.scenario.model.clone();
+/// Loads the robot file of a validated scenario, plans the path and emits the plant's MJCF
+/// into `out`.
+pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Error> {
+    let model_path = scenario.model_path();
     let model_text = model_path.display().to_string();
     let file = robot_file::load(&model_path)?;
     if scenario.start.initial_offset_rad.len() != file.robot.dof_count() {
@@ -130,11 +140,6 @@ fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
     let spec = PathSpec::from_file(&file, &model_text)?;
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
 
-    let out = args.out.clone().unwrap_or_else(|| {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("logs")
-            .join(&scenario.scenario.name)
-    });
     std::fs::create_dir_all(&out)
         .map_err(|e| Error::io(format!("cannot create {}", out.display()), e))?;
     // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
@@ -152,12 +157,12 @@ fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
 }
 
 /// One controller's run: its metrics and the series for the plot.
-struct Finished {
-    metrics: RunMetrics,
+pub(super) struct Finished {
+    pub metrics: RunMetrics,
     series: ErrorSeriesSink,
 }
 
-fn run_controller(
+pub(super) fn run_controller(
     prepared: &Prepared,
     name: &str,
     interrupt: &AtomicBool,
@@ -210,20 +215,20 @@ fn run_controller(
     })
 }
 
-/// `DIR/metrics.json`.
-#[derive(Serialize)]
-struct MetricsFile<'a> {
-    scenario: &'a Scenario,
-    /// Largest |FK(q_d) - x_d| of the path table, m, and its smallest scaled singular value.
-    runs: BTreeMap<String, &'a RunMetrics>,
+/// `DIR/metrics.json`: the scenario as run (so `millsim check` can rerun it) and the
+/// metrics of every run, keyed by controller name.
+#[derive(Serialize, serde::Deserialize)]
+pub(super) struct MetricsFile {
+    pub scenario: Scenario,
+    pub runs: BTreeMap<String, RunMetrics>,
 }
 
 fn write_metrics(prepared: &Prepared, runs: &[&Finished]) -> Result<PathBuf, Error> {
     let file = MetricsFile {
-        scenario: &prepared.scenario,
+        scenario: prepared.scenario.clone(),
         runs: runs
             .iter()
-            .map(|r| (r.metrics.controller.clone(), &r.metrics))
+            .map(|r| (r.metrics.controller.clone(), r.metrics.clone()))
             .collect(),
     };
     let path = prepared.out.join("metrics.json");
@@ -282,7 +287,7 @@ fn print_common(runs: &[&RunMetrics]) {
     });
 }
 
-fn interrupt_flag() -> &'static AtomicBool {
+pub(super) fn interrupt_flag() -> &'static AtomicBool {
     static FLAG: AtomicBool = AtomicBool::new(false);
     &FLAG
 }

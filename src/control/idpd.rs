@@ -62,7 +62,7 @@ impl Controller for Idpd {
         let tool = frame_pose(&self.dynamics.kinematics, self.model.tool());
         let wrench = self
             .cutting
-            .wrench_on_tool(measurement.time, &tool.rotation);
+            .wrench_on_tool(measurement.time, &(tool.rotation * desired.feed_in_tool));
         // eq. (2): U = M u + psi + G + Q_hat, with Q_hat = -J^T W_hat: one RNEA pass on the
         // kinematics already computed.
         let terms = RneaTerms {

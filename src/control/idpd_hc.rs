@@ -120,7 +120,7 @@ impl Controller for IdpdHc {
             None => {
                 let tool = frame_pose(&self.dynamics.kinematics, self.model.tool());
                 self.cutting
-                    .wrench_on_tool(measurement.time, &tool.rotation)
+                    .wrench_on_tool(measurement.time, &(tool.rotation * desired.feed_in_tool))
             }
         };
         let terms = RneaTerms {

@@ -24,6 +24,7 @@ pub use idpd::Idpd;
 pub use idpd_hc::IdpdHc;
 
 use crate::spatial::Wrench;
+use nalgebra::UnitQuaternion;
 
 /// The diagonal gains of eq. (5).
 #[derive(Clone, Debug, PartialEq)]
@@ -69,12 +70,15 @@ pub struct Measurement<'a> {
     pub last_step: Option<&'a LastStep>,
 }
 
-/// The desired joint trajectory at the control instant.
+/// The desired joint trajectory at the control instant, and the feed direction the path
+/// prescribes (which the empirical load model needs).
 #[derive(Clone, Copy, Debug)]
 pub struct Desired<'a> {
     pub q: &'a [f64],
     pub qd: &'a [f64],
     pub qdd: &'a [f64],
+    /// R_EF: the feed frame F in the tool frame E (a rotation about z_E).
+    pub feed_in_tool: UnitQuaternion<f64>,
 }
 
 /// How the controller estimated the cutting load in its last update.

@@ -2,10 +2,11 @@
 //! process's true coefficients) and what IDPD estimates (with the controller's), from one
 //! function so the two differ only by their coefficients and the pose they are given.
 //!
-//! The feed frame F is taken equal to the tool frame E: the tool path keeps `x_E` along the
-//! feed direction and `z_E` along the tool axis (see `crate::path`), so F = E and the load of
-//! [`super::force`] rotates into the world with the tool's orientation. The tool is in cut for
-//! the whole run (steady engagement at the radial width and axial depth of the process).
+//! The caller gives the orientation of the feed frame F in the world: the tool's orientation
+//! turned about the tool axis to the feed direction, `R_WF = R_WE R_EF`, with `R_EF` from the
+//! path (`crate::path::ToolReference::feed_frame_in_tool`; the identity when the tool's x_E
+//! follows the feed). The tool is in cut for the whole run (steady engagement at the radial
+//! width and axial depth of the process).
 
 use super::engagement::Cutter;
 use super::force::{cutting_load, CuttingLoad};
@@ -55,9 +56,9 @@ impl CuttingModel {
     }
 
     /// The wrench the workpiece exerts on the tool (= on the robot) at time `time`, about the
-    /// tool tip, world axes, for the tool orientation `world_from_tool`.
-    pub fn wrench_on_tool(&self, time: f64, world_from_tool: &UnitQuaternion<f64>) -> Wrench {
-        wrench_about_tip(world_from_tool, &self.load_at(time))
+    /// tool tip, world axes, for the feed frame's orientation `world_from_feed` (R_WF).
+    pub fn wrench_on_tool(&self, time: f64, world_from_feed: &UnitQuaternion<f64>) -> Wrench {
+        wrench_about_tip(world_from_feed, &self.load_at(time))
     }
 }
 

@@ -31,10 +31,10 @@
 //! angles, so they mean the same for any model loaded as a tree of six revolute joints with
 //! the wrist centre at joint 5's origin):
 //!
-//! - **shoulder** = `(p_w - o_1) . u_1`, m: the wrist centre p_w (joint 5's origin) in front
-//!   of (> 0) or behind joint 1's axis, along u_1, the horizontal offset from joint 1's
-//!   axis to joint 2. Zero is the shoulder singularity (wrist centre on axis 1 shifted by
-//!   the offset, i.e. `|p_w - axis 1|` equal to nothing but the offset).
+//! - **shoulder** = `(p_w - o_1) . u_1`, m: how far the wrist centre p_w (joint 5's origin)
+//!   lies in front of (> 0) or behind joint 1's axis, measured along u_1, the unit offset
+//!   from joint 1's axis to joint 2 across the axis. Near zero the wrist centre approaches
+//!   axis 1, the shoulder singularity.
 //! - **elbow** = `(e x f) . (z x d) / (|e| |f| |d|)`, with `e` joint 2 -> joint 3,
 //!   `f` joint 3 -> wrist centre, `d` joint 2 -> wrist centre, z vertical: > 0 when the elbow
 //!   is above the line from the shoulder to the wrist ("elbow up"). Zero is the elbow

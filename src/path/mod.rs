@@ -178,7 +178,8 @@ pub enum PathError {
         found: String,
     },
     #[error(
-        "{file}: joint `{joint}` reaches {:.3} deg at {place}, outside its limits [{:.3}, {:.3}] deg",
+        "{file}: joint `{joint}` reaches {:.3} deg at {place}, outside its limits \
+         [{:.3}, {:.3}] deg",
         .value_rad.to_degrees(),
         .lower_rad.to_degrees(),
         .upper_rad.to_degrees()

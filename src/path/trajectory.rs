@@ -145,12 +145,12 @@ mod tests {
                 heading,
             };
             // Central differences, h = 1e-4 s; truncation h^2/6 |x'''|, rounding ~1e-16 * 1.3 m / h
-        // = 1e-12. On the ramps s''' <= 60 v_r / T^2 * 0.0962 = 0.039 m/s^3 and kappa <= 1/r
-        // = 67 1/m, so |v''| < 0.06 m/s^3 (bound 1e-10 m/s) and |omega''| ~ kappa s''' < 2.6
-        // rad/s^3 (bound 4.3e-9 rad/s); one derivative higher, s'''' <= 60 v_r / T^3 = 0.4
-        // m/s^4 gives 7e-10 m/s^2 and 4.5e-8 rad/s^2. Tolerances: 1e-9 m/s, 2e-8 rad/s,
-        // 2e-7 for the accelerations.
-        let h = 1e-4;
+            // = 1e-12. On the ramps s''' <= 60 v_r / T^2 * 0.0962 = 0.039 m/s^3 and kappa <= 1/r
+            // = 67 1/m, so |v''| < 0.06 m/s^3 (bound 1e-10 m/s) and |omega''| ~ kappa s''' < 2.6
+            // rad/s^3 (bound 4.3e-9 rad/s); one derivative higher, s'''' <= 60 v_r / T^3 = 0.4
+            // m/s^4 gives 7e-10 m/s^2 and 4.5e-8 rad/s^2. Tolerances: 1e-9 m/s, 2e-8 rad/s,
+            // 2e-7 for the accelerations.
+            let h = 1e-4;
             for i in 0..=200 {
                 let t = path.duration() * i as f64 / 200.0;
                 let (a, c, z) = (path.at(t - h), path.at(t), path.at(t + h));

@@ -1,0 +1,213 @@
+//! The closed loop on the real MuJoCo plant, through the binary (the same bridge every user
+//! runs): the paper's comparison on a short scenario, the regression gate, matched
+//! coefficients, divergence and bad scenarios.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn millsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("millsim-lockstep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn text(output: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    )
+}
+
+fn metrics(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
+}
+
+fn joint_array(run: &Value, key: &str) -> Vec<f64> {
+    run[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn compare_reproduces_the_papers_ordering_and_check_gates_it() {
+    let dir = scratch("compare");
+    let out = dir.to_str().unwrap();
+    let run = millsim(&["compare", "--duration", "0.3", "--out", out]);
+    assert!(run.status.success(), "{}", text(&run));
+    assert!(dir.join("fig7_joint_errors.png").metadata().unwrap().len() > 10_000);
+    let m = metrics(&dir);
+    let (idpd, hc) = (&m["runs"]["idpd"], &m["runs"]["idpd-hc"]);
+    for run in [idpd, hc] {
+        assert_eq!(run["steps"], 3000);
+        assert_eq!(run["plant_dt_s"], 1e-4);
+        assert_eq!(run["outcome"], "completed");
+        assert!(run["tool_position_rms_mm"].as_f64().unwrap().is_finite());
+    }
+    // Plant case 1, controllers' estimate case 2: IDPD-HC has the lower error on every joint.
+    let (a, b) = (
+        joint_array(idpd, "rms_error_rad"),
+        joint_array(hc, "rms_error_rad"),
+    );
+    for joint in 0..6 {
+        assert!(
+            b[joint] < a[joint],
+            "joint {}: idpd {:e}, idpd-hc {:e}",
+            joint + 1,
+            a[joint],
+            b[joint]
+        );
+    }
+    // The self-check of the chain (item 4): at rounding level, far below the 1e-8 bound.
+    let reconstruction = hc["reconstruction_rel_error_max"].as_f64().unwrap();
+    assert!(reconstruction <= 1e-8, "{reconstruction:e}");
+    assert!(idpd["reconstruction_rel_error_max"].is_null());
+
+    // The regression gate passes on its own baseline...
+    let baseline = dir.join("metrics.json");
+    let check = millsim(&["check", "--baseline", baseline.to_str().unwrap()]);
+    assert!(check.status.success(), "{}", text(&check));
+    // ...and fails, naming the metric, when the baseline says otherwise.
+    let mut tampered = m.clone();
+    let value = tampered["runs"]["idpd-hc"]["rms_error_rad"][5]
+        .as_f64()
+        .unwrap();
+    tampered["runs"]["idpd-hc"]["rms_error_rad"][5] = Value::from(value * 1.001);
+    let tampered_path = dir.join("tampered.json");
+    std::fs::write(&tampered_path, tampered.to_string()).unwrap();
+    let check = millsim(&["check", "--baseline", tampered_path.to_str().unwrap()]);
+    assert!(!check.status.success());
+    assert!(
+        text(&check).contains("idpd-hc.rms_error_rad[5]"),
+        "{}",
+        text(&check)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn idpd_with_the_true_coefficients_tracks_to_discretisation_error() {
+    // With the plant's own coefficients IDPD's model is exact: what remains is the Euler
+    // step's and the path table's discretisation, ~1e-9 rad here (0.1 ms step, 200 IK nodes
+    // per second). 1e-7 rad is two orders above that and three below IDPD's error with the
+    // wrong coefficients (~1e-4 rad on joints 4-6).
+    let dir = scratch("matched");
+    let run = millsim(&[
+        "run",
+        "--controller",
+        "idpd",
+        "--controller-case",
+        "1",
+        "--duration",
+        "0.3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let m = metrics(&dir);
+    for (joint, rms) in joint_array(&m["runs"]["idpd"], "rms_error_rad")
+        .iter()
+        .enumerate()
+    {
+        assert!(*rms < 1e-7, "joint {}: {rms:e}", joint + 1);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn scenario_with(dir: &Path, from: &str, to: &str) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("models/paper_scenario.toml")).unwrap();
+    assert_eq!(text.matches(from).count(), 1, "'{from}' occurs once");
+    let text = text.replace(from, to).replace(
+        "model = \"table1_robot.toml\"",
+        &format!(
+            "model = \"{}\"",
+            root.join("models/table1_robot.toml").display()
+        ),
+    );
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_diverging_run_stops_with_a_message_and_writes_no_metrics() {
+    let dir = scratch("diverge");
+    let scenario = scenario_with(&dir, "kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,");
+    let out = dir.join("out");
+    let run = millsim(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--duration",
+        "0.2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let message = text(&run);
+    assert!(!run.status.success(), "{message}");
+    assert!(message.contains("diverged at step"), "{message}");
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(
+        !out.join("metrics.json").exists(),
+        "no metrics from a diverged run"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_scenario_values_are_refused_by_name() {
+    let dir = scratch("bad");
+    for (from, to, key) in [
+        ("plant_dt_s = 1e-4", "plant_dt_s = nan", "timing.plant_dt_s"),
+        ("duration_s = 5.0", "duration_s = -1.0", "timing.duration_s"),
+        (
+            "kd_per_s = [300.0,",
+            "kd_per_s = [-300.0,",
+            "controller.kd_per_s",
+        ),
+        (
+            "control_period_steps = 1",
+            "control_period_steps = 0",
+            "timing.control_period_steps",
+        ),
+    ] {
+        let scenario = scenario_with(&dir, from, to);
+        let run = millsim(&[
+            "run",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ]);
+        let message = text(&run);
+        assert!(!run.status.success(), "{to}: {message}");
+        assert!(message.contains(key), "{to}: {message}");
+    }
+    // A flag is validated like the file.
+    let run = millsim(&[
+        "run",
+        "--duration",
+        "0",
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    assert!(
+        !run.status.success() && text(&run).contains("timing.duration_s"),
+        "{}",
+        text(&run)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
