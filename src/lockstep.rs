@@ -190,7 +190,7 @@ pub fn run(
             .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool));
         forward_kinematics(model, &q, &mut kinematics);
         frame_jacobian_into(model, &kinematics, model.tool(), &mut jacobian);
-        crate::control::idpd::generalized_load(&jacobian, &true_wrench, &mut true_load);
+        crate::control::split_law::generalized_load(&jacobian, &true_wrench, &mut true_load);
         // 5. Sinks, then the step.
         let record = StepRecord {
             step,

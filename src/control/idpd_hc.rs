@@ -6,29 +6,18 @@
 //! compensates it at the current configuration, `Q_hat_k = J_E(q_k)^T R_c`. In our sign
 //! convention the wrench on the tool is `W = -R_c`, and `Q = -J^T W`.
 
-use super::idpd::generalized_load;
-use super::{
-    check_gains, pd_acceleration, ControlError, Controller, Desired, Gains, LoadEstimate,
-    Measurement,
-};
+use super::split_law::SplitLaw;
+use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
 use crate::dynamics::rnea::{rnea_at_kinematics, RneaTerms};
-use crate::dynamics::Dynamics;
-use crate::kinematics::{forward_kinematics, frame_jacobian_into, frame_pose};
 use crate::model::RobotModel;
 use crate::spatial::Wrench;
-use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix6, Vector3, Vector6};
 
 pub struct IdpdHc {
-    model: RobotModel,
-    gains: Gains,
-    cutting: CuttingModel,
-    dynamics: Dynamics,
-    u: Vec<f64>,
-    jacobian: DMatrix<f64>,
+    law: SplitLaw,
     /// Q_{k-1} of eq. (10), the paper's sign.
     reconstructed_load: Vec<f64>,
-    estimate: LoadEstimate,
 }
 
 impl IdpdHc {
@@ -47,19 +36,9 @@ impl IdpdHc {
                 got: n,
             });
         }
-        check_gains(&gains, n)?;
         Ok(Self {
-            dynamics: Dynamics::new(&model),
-            u: vec![0.0; n],
-            jacobian: DMatrix::zeros(6, n),
+            law: SplitLaw::new(model, gains, cutting)?,
             reconstructed_load: vec![0.0; n],
-            estimate: LoadEstimate {
-                generalized: vec![0.0; n],
-                ..Default::default()
-            },
-            model,
-            gains,
-            cutting,
         })
     }
 
@@ -68,30 +47,24 @@ impl IdpdHc {
         let Some(last) = measurement.last_step else {
             return Ok(None);
         };
-        forward_kinematics(&self.model, &last.q, &mut self.dynamics.kinematics);
+        let law = &mut self.law;
+        law.set_configuration(&last.q);
         let free = RneaTerms {
-            gravity: self.model.gravity,
+            gravity: law.model.gravity,
             tool_wrench: None,
         };
-        rnea_at_kinematics(&self.model, &mut self.dynamics, &last.qd, &last.qdd, &free);
+        rnea_at_kinematics(&law.model, &mut law.dynamics, &last.qd, &last.qdd, &free);
         for (i, q_load) in self.reconstructed_load.iter_mut().enumerate() {
-            *q_load = last.torque[i] - self.dynamics.tau[i]; // eq. (10)
+            *q_load = last.torque[i] - law.dynamics.tau[i]; // eq. (10)
         }
-        frame_jacobian_into(
-            &self.model,
-            &self.dynamics.kinematics,
-            self.model.tool(),
-            &mut self.jacobian,
-        );
-        let jacobian = Matrix6::from_iterator(self.jacobian.iter().copied());
+        let jacobian = Matrix6::from_iterator(law.jacobian.iter().copied());
         let lu = jacobian.transpose().lu();
         // Q = -J^T W  =>  W = -J^{-T} Q (eq. 11 with R_c = -W).
-        let pivot = lu.u().diagonal().abs().min();
         let Some(solution) = lu.solve(&Vector6::from_column_slice(&self.reconstructed_load)) else {
             return Err(ControlError::SingularJacobian {
                 controller: "idpd-hc",
                 time: measurement.time,
-                pivot,
+                pivot: lu.u().diagonal().abs().min(),
             });
         };
         Ok(Some(Wrench {
@@ -113,46 +86,28 @@ impl Controller for IdpdHc {
         torque: &mut [f64],
     ) -> Result<(), ControlError> {
         let reconstructed = self.reconstruct(measurement)?;
-        pd_acceleration(&self.gains, measurement, desired, &mut self.u);
-        forward_kinematics(&self.model, measurement.q, &mut self.dynamics.kinematics);
+        self.law.set_configuration(measurement.q);
         let wrench = match reconstructed {
             Some(wrench) => wrench,
-            None => {
-                let tool = frame_pose(&self.dynamics.kinematics, self.model.tool());
-                self.cutting
-                    .wrench_on_tool(measurement.time, &(tool.rotation * desired.feed_in_tool))
-            }
+            None => self.law.empirical_wrench(measurement.time, desired),
         };
-        let terms = RneaTerms {
-            gravity: self.model.gravity,
-            tool_wrench: Some(&wrench),
-        };
-        rnea_at_kinematics(
-            &self.model,
-            &mut self.dynamics,
-            measurement.qd,
-            &self.u,
-            &terms,
+        self.law.torque(
+            measurement,
+            desired,
+            wrench,
+            reconstructed.is_some(),
+            torque,
         );
-        torque.copy_from_slice(self.dynamics.tau.as_slice());
-        frame_jacobian_into(
-            &self.model,
-            &self.dynamics.kinematics,
-            self.model.tool(),
-            &mut self.jacobian,
-        );
-        generalized_load(&self.jacobian, &wrench, &mut self.estimate.generalized);
-        self.estimate.wrench = wrench;
-        self.estimate.reconstructed = reconstructed.is_some();
         Ok(())
     }
 
     fn load_estimate(&self) -> &LoadEstimate {
-        &self.estimate
+        self.law.estimate()
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {
-        self.estimate
+        self.law
+            .estimate()
             .reconstructed
             .then_some(self.reconstructed_load.as_slice())
     }

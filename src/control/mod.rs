@@ -18,6 +18,7 @@
 pub mod factory;
 pub mod idpd;
 pub mod idpd_hc;
+pub mod split_law;
 
 pub use factory::{controller_by_name, CONTROLLER_NAMES};
 pub use idpd::Idpd;

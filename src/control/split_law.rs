@@ -1,0 +1,116 @@
+//! The split control law of eqs. (2)-(3) for a load estimate given as a wrench on the tool:
+//! the part IDPD and IDPD-HC share.
+//!
+//! `U = M(q) u + psi(q, q') + G(q) + Q_hat`, `u = q''_d + K_D e' + K_P e`,
+//! `Q_hat = -J_E^T W_hat`: one RNEA pass with the wrench at the tool tip.
+
+use super::{
+    check_gains, pd_acceleration, ControlError, Desired, Gains, LoadEstimate, Measurement,
+};
+use crate::cutting::CuttingModel;
+use crate::dynamics::rnea::{rnea_at_kinematics, RneaTerms};
+use crate::dynamics::Dynamics;
+use crate::kinematics::{forward_kinematics, frame_jacobian_into, frame_pose};
+use crate::model::RobotModel;
+use crate::spatial::Wrench;
+use nalgebra::DMatrix;
+
+pub struct SplitLaw {
+    pub model: RobotModel,
+    gains: Gains,
+    /// The controller's empirical load model (its own coefficients).
+    cutting: CuttingModel,
+    /// Workspace; its kinematics hold the configuration of the last [`SplitLaw::set_configuration`].
+    pub dynamics: Dynamics,
+    u: Vec<f64>,
+    /// J_E at the last configuration set.
+    pub jacobian: DMatrix<f64>,
+    estimate: LoadEstimate,
+}
+
+impl SplitLaw {
+    pub fn new(
+        model: RobotModel,
+        gains: Gains,
+        cutting: CuttingModel,
+    ) -> Result<Self, ControlError> {
+        let n = model.dof_count();
+        check_gains(&gains, n)?;
+        Ok(Self {
+            dynamics: Dynamics::new(&model),
+            u: vec![0.0; n],
+            jacobian: DMatrix::zeros(6, n),
+            estimate: LoadEstimate {
+                generalized: vec![0.0; n],
+                ..Default::default()
+            },
+            model,
+            gains,
+            cutting,
+        })
+    }
+
+    /// FK and J_E at `q`, kept in the workspace for the calls that follow.
+    pub fn set_configuration(&mut self, q: &[f64]) {
+        forward_kinematics(&self.model, q, &mut self.dynamics.kinematics);
+        frame_jacobian_into(
+            &self.model,
+            &self.dynamics.kinematics,
+            self.model.tool(),
+            &mut self.jacobian,
+        );
+    }
+
+    /// The empirical wrench on the tool at the configuration set, its feed frame turned
+    /// from the tool frame as the path prescribes.
+    pub fn empirical_wrench(&self, time: f64, desired: &Desired) -> Wrench {
+        let tool = frame_pose(&self.dynamics.kinematics, self.model.tool());
+        self.cutting
+            .wrench_on_tool(time, &(tool.rotation * desired.feed_in_tool))
+    }
+
+    /// eq. (2) at the measured state, compensating `wrench` (the configuration set must be
+    /// `measurement.q`). `reconstructed` labels where the estimate came from.
+    pub fn torque(
+        &mut self,
+        measurement: &Measurement,
+        desired: &Desired,
+        wrench: Wrench,
+        reconstructed: bool,
+        torque: &mut [f64],
+    ) {
+        pd_acceleration(&self.gains, measurement, desired, &mut self.u);
+        let terms = RneaTerms {
+            gravity: self.model.gravity,
+            tool_wrench: Some(&wrench),
+        };
+        rnea_at_kinematics(
+            &self.model,
+            &mut self.dynamics,
+            measurement.qd,
+            &self.u,
+            &terms,
+        );
+        torque.copy_from_slice(self.dynamics.tau.as_slice());
+        generalized_load(&self.jacobian, &wrench, &mut self.estimate.generalized);
+        self.estimate.wrench = wrench;
+        self.estimate.reconstructed = reconstructed;
+    }
+
+    pub fn estimate(&self) -> &LoadEstimate {
+        &self.estimate
+    }
+}
+
+/// The paper's `Q = -J^T W` for a wrench W on the tool (J rows: linear, angular).
+pub fn generalized_load(jacobian: &DMatrix<f64>, wrench: &Wrench, q_load: &mut [f64]) {
+    for (k, value) in q_load.iter_mut().enumerate() {
+        let column = jacobian.column(k);
+        *value = -(column[0] * wrench.force.x
+            + column[1] * wrench.force.y
+            + column[2] * wrench.force.z
+            + column[3] * wrench.moment.x
+            + column[4] * wrench.moment.y
+            + column[5] * wrench.moment.z);
+    }
+}
