@@ -6,7 +6,8 @@ use crate::cutting::{
     average_load, timing, AverageInputs, Cutter, CuttingLoad, ProcessError, SpindleTiming,
 };
 use crate::model::process::{load_process, CuttingCase, MillingProcess};
-use crate::report::forces_plot::{plot_forces, ForceSeries, ForcesFigure, PlotFormat};
+use crate::report::forces_plot::{plot_forces, ForceSeries, ForcesFigure};
+use crate::report::plot_common::PlotFormat;
 use crate::report::ReportError;
 use crate::Error;
 use std::fmt::Write as _;

@@ -4,8 +4,8 @@
 
 use crate::model::robot_file;
 use crate::path::{plan, PathSpec, PlannedPath, ToolHeading};
-use crate::report::forces_plot::PlotFormat;
 use crate::report::path_plot::{plot_path, PathFigure};
+use crate::report::plot_common::PlotFormat;
 use crate::report::ReportError;
 use crate::Error;
 use std::fmt::Write as _;

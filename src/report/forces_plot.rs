@@ -4,7 +4,7 @@
 //! The format follows the file name: `.png` (raster; text drawn with DejaVu Sans from the
 //! `dejavu` crate, so no system font is needed) or `.svg`.
 
-use super::plot_common::{register_fonts, tick_formatter};
+use super::plot_common::{render, tick_formatter, DrawResult, Figure};
 use super::ReportError;
 use crate::cutting::CuttingLoad;
 use plotters::coord::Shift;
@@ -20,29 +20,6 @@ pub struct ForceSeries<'a> {
     pub time: &'a [f64],
     /// The load at each sample (same length as `time`).
     pub loads: &'a [CuttingLoad],
-}
-
-/// Image format, from the file name's extension.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PlotFormat {
-    Png,
-    Svg,
-}
-
-impl PlotFormat {
-    pub fn from_path(path: &Path) -> Result<Self, ReportError> {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase);
-        match ext.as_deref() {
-            Some("png") => Ok(PlotFormat::Png),
-            Some("svg") => Ok(PlotFormat::Svg),
-            _ => Err(ReportError::UnsupportedFormat {
-                path: path.display().to_string(),
-            }),
-        }
-    }
 }
 
 /// Width and height of the figure, px.
@@ -70,23 +47,12 @@ pub struct ForcesFigure<'a> {
 
 /// Writes the figure to `path` (`.png` or `.svg`).
 pub fn plot_forces(path: &Path, figure: &ForcesFigure<'_>) -> Result<(), ReportError> {
-    let format = PlotFormat::from_path(path)?;
-    register_fonts();
-    let draw_error = |message: String| ReportError::Draw {
-        path: path.display().to_string(),
-        message,
-    };
-    match format {
-        PlotFormat::Png => {
-            let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
-        PlotFormat::Svg => {
-            let root = SVGBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
+    render(path, SIZE, figure)
+}
+
+impl Figure for ForcesFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        draw(root, self)
     }
 }
 
@@ -224,6 +190,7 @@ fn draw<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::plot_common::PlotFormat;
 
     #[test]
     fn format_from_extension() {

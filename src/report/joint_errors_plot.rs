@@ -26,10 +26,9 @@
 //! with one legend under the title for all panels. Series of up to about 10k points each draw
 //! as they are; the caller decimates longer runs. Non-finite samples are skipped.
 //!
-//! The format follows the file name (`.png` or `.svg`, see [`PlotFormat`]).
+//! The format follows the file name (`.png` or `.svg`, see [`super::plot_common::PlotFormat`]).
 
-use super::forces_plot::PlotFormat;
-use super::plot_common::{padded_range, register_fonts, tick_formatter};
+use super::plot_common::{padded_range, render, tick_formatter, DrawResult, Figure};
 use super::ReportError;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -82,27 +81,15 @@ const LOOKS: [(RGBColor, Option<(i32, i32)>); 4] = [
 
 /// Writes the figure to `path` (`.png` or `.svg`).
 pub fn plot_joint_errors(path: &Path, figure: &JointErrorsFigure<'_>) -> Result<(), ReportError> {
-    let format = PlotFormat::from_path(path)?;
-    register_fonts();
-    let draw_error = |message: String| ReportError::Draw {
-        path: path.display().to_string(),
-        message,
-    };
-    match format {
-        PlotFormat::Png => {
-            let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
-        PlotFormat::Svg => {
-            let root = SVGBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
+    render(path, SIZE, figure)
+}
+
+impl Figure for JointErrorsFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        draw(root, self)
     }
 }
 
-type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The time windows of the two columns, s.

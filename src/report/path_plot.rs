@@ -3,10 +3,9 @@
 //! outline, the tool's circle at the start and the end, and the direction of travel); on the
 //! right q_d(t) of the six joints, one panel each, in degrees.
 //!
-//! The format follows the file name (`.png` or `.svg`, see [`PlotFormat`]).
+//! The format follows the file name (`.png` or `.svg`, see [`super::plot_common::PlotFormat`]).
 
-use super::forces_plot::PlotFormat;
-use super::plot_common::{padded_range, register_fonts, tick_formatter};
+use super::plot_common::{padded_range, render, tick_formatter, DrawResult, Figure};
 use super::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -46,27 +45,14 @@ const FACE_COLOR: RGBColor = RGBColor(120, 120, 120);
 
 /// Writes the figure to `path` (`.png` or `.svg`).
 pub fn plot_path(path: &Path, figure: &PathFigure<'_>) -> Result<(), ReportError> {
-    let format = PlotFormat::from_path(path)?;
-    register_fonts();
-    let draw_error = |message: String| ReportError::Draw {
-        path: path.display().to_string(),
-        message,
-    };
-    match format {
-        PlotFormat::Png => {
-            let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
-        PlotFormat::Svg => {
-            let root = SVGBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, figure).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
-        }
-    }
+    render(path, SIZE, figure)
 }
 
-type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+impl Figure for PathFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        draw(root, self)
+    }
+}
 
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,

@@ -3,8 +3,67 @@
 //! Text is drawn with DejaVu Sans from the `dejavu` crate, registered once per process
 //! under the family name "sans-serif", so no system font is needed.
 
+use super::ReportError;
+use plotters::coord::Shift;
+use plotters::prelude::{
+    BitMapBackend, DrawingArea, DrawingAreaErrorKind, DrawingBackend, IntoDrawingArea, SVGBackend,
+};
 use plotters::style::{register_font, FontStyle};
+use std::path::Path;
 use std::sync::Once;
+
+/// What a figure's drawing returns on any backend.
+pub type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+/// A figure that draws itself on any plotters backend.
+pub trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB>;
+}
+
+/// Image format, from the file name's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlotFormat {
+    Png,
+    Svg,
+}
+
+impl PlotFormat {
+    pub fn from_path(path: &Path) -> Result<Self, ReportError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => Ok(PlotFormat::Png),
+            Some("svg") => Ok(PlotFormat::Svg),
+            _ => Err(ReportError::UnsupportedFormat {
+                path: path.display().to_string(),
+            }),
+        }
+    }
+}
+
+/// Writes `figure` to `path` (`.png` or `.svg`), `size` pixels.
+pub fn render(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(), ReportError> {
+    let format = PlotFormat::from_path(path)?;
+    register_fonts();
+    let draw_error = |message: String| ReportError::Draw {
+        path: path.display().to_string(),
+        message,
+    };
+    match format {
+        PlotFormat::Png => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
+            root.present().map_err(|e| draw_error(e.to_string()))
+        }
+        PlotFormat::Svg => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
+            root.present().map_err(|e| draw_error(e.to_string()))
+        }
+    }
+}
 
 static FONTS: Once = Once::new();
 
