@@ -292,6 +292,26 @@ fn a_workpiece_out_of_reach_is_refused_naming_the_key() {
 }
 
 #[test]
+fn a_path_without_a_workpiece_box_is_refused_naming_the_section() {
+    let mut table: toml::Table = toml::from_str(&model_text()).unwrap();
+    table.remove("workpiece");
+    let without = toml::to_string(&table).unwrap();
+    let only_material = format!("{without}\n[workpiece]\nmaterial = \"Ti6Al4V\"\n");
+    for text in [without, only_material] {
+        match PathSpec::from_file(&load(&text), "test.toml") {
+            Err(e @ PathError::Model(_)) => {
+                let message = e.to_string();
+                assert!(
+                    message.contains("test.toml") && message.contains("`[workpiece]`"),
+                    "{message}"
+                );
+            }
+            other => panic!("expected a model error, got {other:?}"),
+        }
+    }
+}
+
+#[test]
 fn a_tool_turning_with_the_feed_is_refused_near_the_wrist_singularity() {
     // The reason for the default `tool_heading = "fixed"`: turning E with the feed swings
     // the wrist centre around the tip once per turn and through theta_5 ~ 0.

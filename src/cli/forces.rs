@@ -211,7 +211,7 @@ fn plot_notes(
             process.workpiece_material,
             round6(process.tool.diameter * 1e3),
             process.tool.teeth,
-            round6(process.tool.helix_angle.to_degrees()),
+            round6(process.helix_angle.to_degrees()),
             round6(process.radial_width * 1e3),
             round6(process.axial_depth * 1e3),
             round6(cutter.spec().feed_per_tooth * 1e3),

@@ -54,7 +54,7 @@ impl CutterSpec {
         Self {
             diameter: process.tool.diameter,
             teeth: process.tool.teeth,
-            helix_angle: process.tool.helix_angle,
+            helix_angle: process.helix_angle,
             axial_depth: process.axial_depth,
             axial_slices: process.axial_slices,
             radial_width: process.radial_width,

@@ -21,14 +21,13 @@ pub mod mjcf;
 pub mod urdf;
 pub mod xml;
 
-use crate::model::robot_file::{section, RobotFile};
+use crate::model::process::{tool_from_table, Tool};
+use crate::model::robot_file::RobotFile;
+use crate::model::workcell::{workcell_from_table, WorkBox};
 use crate::model::{ModelError, RobotModel};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
-
-const MM: f64 = 1e-3;
 
 /// Name of the MJCF site (and of the URDF link) at the tool frame E.
 pub const TOOL_TIP: &str = "tool_tip";
@@ -90,6 +89,18 @@ pub struct ToolGeometry {
     pub overall_length_m: f64,
 }
 
+impl ToolGeometry {
+    /// The drawing of a loaded tool.
+    pub fn of(tool: &Tool) -> Self {
+        Self {
+            cutting_diameter_m: tool.diameter,
+            flute_length_m: tool.flute_length,
+            shank_diameter_m: tool.shank_diameter,
+            overall_length_m: tool.overall_length,
+        }
+    }
+}
+
 /// A box drawn in the scene (the workpiece, the clamping platform).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VisualBox {
@@ -101,6 +112,22 @@ pub struct VisualBox {
     /// Pose of the box centre (axes along its edges) in the body frame or the world.
     pub pose: Isometry3<f64>,
     pub rgba: [f64; 4],
+}
+
+impl VisualBox {
+    /// A box of the work cell, fixed to the world.
+    pub fn of_work_box(name: &str, work_box: &WorkBox, rgba: [f64; 4]) -> Self {
+        Self {
+            name: name.to_string(),
+            body: None,
+            size_m: work_box.size.into(),
+            pose: Isometry3::from_parts(
+                Translation3::from(work_box.center()),
+                UnitQuaternion::identity(),
+            ),
+            rgba,
+        }
+    }
 }
 
 /// What the emitted files show besides the robot: visual only, no mass, no collision.
@@ -194,164 +221,30 @@ pub fn write_files(
     Ok(paths)
 }
 
-/// `[tool]` keys this module reads (the typed, validated `[tool]` lives in
-/// `crate::model::process`; the other keys are left to it).
-#[derive(Deserialize, Debug)]
-struct ToolDims {
-    cutting_diameter_mm: f64,
-    #[serde(default)]
-    shank_diameter_mm: Option<f64>,
-    overall_length_mm: f64,
-    #[serde(default)]
-    flute_length_mm: Option<f64>,
-}
-
-/// `[workpiece]`: a box whose top face centre is given in the base frame, edges along the
-/// base axes (l along x, w along y, c along z). Without `size_mm` or
-/// `top_face_center_mm` nothing is drawn.
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-struct WorkpieceSection {
-    #[serde(default)]
-    #[allow(dead_code)]
-    material: Option<String>,
-    #[serde(default)]
-    #[allow(dead_code)]
-    hardness_hb: Option<f64>,
-    #[serde(default)]
-    size_mm: Option<[f64; 3]>,
-    #[serde(default)]
-    top_face_center_mm: Option<[f64; 3]>,
-}
-
-/// `[platform]`: the clamping platform under the workpiece, the same kind of box.
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-struct PlatformSection {
-    #[serde(default)]
-    #[allow(dead_code)]
-    material: Option<String>,
-    #[serde(default)]
-    size_mm: Option<[f64; 3]>,
-    #[serde(default)]
-    top_face_center_mm: Option<[f64; 3]>,
-}
-
 /// Colours of the scene (visual only).
 const RGBA_WORKPIECE: [f64; 4] = [0.62, 0.64, 0.68, 1.0];
 const RGBA_PLATFORM: [f64; 4] = [0.3, 0.32, 0.36, 1.0];
 pub(crate) const RGBA_FLUTES: [f64; 4] = [0.85, 0.85, 0.9, 1.0];
 pub(crate) const RGBA_SHANK: [f64; 4] = [0.55, 0.55, 0.6, 1.0];
 
-/// Reads the scene out of a loaded model file: `[tool]` (cutting_diameter_mm,
-/// overall_length_mm, and when present shank_diameter_mm, flute_length_mm),
-/// `[workpiece]` and `[platform]` (size_mm, top_face_center_mm; material and, for the
-/// workpiece, hardness_hb are accepted and not used). Absent sections draw nothing.
+/// Reads the scene out of a loaded model file: the tool of `[tool]` (read by
+/// [`crate::model::process`]) and the boxes of `[workpiece]` and `[platform]` (read by
+/// [`crate::model::workcell`]). Absent sections draw nothing; `[process]` is not needed.
 /// `path` only labels the messages.
 pub fn scene_from_file(file: &RobotFile, path: &str) -> Result<Scene, ModelError> {
-    let mut scene = Scene::default();
-    if file.table.contains_key("tool") {
-        let dims: ToolDims = section(&file.table, "tool", path)?;
-        scene.tool = Some(tool_geometry(&dims, path)?);
-    }
-    if file.table.contains_key("workpiece") {
-        let w: WorkpieceSection = section(&file.table, "workpiece", path)?;
-        if let Some(b) = top_face_box(
-            "workpiece",
-            w.size_mm,
-            w.top_face_center_mm,
-            RGBA_WORKPIECE,
-            path,
-        )? {
-            scene.boxes.push(b);
-        }
-    }
-    if file.table.contains_key("platform") {
-        let p: PlatformSection = section(&file.table, "platform", path)?;
-        if let Some(b) = top_face_box(
-            "platform",
-            p.size_mm,
-            p.top_face_center_mm,
-            RGBA_PLATFORM,
-            path,
-        )? {
-            scene.boxes.push(b);
-        }
-    }
-    Ok(scene)
-}
-
-fn positive(path: &str, key: &str, value: f64) -> Result<f64, ModelError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(ModelError::BadValue {
-            path: path.to_string(),
-            key: key.to_string(),
-            value: value.to_string(),
-            reason: "must be a positive finite number".into(),
-        })
-    }
-}
-
-fn tool_geometry(dims: &ToolDims, path: &str) -> Result<ToolGeometry, ModelError> {
-    let cutting = positive(path, "tool.cutting_diameter_mm", dims.cutting_diameter_mm)?;
-    let overall = positive(path, "tool.overall_length_mm", dims.overall_length_mm)?;
-    let shank = match dims.shank_diameter_mm {
-        Some(v) => positive(path, "tool.shank_diameter_mm", v)?,
-        None => cutting,
-    };
-    let flute = match dims.flute_length_mm {
-        Some(v) => positive(path, "tool.flute_length_mm", v)?,
-        None => overall,
-    };
-    if flute > overall {
-        return Err(ModelError::BadValue {
-            path: path.to_string(),
-            key: "tool.flute_length_mm".into(),
-            value: flute.to_string(),
-            reason: format!("longer than tool.overall_length_mm = {overall}"),
-        });
-    }
-    Ok(ToolGeometry {
-        cutting_diameter_m: cutting * MM,
-        flute_length_m: flute * MM,
-        shank_diameter_m: shank * MM,
-        overall_length_m: overall * MM,
+    let tool = tool_from_table(&file.table, path)?;
+    let cell = workcell_from_table(&file.table, path)?;
+    let boxes = [
+        ("workpiece", cell.workpiece, RGBA_WORKPIECE),
+        ("platform", cell.platform, RGBA_PLATFORM),
+    ]
+    .into_iter()
+    .filter_map(|(name, work_box, rgba)| Some(VisualBox::of_work_box(name, &work_box?, rgba)))
+    .collect();
+    Ok(Scene {
+        tool: tool.as_ref().map(ToolGeometry::of),
+        boxes,
     })
-}
-
-fn top_face_box(
-    name: &str,
-    size_mm: Option<[f64; 3]>,
-    top_face_center_mm: Option<[f64; 3]>,
-    rgba: [f64; 4],
-    path: &str,
-) -> Result<Option<VisualBox>, ModelError> {
-    let (Some(size_mm), Some(top_mm)) = (size_mm, top_face_center_mm) else {
-        return Ok(None);
-    };
-    for (i, v) in size_mm.iter().enumerate() {
-        positive(path, &format!("{name}.size_mm[{i}]"), *v)?;
-    }
-    if let Some(v) = top_mm.iter().find(|v| !v.is_finite()) {
-        return Err(ModelError::BadValue {
-            path: path.to_string(),
-            key: format!("{name}.top_face_center_mm"),
-            value: format!("{top_mm:?}"),
-            reason: format!("{v} is not a finite number"),
-        });
-    }
-    let size_m = size_mm.map(|v| v * MM);
-    let top = Vector3::from(top_mm) * MM;
-    let center = top - Vector3::new(0.0, 0.0, size_m[2] / 2.0);
-    Ok(Some(VisualBox {
-        name: name.to_string(),
-        body: None,
-        size_m,
-        pose: Isometry3::from_parts(Translation3::from(center), UnitQuaternion::identity()),
-        rgba,
-    }))
 }
 
 /// The name a model frame gets in the emitted files: the tool frame is `tool_tip`, the
@@ -491,8 +384,9 @@ mod tests {
     use super::*;
     use crate::model::robot_file;
     use crate::model::{Body, Frame, Joint, JointKind, JointPassive, RigidInertia};
-    use nalgebra::{Matrix3, Unit};
+    use nalgebra::{Matrix3, Unit, Vector3};
 
+    const MM: f64 = 1e-3;
     const TABLE1: &str = include_str!("../../models/table1_robot.toml");
 
     fn table1() -> RobotFile {
@@ -568,6 +462,12 @@ mod tests {
     fn scene_sections_are_optional_and_checked() {
         let scene = variant(&["workpiece", "platform", "tool"], "").unwrap();
         assert_eq!(scene, Scene::default());
+        // Emission reads [tool] on its own: no [process] needed.
+        let without_process = variant(&["process", "cutting_case", "path"], "").unwrap();
+        assert_eq!(
+            without_process,
+            scene_from_file(&table1(), "table1_robot.toml").unwrap()
+        );
         // A workpiece without its box keys draws nothing.
         let scene = variant(&["workpiece"], "\n[workpiece]\nmaterial = \"Ti6Al4V\"\n").unwrap();
         assert_eq!(scene.boxes.len(), 1);

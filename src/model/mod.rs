@@ -11,12 +11,16 @@
 //! - `frames` are extra named frames fixed to a body (the DH frames of the paper, the
 //!   tool frame E): they carry no mass.
 //!
-//! Loaders: [`robot_file`] (the Table 1 TOML file, standard DH) and [`urdf_import`].
+//! Loaders: [`robot_file`] (the Table 1 TOML file, standard DH) and [`urdf_import`]. The
+//! other sections of the TOML file each have one reader beside their data types:
+//! [`process`] (`[tool]`, `[process]`, `[[cutting_case]]`) and [`workcell`] (`[workpiece]`,
+//! `[platform]`).
 
 pub mod inertia;
 pub mod process;
 pub mod robot_file;
 pub mod urdf_import;
+pub mod workcell;
 
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
 

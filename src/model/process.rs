@@ -86,19 +86,21 @@ pub struct CuttingCaseSection {
     pub kae_n_per_mm: f64,
 }
 
-/// A flat end mill, SI.
+/// A flat end mill, SI: `[tool]` and nothing else (its helix angle is a key of
+/// `[process]`, so it is [`MillingProcess::helix_angle`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tool {
     pub material: String,
-    /// D, m.
+    /// D (D_1 of Table 1), m.
     pub diameter: f64,
+    /// D_2 of Table 1, m.
     pub shank_diameter: f64,
+    /// L_1 of Table 1, from the tip, m.
     pub overall_length: f64,
+    /// L_2 of Table 1, from the tip, m; at most `overall_length`.
     pub flute_length: f64,
     /// Z.
     pub teeth: usize,
-    /// Helix angle beta of the flutes, rad (0: straight flutes). From `process.helix_angle_deg`.
-    pub helix_angle: f64,
 }
 
 /// Direction of the cut relative to the feed.
@@ -169,6 +171,9 @@ pub struct CuttingCase {
 #[derive(Clone, Debug, PartialEq)]
 pub struct MillingProcess {
     pub tool: Tool,
+    /// Helix angle beta of the tool's flutes, rad (0: straight flutes). From
+    /// `process.helix_angle_deg`.
+    pub helix_angle: f64,
     pub workpiece_material: String,
     pub coolant: Option<String>,
     /// v_c, m/s.
@@ -197,30 +202,36 @@ impl MillingProcess {
     }
 }
 
-/// Converts the three sections to SI and validates them; `path` labels the messages.
-pub fn process_from_sections(
-    path: &str,
-    tool: ToolSection,
-    process: ProcessSection,
-    cases: Vec<CuttingCaseSection>,
-) -> Result<MillingProcess, ModelError> {
-    let bad = |key: &str, value: String, reason: &str| ModelError::BadValue {
+/// `ModelError::BadValue` of `key` in file `path`.
+fn bad_value(path: &str, key: &str, value: String, reason: &str) -> ModelError {
+    ModelError::BadValue {
         path: path.to_string(),
         key: key.to_string(),
         value,
         reason: reason.to_string(),
-    };
-    let positive = |key: &str, value: f64| -> Result<f64, ModelError> {
-        if !value.is_finite() {
-            Err(bad(key, value.to_string(), "must be a finite number"))
-        } else if value <= 0.0 {
-            Err(bad(key, value.to_string(), "must be positive"))
-        } else {
-            Ok(value)
-        }
-    };
+    }
+}
 
-    // [tool]
+/// `value` if it is finite and positive, else the error naming `key`.
+fn positive(path: &str, key: &str, value: f64) -> Result<f64, ModelError> {
+    if !value.is_finite() {
+        Err(bad_value(
+            path,
+            key,
+            value.to_string(),
+            "must be a finite number",
+        ))
+    } else if value <= 0.0 {
+        Err(bad_value(path, key, value.to_string(), "must be positive"))
+    } else {
+        Ok(value)
+    }
+}
+
+/// Converts `[tool]` to SI and validates it; `path` labels the messages.
+pub fn tool_from_section(path: &str, tool: &ToolSection) -> Result<Tool, ModelError> {
+    let bad = |key: &str, value: String, reason: &str| bad_value(path, key, value, reason);
+    let positive = |key: &str, value: f64| positive(path, key, value);
     let diameter = positive("tool.cutting_diameter_mm", tool.cutting_diameter_mm)? * MM;
     let shank_diameter = positive("tool.shank_diameter_mm", tool.shank_diameter_mm)? * MM;
     let overall_length = positive("tool.overall_length_mm", tool.overall_length_mm)? * MM;
@@ -242,7 +253,39 @@ pub fn process_from_sections(
             &format!("must be a whole number from 1 to {MAX_TEETH}"),
         ));
     }
-    let teeth = tool.teeth as usize;
+    Ok(Tool {
+        material: tool.material.clone(),
+        diameter,
+        shank_diameter,
+        overall_length,
+        flute_length,
+        teeth: tool.teeth as usize,
+    })
+}
+
+/// Reads `[tool]` out of a parsed model file, if it has one, ignoring every other section;
+/// `path` labels the messages.
+pub fn tool_from_table(table: &toml::Table, path: &str) -> Result<Option<Tool>, ModelError> {
+    if !table.contains_key("tool") {
+        return Ok(None);
+    }
+    let tool: ToolSection = section(table, "tool", path)?;
+    tool_from_section(path, &tool).map(Some)
+}
+
+/// Converts the three sections to SI and validates them; `path` labels the messages.
+pub fn process_from_sections(
+    path: &str,
+    tool: ToolSection,
+    process: ProcessSection,
+    cases: Vec<CuttingCaseSection>,
+) -> Result<MillingProcess, ModelError> {
+    let bad = |key: &str, value: String, reason: &str| bad_value(path, key, value, reason);
+    let positive = |key: &str, value: f64| positive(path, key, value);
+
+    // [tool]
+    let converted_tool = tool_from_section(path, &tool)?;
+    let (diameter, flute_length) = (converted_tool.diameter, converted_tool.flute_length);
 
     // [process]
     let helix_deg = process.helix_angle_deg;
@@ -384,15 +427,8 @@ pub fn process_from_sections(
     }
 
     Ok(MillingProcess {
-        tool: Tool {
-            material: tool.material,
-            diameter,
-            shank_diameter,
-            overall_length,
-            flute_length,
-            teeth,
-            helix_angle: helix_deg.to_radians(),
-        },
+        tool: converted_tool,
+        helix_angle: helix_deg.to_radians(),
         workpiece_material: process.workpiece_material,
         coolant: process.coolant,
         cutting_speed,
@@ -608,6 +644,24 @@ mod tests {
         let text = with_line("axial_slices", "axial_slices = 20\nspindle_rpm = 2000");
         let err = parse_process(&text, "x.toml").unwrap_err();
         assert!(err.to_string().contains("spindle_rpm"), "{err}");
+    }
+
+    #[test]
+    fn tool_is_read_without_process() {
+        let mut table: toml::Table = toml::from_str(&model_text()).unwrap();
+        let full = process_from_table(&table, "x.toml").unwrap();
+        table.remove("process");
+        table.remove("cutting_case");
+        let tool = tool_from_table(&table, "x.toml").unwrap();
+        assert_eq!(tool, Some(full.tool));
+        table.remove("tool");
+        assert_eq!(tool_from_table(&table, "x.toml").unwrap(), None);
+        let mut table: toml::Table = toml::from_str(&with_line("teeth", "teeth = 0")).unwrap();
+        table.remove("process");
+        match tool_from_table(&table, "x.toml") {
+            Err(ModelError::BadValue { key, .. }) => assert_eq!(key, "tool.teeth"),
+            other => panic!("expected BadValue, got {other:?}"),
+        }
     }
 
     #[test]

@@ -48,7 +48,7 @@ pub use checks::{Located, PathReport};
 pub use curve::{CurvePoint, Spiral, Turn};
 pub use ik::{Branch, BranchIndicators, IkSettings, Joints, PoseIk};
 pub use plan::{plan, PlannedPath};
-pub use spec::{PathSpec, Workpiece};
+pub use spec::PathSpec;
 pub use table::{JointReference, JointSample, JointTrajectory};
 pub use timing::{PathProgress, SpeedRamp};
 pub use trajectory::{ToolHeading, ToolReference, ToolTrajectory};

@@ -1,6 +1,6 @@
 //! The path as the model file describes it: `[path]` (the spiral, the ramps, the seed
 //! configuration and its branch, the checks' scaling and margin), the face it lies on
-//! (`[workpiece]`: size_mm, top_face_center_mm) and the process numbers it uses
+//! (`[workpiece]` through [`crate::model::workcell`]) and the process numbers it uses
 //! (`[process]` through [`crate::model::process`]: the feed velocity v_r, the radial width B
 //! as the default pitch, the axial depth as the default tip depth; `[tool]`: the diameter).
 //! Converted to SI once; every value is checked, and a bad one is refused with the key as
@@ -13,6 +13,8 @@ use super::trajectory::{ToolHeading, ToolTrajectory};
 use super::PathError;
 use crate::model::process::{process_from_table, MillingMode};
 use crate::model::robot_file::{section, RobotFile};
+use crate::model::workcell::{workcell_from_table, WorkBox};
+use crate::model::ModelError;
 use nalgebra::Vector3;
 use serde::Deserialize;
 
@@ -51,28 +53,13 @@ pub struct PathSection {
     pub singular_value_margin: f64,
 }
 
-/// `[workpiece]`, the keys the path reads (the others belong to the scene and the process).
-#[derive(Deserialize, Debug, Clone, PartialEq)]
-struct WorkpieceKeys {
-    size_mm: [f64; 3],
-    top_face_center_mm: [f64; 3],
-}
-
-/// The workpiece box, SI, base frame: edges along the base axes.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Workpiece {
-    /// l, w, c (along x, y, z), m.
-    pub size: Vector3<f64>,
-    /// Centre of the top face, m.
-    pub top_face_center: Vector3<f64>,
-}
-
 /// Everything needed to build the path and check it, SI, validated.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PathSpec {
     /// The model file, to label messages.
     pub file: String,
-    pub workpiece: Workpiece,
+    /// The workpiece box, base frame; the path lies on its top face.
+    pub workpiece: WorkBox,
     /// Centre of the spiral: the top face centre lowered by the tip depth, m.
     pub centre: Vector3<f64>,
     pub start_radius: f64,
@@ -111,8 +98,15 @@ impl PathSpec {
     pub fn from_file(robot_file: &RobotFile, file: &str) -> Result<Self, PathError> {
         let table = &robot_file.table;
         let keys: PathSection = section(table, "path", file)?;
-        // Unknown keys of [workpiece] (material, hardness) are left to their readers.
-        let workpiece: WorkpieceKeys = section(table, "workpiece", file)?;
+        let workpiece =
+            workcell_from_table(table, file)?
+                .workpiece
+                .ok_or_else(|| ModelError::Syntax {
+                    path: file.to_string(),
+                    message: "the path needs `[workpiece]` with `size_mm` and \
+                              `top_face_center_mm`: it lies on the workpiece's top face"
+                        .to_string(),
+                })?;
         let process = process_from_table(table, file)?;
         let bad = |key: &str, value: String, reason: &str| PathError::BadValue {
             file: file.to_string(),
@@ -133,18 +127,6 @@ impl PathSpec {
             } else {
                 Err(bad(key, value.to_string(), "must be positive"))
             }
-        };
-
-        // [workpiece]
-        for (i, v) in workpiece.size_mm.iter().enumerate() {
-            positive(&format!("workpiece.size_mm[{i}]"), *v)?;
-        }
-        for (i, v) in workpiece.top_face_center_mm.iter().enumerate() {
-            finite(&format!("workpiece.top_face_center_mm[{i}]"), *v)?;
-        }
-        let workpiece = Workpiece {
-            size: Vector3::from(workpiece.size_mm) * MM,
-            top_face_center: Vector3::from(workpiece.top_face_center_mm) * MM,
         };
 
         // [path]
