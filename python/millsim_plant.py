@@ -329,9 +329,11 @@ def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -
     Numpy views into mjData (valid while `data` lives; MuJoCo never reallocates them):
     qpos, qvel, qacc, ctrl; site_xpos (3) and site_xmat (9, row-major) of the site;
     body_xipos (3, the centre of mass) and body_xfrc_applied (6: force, torque) of the
-    site's body; warning_number and warning_lastinfo (int32, one per mjtWarning).
-    Also the step functions (mujoco.mj_step1, mujoco.mj_step2), the indices of the
-    divergence warnings by name, the site's body name and the actuator names.
+    site's body; warning_number and warning_lastinfo (int32, one per mjtWarning);
+    joint_xaxis and joint_xanchor (njnt x 3: each joint's axis and anchor in the world after
+    the position stage). Also the step functions (mujoco.mj_step1, mujoco.mj_step2), the
+    indices of the divergence warnings by name, the site's body name, the actuator names,
+    and the joint id and type of every dof.
     """
     site = mujoco.mj_name2id(model, _OBJ_SITE, site_name)
     if site < 0:
@@ -355,5 +357,13 @@ def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -
         "body_name": _name(model, _OBJ_BODY, body),
         "actuator_names": [
             _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)
+        ],
+        "njnt": int(model.njnt),
+        "joint_xaxis": data.xaxis,
+        "joint_xanchor": data.xanchor,
+        "dof_joint_ids": [int(model.dof_jntid[i]) for i in range(model.nv)],
+        "dof_joint_types": [
+            _JOINT_TYPE_NAMES.get(int(model.jnt_type[model.dof_jntid[i]]), "unknown")
+            for i in range(model.nv)
         ],
     }

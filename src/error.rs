@@ -16,6 +16,8 @@ pub enum Error {
     Path(Box<crate::path::PathError>),
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
+    #[error(transparent)]
+    Log(#[from] crate::log::LogError),
     #[error("{context}: {source}")]
     Io {
         context: String,
@@ -27,6 +29,10 @@ pub enum Error {
     CheckFailed(String),
     #[error("{0}")]
     Usage(String),
+    /// The run was stopped by Ctrl-C or SIGTERM; what it had is written (the message says
+    /// where).
+    #[error("{0}")]
+    Interrupted(String),
 }
 
 impl From<crate::path::PathError> for Error {

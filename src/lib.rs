@@ -9,9 +9,12 @@
 //! - [`emit`]: MJCF and URDF emission of a model.
 //! - [`path`]: the tool path (inward spiral on the workpiece) and its inverse kinematics.
 //! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
+//! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
+//! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
 
+pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod crosscheck;
@@ -21,6 +24,7 @@ pub mod emit;
 pub mod error;
 pub mod kinematics;
 pub mod lockstep;
+pub mod log;
 pub mod metrics;
 pub mod model;
 pub mod path;

@@ -10,16 +10,16 @@
 //!
 //! The controller only ever sees [`Measurement`]s. The loop also runs the self-check of the
 //! chain: a controller that reconstructs the previous step's load (IDPD-HC) must find the
-//! generalized force the plant applied, `Q_{k-1} = -J_E(q_{k-1})^T W_{k-1}`.
+//! generalized force the plant applied, `Q_{k-1} = -J_E(q_{k-1})^T W_{k-1}`, which the plant
+//! computes from its own joint axes ([`MujocoPlant::tool_wrench_generalized_force`]).
 
 use crate::control::{Controller, Desired, LastStep, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
-use crate::kinematics::{forward_kinematics, frame_jacobian_into, Kinematics};
 use crate::model::RobotModel;
 use crate::path::{JointReference, PlannedPath};
 use crate::plant::{MujocoPlant, PlantError};
 use crate::spatial::Wrench;
-use nalgebra::{DMatrix, Isometry3};
+use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The fixed inputs of a run.
@@ -111,8 +111,6 @@ pub fn run(
     let qd0: Vec<f64> = (0..n).map(|i| start.qd[i]).collect();
     plant.reset(&q0, &qd0)?;
 
-    let mut kinematics = Kinematics::new(model);
-    let mut jacobian = DMatrix::zeros(6, n);
     let mut torque = vec![0.0; n];
     let mut true_load = vec![0.0; n];
     let mut previous_true_load: Option<Vec<f64>> = None;
@@ -188,9 +186,11 @@ pub fn run(
         let true_wrench = setup
             .plant_cutting
             .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool));
-        forward_kinematics(model, &q, &mut kinematics);
-        frame_jacobian_into(model, &kinematics, model.tool(), &mut jacobian);
-        crate::control::split_law::generalized_load(&jacobian, &true_wrench, &mut true_load);
+        // Q = -J_E^T W as the plant applies it: MuJoCo's joint axes at this step's state.
+        plant.tool_wrench_generalized_force(&true_wrench, &mut true_load)?;
+        for value in true_load.iter_mut() {
+            *value = -*value;
+        }
         // 5. Sinks, then the step.
         let record = StepRecord {
             step,

@@ -4,6 +4,17 @@
 use crate::crosscheck::compare::rotation_angle;
 use crate::lockstep::{StepRecord, StepSink};
 use crate::metrics::{MetricsAccumulator, StepErrors};
+use nalgebra::Isometry3;
+
+/// The tool errors the metrics take: `|p_actual - p_desired|`, m, and the angle of
+/// `R_actual R_desired^T`, rad. `millsim report` recomputes them from the logged poses with
+/// this same function, so its metrics equal the run's bit for bit.
+pub fn tool_pose_errors(actual: &Isometry3<f64>, desired: &Isometry3<f64>) -> (f64, f64) {
+    (
+        (actual.translation.vector - desired.translation.vector).norm(),
+        rotation_angle(&actual.rotation, &desired.rotation),
+    )
+}
 
 /// Feeds [`MetricsAccumulator`].
 pub struct MetricsSink {
@@ -25,9 +36,7 @@ impl StepSink for MetricsSink {
         for (i, e) in self.joint_error.iter_mut().enumerate() {
             *e = step.desired.q[i] - step.q[i];
         }
-        let position =
-            (step.tool_actual.translation.vector - step.tool_desired.translation.vector).norm();
-        let orientation = rotation_angle(&step.tool_actual.rotation, &step.tool_desired.rotation);
+        let (position, orientation) = tool_pose_errors(step.tool_actual, step.tool_desired);
         let estimate = &step.estimate.wrench;
         self.accumulator.add(&StepErrors {
             time: step.time,

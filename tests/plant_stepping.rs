@@ -3,6 +3,10 @@
 //!
 //! Needs the project venv: `python/setup.sh`.
 //!
+//! Every test runs once per [`Bridge`] (`<test>::python`, `<test>::direct`): the direct bridge
+//! must behave exactly as the Python one, and `both_bridges_step_bit_for_bit` checks that
+//! their trajectories are the same bits.
+//!
 //! Tolerances.
 //! - `DYNAMICS_TOL` = 1e-10 relative (to the largest entry of the expected vector): MuJoCo's
 //!   `qacc` against `M^{-1} (...)` from our CRBA, RNEA and Jacobian. The two codes agree on
@@ -21,7 +25,7 @@ use std::path::{Path, PathBuf};
 use millsim::dynamics::{mass_matrix, rnea, Dynamics};
 use millsim::kinematics::{forward_kinematics, frame_jacobian, frame_pose, Kinematics};
 use millsim::model::{robot_file, Frame, RobotModel};
-use millsim::plant::{MujocoPlant, PlantError, PlantSensors};
+use millsim::plant::{Bridge, MujocoPlant, PlantError, PlantSensors};
 use millsim::spatial::Wrench;
 use nalgebra::{DMatrix, DVector, Isometry3, Translation3, Vector3};
 
@@ -37,10 +41,14 @@ fn repo(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
 }
 
-fn table1_plant() -> MujocoPlant {
-    let plant = MujocoPlant::load_mjcf(&repo("models/table1_milling_robot.xml"))
+fn table1_plant(bridge: Bridge) -> MujocoPlant {
+    let mut plant = MujocoPlant::load_mjcf(&repo("models/table1_milling_robot.xml"))
         .unwrap_or_else(|e| panic!("loading the Table 1 MJCF: {e}"));
     assert_eq!(plant.info().integrator, "euler");
+    plant
+        .set_bridge(bridge)
+        .unwrap_or_else(|e| panic!("choosing the {bridge} bridge: {e}"));
+    assert_eq!(plant.bridge(), bridge);
     plant
 }
 
@@ -130,10 +138,9 @@ fn qacc_from_rest(plant: &mut MujocoPlant, wrench: &Wrench) -> Vec<f64> {
     plant.begin_step().unwrap().qdd_last.clone()
 }
 
-#[test]
-fn the_tool_wrench_acts_at_the_tip_not_at_the_centre_of_mass() {
+fn the_tool_wrench_acts_at_the_tip_not_at_the_centre_of_mass(bridge: Bridge) {
     let model = table1_model();
-    let mut plant = table1_plant();
+    let mut plant = table1_plant(bridge);
     assert_same_dofs(&plant, &model);
     plant.set_gravity(Vector3::zeros()).unwrap();
     assert_eq!(plant.info().gravity, Vector3::zeros());
@@ -208,10 +215,9 @@ fn the_tool_wrench_acts_at_the_tip_not_at_the_centre_of_mass() {
 
 // --- Euler step semantics ----------------------------------------------------------------------
 
-#[test]
-fn a_step_is_semi_implicit_euler_with_our_forward_dynamics() {
+fn a_step_is_semi_implicit_euler_with_our_forward_dynamics(bridge: Bridge) {
     let model = table1_model();
-    let mut plant = table1_plant();
+    let mut plant = table1_plant(bridge);
     assert_same_dofs(&plant, &model);
     let dt = plant.info().timestep;
     let mut dynamics = Dynamics::new(&model);
@@ -268,9 +274,8 @@ fn a_step_is_semi_implicit_euler_with_our_forward_dynamics() {
 
 // --- divergence ------------------------------------------------------------------------------
 
-#[test]
-fn an_absurd_ctrl_is_reported_as_divergence_with_its_time() {
-    let mut plant = table1_plant();
+fn an_absurd_ctrl_is_reported_as_divergence_with_its_time(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &ZEROS).unwrap();
     idle_steps(&mut plant, 5);
     let start = plant.begin_step().unwrap().clone();
@@ -292,9 +297,8 @@ fn an_absurd_ctrl_is_reported_as_divergence_with_its_time() {
     assert_eq!(plant.step_count(), 2);
 }
 
-#[test]
-fn a_nan_ctrl_is_refused_and_the_state_kept() {
-    let mut plant = table1_plant();
+fn a_nan_ctrl_is_refused_and_the_state_kept(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &QD0).unwrap();
     idle_steps(&mut plant, 3);
     let start = plant.begin_step().unwrap().clone();
@@ -322,9 +326,8 @@ fn a_nan_ctrl_is_refused_and_the_state_kept() {
     assert!(detail.contains("tool wrench"), "{detail}");
 }
 
-#[test]
-fn a_huge_wrench_is_reported_although_mujoco_resets_the_state() {
-    let mut plant = table1_plant();
+fn a_huge_wrench_is_reported_although_mujoco_resets_the_state(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &QD0).unwrap();
     idle_steps(&mut plant, 4);
     let start = plant.begin_step().unwrap().clone();
@@ -341,9 +344,8 @@ fn a_huge_wrench_is_reported_although_mujoco_resets_the_state() {
     idle_steps(&mut plant, 1);
 }
 
-#[test]
-fn steps_must_alternate_begin_and_finish() {
-    let mut plant = table1_plant();
+fn steps_must_alternate_begin_and_finish(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &ZEROS).unwrap();
     let err = plant.finish_step(&ZEROS, &Wrench::default()).unwrap_err();
     assert!(matches!(err, PlantError::StepSequence { .. }), "{err}");
@@ -391,9 +393,8 @@ fn run(plant: &mut MujocoPlant) -> Vec<PlantSensors> {
     out
 }
 
-#[test]
-fn reset_puts_the_plant_back_exactly() {
-    let mut plant = table1_plant();
+fn reset_puts_the_plant_back_exactly(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &QD0).unwrap();
     let initial = plant.begin_step().unwrap().clone();
     assert_eq!(initial.time, 0.0);
@@ -414,9 +415,8 @@ fn reset_puts_the_plant_back_exactly() {
     assert_eq!(first, second);
 }
 
-#[test]
-fn the_timestep_is_validated_and_used() {
-    let mut plant = table1_plant();
+fn the_timestep_is_validated_and_used(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     for bad in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
         let err = plant.set_timestep(bad).unwrap_err();
         assert!(
@@ -438,9 +438,8 @@ fn the_timestep_is_validated_and_used() {
     assert!((plant.time() - 1e-3).abs() < 1e-15, "{}", plant.time());
 }
 
-#[test]
-fn a_missing_tool_site_is_named() {
-    let mut plant = table1_plant();
+fn a_missing_tool_site_is_named(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     let err = plant.set_tool_site("spindle").unwrap_err();
     assert!(matches!(err, PlantError::UnknownSite { .. }), "{err}");
     // Any site can carry the tool: frame6 is at the same point as tool_tip.
@@ -477,9 +476,8 @@ unsafe impl GlobalAlloc for CountingAllocator {
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-#[test]
-fn stepping_allocates_nothing_in_rust() {
-    let mut plant = table1_plant();
+fn stepping_allocates_nothing_in_rust(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &ZEROS).unwrap();
     let wrench = Wrench {
         force: Vector3::new(10.0, 20.0, 30.0),
@@ -504,9 +502,8 @@ fn stepping_allocates_nothing_in_rust() {
     assert_eq!(ALLOCATIONS.with(Cell::get), 0);
 }
 
-#[test]
-fn evaluate_in_between_requires_a_reset() {
-    let mut plant = table1_plant();
+fn evaluate_in_between_requires_a_reset(bridge: Bridge) {
+    let mut plant = table1_plant(bridge);
     plant.reset(&Q0, &QD0).unwrap();
     idle_steps(&mut plant, 2);
     let frame = plant.site_frame("tool_tip").unwrap();
@@ -524,4 +521,135 @@ fn evaluate_in_between_requires_a_reset() {
     assert!(matches!(err, PlantError::StepSequence { .. }), "{err}");
     plant.reset(&Q0, &QD0).unwrap();
     idle_steps(&mut plant, 1);
+}
+
+// --- both bridges ------------------------------------------------------------------------------
+
+/// Each test above runs once per bridge: `NAME::python` and `NAME::direct`.
+macro_rules! both_bridges {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            use super::*;
+
+            #[test]
+            fn python() {
+                super::$name(Bridge::Python)
+            }
+
+            #[test]
+            fn direct() {
+                super::$name(Bridge::Direct)
+            }
+        }
+    )*};
+}
+
+both_bridges!(
+    the_tool_wrench_acts_at_the_tip_not_at_the_centre_of_mass,
+    a_step_is_semi_implicit_euler_with_our_forward_dynamics,
+    an_absurd_ctrl_is_reported_as_divergence_with_its_time,
+    a_nan_ctrl_is_refused_and_the_state_kept,
+    a_huge_wrench_is_reported_although_mujoco_resets_the_state,
+    steps_must_alternate_begin_and_finish,
+    reset_puts_the_plant_back_exactly,
+    the_timestep_is_validated_and_used,
+    a_missing_tool_site_is_named,
+    stepping_allocates_nothing_in_rust,
+    evaluate_in_between_requires_a_reset,
+);
+
+// --- the direct bridge is the Python bridge, bit for bit ----------------------------------------
+
+/// Every f64 of the sensors, as bits (`==` on f64 would equate 0.0 and -0.0).
+fn sensor_bits(s: &PlantSensors) -> Vec<u64> {
+    let pose = &s.world_from_tool;
+    let mut bits = vec![s.time.to_bits(), s.step];
+    for values in [&s.q, &s.qd, &s.qdd_last] {
+        bits.extend(values.iter().map(|v| v.to_bits()));
+    }
+    bits.extend(pose.translation.vector.iter().map(|v| v.to_bits()));
+    bits.extend(pose.rotation.coords.iter().map(|v| v.to_bits()));
+    bits
+}
+
+/// 1500 steps of a PD controller with a tool wrench that changes every step, the bridge
+/// switched to `second` after step `switch_at`; the sensors of every step, as bits.
+fn trajectory_bits(first: Bridge, second: Bridge, switch_at: usize) -> Vec<Vec<u64>> {
+    let mut plant = table1_plant(first);
+    plant.reset(&Q0, &QD0).unwrap();
+    let mut out = Vec::new();
+    let mut ctrl = [0.0; 6];
+    for k in 0..1500 {
+        if k == switch_at {
+            plant.set_bridge(second).unwrap();
+        }
+        let s = plant.begin_step().unwrap();
+        for i in 0..6 {
+            ctrl[i] = 22_500.0 * (Q0[i] - s.q[i]) - 300.0 * s.qd[i] + 50.0 * (k as f64).sin();
+        }
+        let phase = 0.05 * k as f64;
+        let wrench = Wrench {
+            force: Vector3::new(300.0 * phase.cos(), -200.0 * phase.sin(), 150.0),
+            moment: Vector3::new(0.0, 0.0, 4.0 + phase.sin()),
+        };
+        out.push(sensor_bits(s));
+        plant.finish_step(&ctrl, &wrench).unwrap();
+    }
+    out.push(sensor_bits(plant.begin_step().unwrap()));
+    out
+}
+
+#[test]
+fn both_bridges_step_bit_for_bit() {
+    let reference = trajectory_bits(Bridge::Python, Bridge::Python, 0);
+    let moved = |bits: &[Vec<u64>]| bits.first() != bits.last();
+    assert!(moved(&reference), "the trajectory must move");
+    for (first, second, switch_at) in [
+        (Bridge::Direct, Bridge::Direct, 0),
+        (Bridge::Python, Bridge::Direct, 700),
+        (Bridge::Direct, Bridge::Python, 700),
+    ] {
+        let other = trajectory_bits(first, second, switch_at);
+        assert_eq!(other.len(), reference.len());
+        if let Some(k) = (0..reference.len()).find(|&k| other[k] != reference[k]) {
+            panic!(
+                "{first} then {second} from step {switch_at}: step {k} differs from the Python bridge (time, step, q, qd, qdd_last, tool pose as bits):\n  {:?}\n  {:?}",
+                other[k], reference[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn direct_steps_make_no_python_call() {
+    // Another thread holds the GIL for the whole test: a step that called Python would wait
+    // for it. Direct steps finish regardless.
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let mut plant = table1_plant(Bridge::Direct);
+    plant.reset(&Q0, &QD0).unwrap();
+    idle_steps(&mut plant, 1);
+    let holding = Arc::new(AtomicBool::new(false));
+    let release = Arc::new(AtomicBool::new(false));
+    let holder = {
+        let (holding, release) = (holding.clone(), release.clone());
+        std::thread::spawn(move || {
+            pyo3::Python::attach(|_| {
+                holding.store(true, Ordering::SeqCst);
+                let start = std::time::Instant::now();
+                while !release.load(Ordering::SeqCst) && start.elapsed().as_secs() < 60 {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+            })
+        })
+    };
+    while !holding.load(Ordering::SeqCst) {
+        std::thread::yield_now();
+    }
+    idle_steps(&mut plant, 2000);
+    let done_while_held = !release.load(Ordering::SeqCst);
+    release.store(true, Ordering::SeqCst);
+    holder.join().unwrap();
+    assert!(done_while_held);
+    assert_eq!(plant.step_count(), 2001);
 }

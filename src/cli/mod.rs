@@ -1,11 +1,13 @@
 //! The `millsim` command line. Each subcommand lives in its own file with its arguments;
 //! this file only dispatches and turns errors into a message and a non-zero exit.
 
+mod bench;
 mod check;
 mod crosscheck;
 mod emit;
 mod forces;
 mod path;
+mod report;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -45,6 +47,10 @@ enum Command {
     Check(check::Args),
     /// The tool path (inward spiral on the workpiece) and its inverse kinematics, checked.
     Path(path::Args),
+    /// Metrics and the Fig. 7 plot recomputed from MCAP run logs alone.
+    Report(report::Args),
+    /// What a lockstep step costs, against MuJoCo's bare mj_step and a plain-Python loop.
+    Bench(bench::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -57,9 +63,16 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => run::compare(args),
         Command::Check(args) => check::run(args),
         Command::Path(args) => path::run(args),
+        Command::Report(args) => report::run(args),
+        Command::Bench(args) => bench::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // 128 + SIGINT, as a shell reports a process stopped by Ctrl-C.
+        Err(crate::Error::Interrupted(message)) => {
+            eprintln!("millsim: {message}");
+            ExitCode::from(130)
+        }
         Err(error) => {
             // Every message already carries its cause (file, key, value, fix).
             eprintln!("error: {error}");

@@ -4,24 +4,29 @@ use crate::control::{controller_by_name, CONTROLLER_NAMES};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
 use crate::lockstep::{self, Outcome, RunSetup, StepSink};
+use crate::log::{
+    read_log, LogAttachment, LogCompression, LogSettings, LoggedRun, McapLog, RunEnd, WrittenLog,
+};
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::model::process::{process_from_table, MillingProcess};
 use crate::model::robot_file::{self, RobotFile};
 use crate::path::{plan, PathSpec, PlannedPath};
-use crate::plant::MujocoPlant;
+use crate::plant::{Bridge, MujocoPlant};
 use crate::report::joint_errors_plot::{plot_joint_errors, ErrorSeries, JointErrorsFigure};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
-use crate::sinks::{ErrorSeriesSink, MetricsSink, ProgressSink};
+use crate::sinks::{MetricsSink, ProgressSink};
 use crate::Error;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// IK nodes per second of the joint reference table (quintic Hermite in between).
 const PATH_NODES_PER_SECOND: f64 = 200.0;
 /// Points kept per run for the Fig. 7 plot.
-const PLOT_POINTS: usize = 5000;
+pub(super) const PLOT_POINTS: usize = 5000;
+/// Points of the desired tool path drawn on the log's `/scene`.
+const SCENE_PATH_POINTS: usize = 1000;
 
 /// Scenario options shared by `run` and `compare`; each flag overrides the scenario file.
 #[derive(clap::Args, Debug, Clone)]
@@ -50,6 +55,11 @@ pub struct ScenarioArgs {
     /// Output directory [default: logs/<scenario name>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Who calls MuJoCo's step functions: direct (Rust calls the C entry points of the
+    /// library the Python package loaded; no Python call per step) or python (through the
+    /// bindings, the reference). Both give bitwise-identical runs.
+    #[arg(long, default_value = "direct", value_parser = clap::builder::PossibleValuesParser::new(Bridge::NAMES))]
+    bridge: String,
 }
 
 #[derive(clap::Args, Debug)]
@@ -59,6 +69,28 @@ pub struct RunArgs {
     /// The controller: idpd or idpd-hc
     #[arg(long, default_value = "idpd-hc", value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
     controller: String,
+    /// The MCAP log of every step [default: DIR/<controller>.mcap]
+    #[arg(long, value_name = "FILE", conflicts_with = "no_log")]
+    log: Option<PathBuf>,
+    /// Write no MCAP log
+    #[arg(long)]
+    no_log: bool,
+    #[command(flatten)]
+    log_options: LogOptions,
+}
+
+/// How the MCAP logs are written.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LogOptions {
+    /// Chunk compression of the MCAP log: lz4, zstd (smaller, slower) or none (fastest)
+    #[arg(long, value_name = "KIND", default_value = "lz4", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
+    log_compression: String,
+}
+
+impl LogOptions {
+    fn compression(&self) -> LogCompression {
+        LogCompression::from_name(&self.log_compression).unwrap_or_default()
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -68,16 +100,22 @@ pub struct CompareArgs {
     /// The Fig. 7 plot (PNG or SVG) [default: DIR/fig7_joint_errors.png]
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    log_options: LogOptions,
 }
 
 /// Everything a run needs, loaded once.
 pub(super) struct Prepared {
     pub scenario: Scenario,
-    file: RobotFile,
-    process: MillingProcess,
-    path: PlannedPath,
-    mjcf: PathBuf,
-    out: PathBuf,
+    pub file: RobotFile,
+    pub process: MillingProcess,
+    pub path: PlannedPath,
+    scene: emit::Scene,
+    pub mjcf: PathBuf,
+    urdf: PathBuf,
+    pub out: PathBuf,
+    /// Who steps the plant (`--bridge`; [`Bridge::Direct`] unless told).
+    pub bridge: Bridge,
 }
 
 pub(super) fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
@@ -114,7 +152,9 @@ pub(super) fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
             .join("logs")
             .join(&scenario.scenario.name)
     });
-    prepare_scenario(scenario, out)
+    let mut prepared = prepare_scenario(scenario, out)?;
+    prepared.bridge = args.bridge.parse().map_err(Error::Usage)?;
+    Ok(prepared)
 }
 
 /// Loads the robot file of a validated scenario, plans the path and emits the plant's MJCF
@@ -145,27 +185,47 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
     // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let scene = emit::scene_from_file(&file, &model_text)?;
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
-    let [mjcf, _urdf] = emit::write_files(&file.robot, &emitted, &out)?;
+    let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, &out)?;
     Ok(Prepared {
         scenario,
         file,
         process,
         path,
+        scene,
         mjcf,
+        urdf,
         out,
+        bridge: Bridge::Direct,
     })
 }
 
-/// One controller's run: its metrics and the series for the plot.
+/// One controller's run: its metrics, how it ended and its log.
 pub(super) struct Finished {
     pub metrics: RunMetrics,
-    series: ErrorSeriesSink,
+    pub outcome: Outcome,
+    pub log: Option<WrittenLog>,
+    /// Wall-clock time of the loop (the log finished), s: printed, never written to a file.
+    pub loop_wall_s: f64,
 }
 
+/// A run without a log.
 pub(super) fn run_controller(
     prepared: &Prepared,
     name: &str,
     interrupt: &AtomicBool,
+) -> Result<Finished, Error> {
+    run_controller_logged(prepared, name, interrupt, None, LogCompression::default())
+}
+
+/// A run, every step logged to `log` when given. The log is finished however the run ends
+/// (completed, interrupted, diverged, an error) and records how; a diverged run is an error
+/// (no metrics), an interrupted one returns its metrics so far with `Outcome::Interrupted`.
+pub(super) fn run_controller_logged(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+    log: Option<&Path>,
+    compression: LogCompression,
 ) -> Result<Finished, Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
@@ -174,6 +234,7 @@ pub(super) fn run_controller(
     let mut controller = controller_by_name(name, model.clone(), s.gains(), controller_cutting)?;
     let mut plant = MujocoPlant::load_mjcf(&prepared.mjcf)?;
     plant.set_timestep(s.timing.plant_dt_s)?;
+    plant.set_bridge(prepared.bridge)?;
     let steps = s.steps();
     let setup = RunSetup {
         model,
@@ -184,22 +245,62 @@ pub(super) fn run_controller(
         initial_offset: &s.start.initial_offset_rad,
     };
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
-    let mut series = ErrorSeriesSink::new(steps, PLOT_POINTS);
     let mut progress = ProgressSink::new(name, steps);
-    let outcome = {
-        let mut sinks: [&mut dyn StepSink; 3] = [&mut metrics, &mut series, &mut progress];
+    let mut logger = match log {
+        Some(path) => {
+            let mut settings = log_settings(prepared, name, &plant, path);
+            settings.compression = compression;
+            Some(McapLog::start(settings)?)
+        }
+        None => None,
+    };
+    let started = std::time::Instant::now();
+    let result = {
+        let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics, &mut progress];
+        if let Some(logger) = logger.as_mut() {
+            sinks.push(logger);
+        }
         lockstep::run(
             &setup,
             &mut plant,
             controller.as_mut(),
             &mut sinks,
             interrupt,
-        )?
+        )
     };
     progress.finish();
+    let end = match &result {
+        Ok(Outcome::Completed) => RunEnd {
+            outcome: "completed".into(),
+            detail: String::new(),
+        },
+        Ok(Outcome::Interrupted { step }) => RunEnd {
+            outcome: "interrupted".into(),
+            detail: format!("stopped by a signal before step {step}"),
+        },
+        Ok(Outcome::Diverged { step, time, detail }) => RunEnd {
+            outcome: "diverged".into(),
+            detail: format!("at step {step} (t = {time} s): {detail}"),
+        },
+        Err(e) => RunEnd {
+            outcome: "error".into(),
+            detail: e.to_string(),
+        },
+    };
+    // The log is finished first, whatever happened; the run's own error wins over the log's.
+    let written = logger.map(|l| l.finish(end)).transpose();
+    let loop_wall_s = started.elapsed().as_secs_f64();
+    let outcome = result?;
+    let written = written?;
     if let Outcome::Diverged { step, time, detail } = &outcome {
+        let kept = written.as_ref().map_or(String::new(), |w| {
+            format!(
+                "; the log {} holds the run up to that step",
+                w.path.display()
+            )
+        });
         return Err(Error::CheckFailed(format!(
-            "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written. \
+            "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written{kept}. \
              Check the gains and the scenario's plant_dt_s"
         )));
     }
@@ -211,8 +312,100 @@ pub(super) fn run_controller(
             duration_s: s.timing.duration_s,
             outcome: outcome.label().to_string(),
         }),
-        series,
+        outcome,
+        log: written,
+        loop_wall_s,
     })
+}
+
+/// What the log of one run holds besides the steps: versions, the run's identity, the
+/// emitted models and the scenario as run. Nothing here depends on the wall clock.
+pub(super) fn log_settings(
+    prepared: &Prepared,
+    name: &str,
+    plant: &MujocoPlant,
+    path: &Path,
+) -> LogSettings {
+    let s = &prepared.scenario;
+    let model = &prepared.file.robot;
+    let metadata: BTreeMap<String, String> = [
+        ("millsim_version", env!("CARGO_PKG_VERSION").to_string()),
+        ("git_commit", env!("MILLSIM_GIT_COMMIT").to_string()),
+        ("mujoco_version", plant.info().mujoco_version.clone()),
+        ("mujoco_bridge", plant.bridge().to_string()),
+        ("controller", name.to_string()),
+        ("scenario", s.scenario.name.clone()),
+        ("robot", model.name.clone()),
+        ("dof", model.dof_count().to_string()),
+        ("joint_names", model.dof_joint_names().join(",")),
+        ("plant_dt_s", s.timing.plant_dt_s.to_string()),
+        (
+            "control_period_steps",
+            s.timing.control_period_steps.to_string(),
+        ),
+        ("duration_s", s.timing.duration_s.to_string()),
+        ("transient_s", s.timing.transient_s.to_string()),
+        ("planned_steps", s.steps().to_string()),
+        ("plant_cutting_case", s.plant.cutting_case.to_string()),
+        (
+            "controller_cutting_case",
+            s.controller.cutting_case.to_string(),
+        ),
+        (
+            "seed",
+            "none: the scenario draws no random numbers, a rerun is bitwise identical".into(),
+        ),
+        (
+            "log_time",
+            "simulated time since the start of the run, ns".into(),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mut attachments = Vec::new();
+    let mut attach_file = |file: &Path, media_type: &str| {
+        // A file that cannot be read is left out rather than failing the run.
+        if let (Ok(data), Some(file_name)) = (std::fs::read(file), file.file_name()) {
+            attachments.push(LogAttachment {
+                name: file_name.to_string_lossy().into_owned(),
+                media_type: media_type.into(),
+                data,
+            });
+        }
+    };
+    attach_file(&prepared.mjcf, "application/xml");
+    attach_file(&prepared.urdf, "application/xml");
+    attach_file(&s.model_path(), "application/toml");
+    attachments.push(LogAttachment {
+        name: crate::log::read::SCENARIO_ATTACHMENT.into(),
+        media_type: "application/toml".into(),
+        data: toml::to_string(s).unwrap_or_default().into_bytes(),
+    });
+    let duration = s.timing.duration_s;
+    let tool_path = (0..SCENE_PATH_POINTS)
+        .map(|k| {
+            let t = duration * k as f64 / (SCENE_PATH_POINTS - 1) as f64;
+            prepared
+                .path
+                .reference(t)
+                .0
+                .world_from_tool
+                .translation
+                .vector
+        })
+        .collect();
+    LogSettings {
+        path: path.to_path_buf(),
+        model: model.clone(),
+        scene: prepared.scene.clone(),
+        tool_path,
+        plant_dt_s: s.timing.plant_dt_s,
+        planned_steps: s.steps(),
+        metadata,
+        attachments,
+        compression: LogCompression::default(),
+    }
 }
 
 /// `DIR/metrics.json`: the scenario as run (so `millsim check` can rerun it) and the
@@ -239,7 +432,7 @@ fn write_metrics(prepared: &Prepared, runs: &[&Finished]) -> Result<PathBuf, Err
     Ok(path)
 }
 
-fn print_run(m: &RunMetrics) {
+pub(super) fn print_run(m: &RunMetrics) {
     println!(
         "{} ({} steps of {} s, {}):",
         m.controller, m.steps, m.plant_dt_s, m.outcome
@@ -249,6 +442,32 @@ fn print_run(m: &RunMetrics) {
         println!("  {:>5}   {rms:>27.4e}   {max:>13.4e}", i + 1);
     }
     print_common(&[m]);
+}
+
+/// The table of `compare` (and of `report` on the two logs it writes).
+pub(super) fn print_comparison(s: &Scenario, a: &RunMetrics, b: &RunMetrics) {
+    println!(
+        "scenario '{}': plant cuts with Table 2 case {}, controllers estimate with case {}; {} s at {} s per step",
+        s.scenario.name,
+        s.plant.cutting_case,
+        s.controller.cutting_case,
+        s.timing.duration_s,
+        s.timing.plant_dt_s
+    );
+    println!(
+        "  joint   rms e {:<8} [rad]   rms e {:<8} [rad]   ratio {}/{}",
+        a.controller, b.controller, a.controller, b.controller
+    );
+    for i in 0..a.rms_error_rad.len() {
+        let (x, y) = (a.rms_error_rad[i], b.rms_error_rad[i]);
+        println!("  {:>5}   {x:>20.4e}   {y:>20.4e}   {:>8.2}", i + 1, x / y);
+    }
+    print!("  {:<38}", "");
+    for m in [a, b] {
+        print!(" {:>14}", m.controller);
+    }
+    println!();
+    print_common(&[a, b]);
 }
 
 fn print_common(runs: &[&RunMetrics]) {
@@ -287,55 +506,190 @@ fn print_common(runs: &[&RunMetrics]) {
     });
 }
 
+/// Wall-clock cost of the loop, logging included.
+fn print_timing(f: &Finished) {
+    println!(
+        "{}: {} steps in {:.3} s of wall time, {:.2} us per step ({})",
+        f.metrics.controller,
+        f.metrics.steps,
+        f.loop_wall_s,
+        1e6 * f.loop_wall_s / f.metrics.steps.max(1) as f64,
+        if f.log.is_some() { "logged" } else { "no log" }
+    );
+}
+
+fn print_log(log: &WrittenLog) {
+    println!(
+        "wrote {} ({} steps, {} messages, {} bytes, {:.0} bytes per step)",
+        log.path.display(),
+        log.steps,
+        log.messages,
+        log.bytes,
+        log.bytes as f64 / log.steps.max(1) as f64
+    );
+}
+
 pub(super) fn interrupt_flag() -> &'static AtomicBool {
     static FLAG: AtomicBool = AtomicBool::new(false);
     &FLAG
 }
 
+/// Ctrl-C and SIGTERM set [`interrupt_flag`]: the loop stops before its next step and the
+/// log is finished. A second signal exits at once (the log then loses its open chunk).
+pub(super) fn install_interrupt_handler() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let installed = ctrlc::set_handler(|| {
+            if interrupt_flag().swap(true, Ordering::SeqCst) {
+                eprintln!("millsim: interrupted again: exiting now, the log is not finished");
+                std::process::exit(130);
+            }
+            eprintln!(
+                "\nmillsim: interrupted: finishing the step and the log (interrupt again to quit at once)"
+            );
+        });
+        if let Err(e) = installed {
+            eprintln!(
+                "millsim: warning: no Ctrl-C handler ({e}): an interrupt will not finish the log"
+            );
+        }
+    });
+}
+
+/// The error `run` and `compare` end with after an interrupted run, naming what was kept.
+fn interrupted(finished: &Finished, metrics: &Path) -> Error {
+    let step = match finished.outcome {
+        Outcome::Interrupted { step } => step,
+        _ => finished.metrics.steps,
+    };
+    let log = finished.log.as_ref().map_or(String::new(), |l| {
+        format!("the log {} and ", l.path.display())
+    });
+    Error::Interrupted(format!(
+        "interrupted: run '{}' stopped before step {step} of {}; {log}{} hold the run so far",
+        finished.metrics.controller,
+        (finished.metrics.duration_s / finished.metrics.plant_dt_s).round(),
+        metrics.display()
+    ))
+}
+
+/// numpy's OpenBLAS starts a thread pool whose idle threads spin (perf: 11-14% of a run's
+/// CPU in `blas_thread_server`), taking the second core from the log writer. MuJoCo steps
+/// single-threaded and the plant adapter's numpy calls are on 6-vectors, so the pool buys
+/// nothing here. Set before the interpreter starts (OpenBLAS reads it when numpy is
+/// imported) and before any thread is spawned; a value the user set is kept.
+fn single_threaded_blas() {
+    if std::env::var_os("OPENBLAS_NUM_THREADS").is_none() {
+        std::env::set_var("OPENBLAS_NUM_THREADS", "1");
+    }
+}
+
+fn default_log(prepared: &Prepared, controller: &str) -> PathBuf {
+    prepared.out.join(format!("{controller}.mcap"))
+}
+
 pub fn run(args: RunArgs) -> Result<(), Error> {
+    single_threaded_blas();
+    install_interrupt_handler();
     let prepared = prepare(&args.scenario)?;
-    let finished = run_controller(&prepared, &args.controller, interrupt_flag())?;
+    let log = match (&args.log, args.no_log) {
+        (_, true) => None,
+        (Some(path), false) => Some(path.clone()),
+        (None, false) => Some(default_log(&prepared, &args.controller)),
+    };
+    let finished = run_controller_logged(
+        &prepared,
+        &args.controller,
+        interrupt_flag(),
+        log.as_deref(),
+        args.log_options.compression(),
+    )?;
     print_run(&finished.metrics);
     let path = write_metrics(&prepared, &[&finished])?;
     println!("wrote {}", path.display());
+    if let Some(log) = &finished.log {
+        print_log(log);
+    }
+    print_timing(&finished);
+    if matches!(finished.outcome, Outcome::Interrupted { .. }) {
+        return Err(interrupted(&finished, &path));
+    }
     Ok(())
 }
 
 pub fn compare(args: CompareArgs) -> Result<(), Error> {
+    single_threaded_blas();
+    install_interrupt_handler();
     let prepared = prepare(&args.scenario)?;
-    let runs: Vec<Finished> = CONTROLLER_NAMES
-        .iter()
-        .map(|name| run_controller(&prepared, name, interrupt_flag()))
-        .collect::<Result<_, _>>()?;
+    let mut runs: Vec<Finished> = Vec::new();
+    for name in CONTROLLER_NAMES {
+        let log = default_log(&prepared, name);
+        let finished = run_controller_logged(
+            &prepared,
+            name,
+            interrupt_flag(),
+            Some(&log),
+            args.log_options.compression(),
+        )?;
+        let stop = matches!(finished.outcome, Outcome::Interrupted { .. });
+        runs.push(finished);
+        if stop {
+            let all: Vec<&Finished> = runs.iter().collect();
+            let path = write_metrics(&prepared, &all)?;
+            return Err(interrupted(&runs[runs.len() - 1], &path));
+        }
+    }
     let (a, b) = (&runs[0].metrics, &runs[1].metrics);
-    println!(
-        "scenario '{}': plant cuts with Table 2 case {}, controllers estimate with case {}; {} s at {} s per step",
-        prepared.scenario.scenario.name,
-        prepared.scenario.plant.cutting_case,
-        prepared.scenario.controller.cutting_case,
-        prepared.scenario.timing.duration_s,
-        prepared.scenario.timing.plant_dt_s
-    );
-    println!(
-        "  joint   rms e {:<8} [rad]   rms e {:<8} [rad]   ratio {}/{}",
-        a.controller, b.controller, a.controller, b.controller
-    );
-    for i in 0..a.rms_error_rad.len() {
-        let (x, y) = (a.rms_error_rad[i], b.rms_error_rad[i]);
-        println!("  {:>5}   {x:>20.4e}   {y:>20.4e}   {:>8.2}", i + 1, x / y);
-    }
-    print!("  {:<38}", "");
-    for m in [a, b] {
-        print!(" {:>14}", m.controller);
-    }
-    println!();
-    print_common(&[a, b]);
+    print_comparison(&prepared.scenario, a, b);
     let metrics = write_metrics(&prepared, &[&runs[0], &runs[1]])?;
     println!("wrote {}", metrics.display());
+    // The figure is drawn from the logs, after checking that they reproduce the metrics of
+    // the runs: the logs are complete.
+    let mut logs = Vec::new();
+    for run in &runs {
+        print_timing(run);
+        if let Some(log) = &run.log {
+            print_log(log);
+            let logged = read_log(&log.path)?;
+            check_log_reproduces(&logged, &run.metrics)?;
+            logs.push(logged);
+        }
+    }
     let plot = args
         .plot
         .unwrap_or_else(|| prepared.out.join("fig7_joint_errors.png"));
-    let s = &prepared.scenario;
+    draw_fig7(&logs, &plot)?;
+    println!("wrote {}", plot.display());
+    Ok(())
+}
+
+/// Fails unless the metrics recomputed from the log are the run's, bit for bit.
+fn check_log_reproduces(logged: &LoggedRun, metrics: &RunMetrics) -> Result<(), Error> {
+    let from_log = logged.metrics()?;
+    // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
+    let text = |m: &RunMetrics| serde_json::to_string(m).unwrap_or_default();
+    if text(&from_log) != text(metrics) {
+        return Err(Error::CheckFailed(format!(
+            "the log {} does not reproduce the run's metrics:\n  run: {}\n  log: {}",
+            logged.path.display(),
+            text(metrics),
+            text(&from_log)
+        )));
+    }
+    Ok(())
+}
+
+/// The paper's Fig. 7 from logs: every log's joint errors, the scenario of the first.
+pub(super) fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
+    let Some(first) = logs.first() else {
+        return Err(Error::Usage("no log to draw".into()));
+    };
+    let s = first.scenario()?;
+    let mut series_data = Vec::new();
+    for log in logs {
+        let (time_s, errors) = log.error_series(PLOT_POINTS)?;
+        series_data.push((log.controller()?.to_uppercase(), time_s, errors));
+    }
     let figure = JointErrorsFigure {
         title: "Joint errors e = q_d - q of IDPD and IDPD-HC on the MuJoCo plant".into(),
         subtitle: format!(
@@ -347,18 +701,16 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
             s.controller.kp_per_s2,
             s.controller.kd_per_s
         ),
-        joint_names: prepared.file.robot.dof_joint_names().iter().map(|n| n.to_string()).collect(),
-        series: runs
+        joint_names: first.joint_names()?,
+        series: series_data
             .iter()
-            .map(|r| ErrorSeries {
-                label: r.metrics.controller.to_uppercase(),
-                time_s: &r.series.time_s,
-                errors: &r.series.errors,
+            .map(|(label, time_s, errors)| ErrorSeries {
+                label: label.clone(),
+                time_s,
+                errors,
             })
             .collect(),
         transient_s: s.timing.transient_s,
     };
-    plot_joint_errors(&plot, &figure).map_err(|e| Error::Usage(e.to_string()))?;
-    println!("wrote {}", plot.display());
-    Ok(())
+    plot_joint_errors(plot, &figure).map_err(|e| Error::Usage(e.to_string()))
 }

@@ -20,11 +20,15 @@ pub struct SplitLaw {
     gains: Gains,
     /// The controller's empirical load model (its own coefficients).
     cutting: CuttingModel,
-    /// Workspace; its kinematics hold the configuration of the last [`SplitLaw::set_configuration`].
+    /// Workspace; its kinematics hold the configuration of the last
+    /// [`SplitLaw::set_configuration`], and only that method may change them (it skips the
+    /// work when asked for the configuration it holds).
     pub dynamics: Dynamics,
     u: Vec<f64>,
     /// J_E at the last configuration set.
     pub jacobian: DMatrix<f64>,
+    /// The configuration the kinematics and `jacobian` hold, when they are valid.
+    configured: Option<Vec<f64>>,
     estimate: LoadEstimate,
 }
 
@@ -40,6 +44,7 @@ impl SplitLaw {
             dynamics: Dynamics::new(&model),
             u: vec![0.0; n],
             jacobian: DMatrix::zeros(6, n),
+            configured: None,
             estimate: LoadEstimate {
                 generalized: vec![0.0; n],
                 ..Default::default()
@@ -50,8 +55,16 @@ impl SplitLaw {
         })
     }
 
-    /// FK and J_E at `q`, kept in the workspace for the calls that follow.
+    /// FK and J_E at `q`, kept in the workspace for the calls that follow. When the workspace
+    /// already holds exactly this `q` (bit for bit), they are kept as they are: IDPD-HC sets
+    /// the previous step's configuration, which its previous update left there.
     pub fn set_configuration(&mut self, q: &[f64]) {
+        let held = self.configured.as_deref().is_some_and(|held| {
+            held.len() == q.len() && held.iter().zip(q).all(|(a, b)| a.to_bits() == b.to_bits())
+        });
+        if held {
+            return;
+        }
         forward_kinematics(&self.model, q, &mut self.dynamics.kinematics);
         frame_jacobian_into(
             &self.model,
@@ -59,6 +72,10 @@ impl SplitLaw {
             self.model.tool(),
             &mut self.jacobian,
         );
+        match self.configured.as_mut() {
+            Some(held) if held.len() == q.len() => held.copy_from_slice(q),
+            _ => self.configured = Some(q.to_vec()),
+        }
     }
 
     /// The empirical wrench on the tool at the configuration set, its feed frame turned

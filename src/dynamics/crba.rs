@@ -5,7 +5,6 @@
 use super::Dynamics;
 use crate::kinematics::forward_kinematics;
 use crate::model::RobotModel;
-use crate::spatial::spatial_inertia_world;
 use nalgebra::DMatrix;
 
 /// `M(q)`, written to `data.mass_matrix` (symmetric, both triangles filled) and returned.
@@ -17,10 +16,9 @@ pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Dynamics, q: &[f64]) ->
 
 /// CRBA on a workspace whose kinematics are already filled for the wanted q.
 pub fn mass_matrix_at_kinematics(model: &RobotModel, data: &mut Dynamics) {
+    data.body_inertias(model);
+    data.inertias.copy_from_slice(&data.body_inertias);
     let kinematics = &data.kinematics;
-    for (i, body) in model.bodies.iter().enumerate() {
-        data.inertias[i] = spatial_inertia_world(&body.inertia, &kinematics.world_from_body[i]);
-    }
     // Composite inertias: children before parents.
     for i in (0..model.bodies.len()).rev() {
         if let Some(parent) = model.bodies[i].parent {
@@ -31,7 +29,7 @@ pub fn mass_matrix_at_kinematics(model: &RobotModel, data: &mut Dynamics) {
     data.mass_matrix.fill(0.0);
     for (i, body) in model.bodies.iter().enumerate() {
         let Some(dof_i) = body.dof else { continue };
-        let force = data.inertias[i] * kinematics.joint_motion_axis[i];
+        let force = data.inertias[i].apply(&kinematics.joint_motion_axis[i]);
         // M_ij = S_j^T I^c_i S_i for every dof j on the path from body i to the root.
         let mut ancestor = Some(i);
         while let Some(j) = ancestor {

@@ -19,7 +19,7 @@ pub mod terms;
 
 use crate::kinematics::Kinematics;
 use crate::model::RobotModel;
-use crate::spatial::{Force, Motion};
+use crate::spatial::{Force, Motion, WorldInertia};
 use nalgebra::{DMatrix, DVector};
 
 pub use crba::mass_matrix;
@@ -38,7 +38,13 @@ pub struct Dynamics {
     /// Net spatial force each body transmits to its parent through its joint.
     pub joint_forces: Vec<Force>,
     /// Spatial inertia about the world origin (CRBA: composite inertia of the subtree).
-    pub inertias: Vec<nalgebra::Matrix6<f64>>,
+    pub inertias: Vec<WorldInertia>,
+    /// Each body's own spatial inertia about the world origin at the poses of `kinematics`
+    /// generation `body_inertias_of` ([`Dynamics::body_inertias`]): RNEA at a configuration
+    /// the workspace already holds (IDPD-HC's reconstruction at the previous step's q) reuses
+    /// them.
+    body_inertias: Vec<WorldInertia>,
+    body_inertias_of: u64,
     /// Output of [`rnea()`] and the terms: generalized forces, length n.
     pub tau: DVector<f64>,
     /// Output of [`mass_matrix`]: n x n.
@@ -48,6 +54,24 @@ pub struct Dynamics {
 }
 
 impl Dynamics {
+    /// Each body's spatial inertia at the poses the workspace's kinematics hold, computed
+    /// once per fill of the kinematics.
+    pub fn body_inertias(&mut self, model: &RobotModel) -> &[WorldInertia] {
+        let generation = self.kinematics.generation;
+        if self.body_inertias_of != generation || generation == 0 {
+            for ((inertia, body), pose) in self
+                .body_inertias
+                .iter_mut()
+                .zip(&model.bodies)
+                .zip(&self.kinematics.world_from_body)
+            {
+                *inertia = WorldInertia::of_body(&body.inertia, pose);
+            }
+            self.body_inertias_of = generation;
+        }
+        &self.body_inertias
+    }
+
     pub fn new(model: &RobotModel) -> Self {
         let bodies = model.bodies.len();
         let n = model.dof_count();
@@ -56,7 +80,9 @@ impl Dynamics {
             velocities: vec![Motion::zeros(); bodies],
             accelerations: vec![Motion::zeros(); bodies],
             joint_forces: vec![Force::zeros(); bodies],
-            inertias: vec![nalgebra::Matrix6::zeros(); bodies],
+            inertias: vec![WorldInertia::zeros(); bodies],
+            body_inertias: vec![WorldInertia::zeros(); bodies],
+            body_inertias_of: 0,
             tau: DVector::zeros(n),
             mass_matrix: DMatrix::zeros(n, n),
             zeros: vec![0.0; n],

@@ -3,7 +3,7 @@
 use super::Dynamics;
 use crate::kinematics::{body_motions, forward_kinematics};
 use crate::model::RobotModel;
-use crate::spatial::{cross_force, spatial_inertia_world, stack, Motion, Wrench};
+use crate::spatial::{cross_force, stack, Motion, Wrench};
 use nalgebra::Vector3;
 
 /// What [`rnea`] includes besides `M q''` and the velocity terms.
@@ -55,10 +55,12 @@ pub fn rnea_at_kinematics(
         &mut data.accelerations,
     );
     // Net force on each body: f_i = I_i a_i + v_i x* I_i v_i, minus external forces.
-    for (i, body) in model.bodies.iter().enumerate() {
-        let inertia = spatial_inertia_world(&body.inertia, &data.kinematics.world_from_body[i]);
+    data.body_inertias(model);
+    for i in 0..model.bodies.len() {
+        let inertia = &data.body_inertias[i];
         let v: &Motion = &data.velocities[i];
-        data.joint_forces[i] = inertia * data.accelerations[i] + cross_force(v, &(inertia * v));
+        data.joint_forces[i] =
+            inertia.apply(&data.accelerations[i]) + cross_force(v, &inertia.apply(v));
     }
     if let Some(wrench) = terms.tool_wrench {
         let tool = model.tool();

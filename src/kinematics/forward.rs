@@ -4,52 +4,64 @@
 use super::Kinematics;
 use crate::model::{Frame, JointKind, RobotModel};
 use crate::spatial::{stack, Motion};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// Fills `kinematics` with the pose and joint axis of every body at configuration `q`
 /// (length `model.dof_count()`).
 pub fn forward_kinematics(model: &RobotModel, q: &[f64], kinematics: &mut Kinematics) {
     debug_assert_eq!(q.len(), model.dof_count());
+    kinematics.touch();
+    let poses = &mut kinematics.world_from_body;
+    let axes = &mut kinematics.joint_motion_axis;
     for (i, body) in model.bodies.iter().enumerate() {
-        let world_from_parent = match body.parent {
-            Some(parent) => kinematics.world_from_body[parent],
-            None => Isometry3::identity(),
+        // world_T_joint = world_T_parent * parent_T_joint.
+        let world_from_joint = match body.parent {
+            Some(parent) => poses[parent] * body.parent_from_joint,
+            None => body.parent_from_joint,
         };
-        let world_from_joint = world_from_parent * body.parent_from_joint;
         let position = body.dof.map_or(0.0, |dof| q[dof]);
-        let (joint_motion, axis) = match &body.joint.kind {
-            JointKind::Revolute { axis, .. } => (
-                Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(axis, position),
-                ),
-                Some(axis),
-            ),
-            JointKind::Prismatic { axis, .. } => (
-                Isometry3::from_parts(
-                    Translation3::from(axis.into_inner() * position),
-                    UnitQuaternion::identity(),
-                ),
-                Some(axis),
-            ),
-            JointKind::Fixed => (Isometry3::identity(), None),
-        };
-        let world_from_body = world_from_joint * joint_motion;
-        kinematics.world_from_body[i] = world_from_body;
-        // The joint axis is fixed in both the joint frame and the body frame, and passes
-        // through the body origin.
-        kinematics.joint_motion_axis[i] = match (&body.joint.kind, axis) {
-            (JointKind::Revolute { .. }, Some(axis)) => {
-                let u = world_from_body.rotation * axis.into_inner();
-                let p = world_from_body.translation.vector;
-                stack(&u, &p.cross(&u))
+        // The joint motion, and the joint axis as a motion vector about the world origin (the
+        // axis is fixed in both the joint frame and the body frame and passes through the body
+        // origin). The same operations as `world_T_joint * joint_motion(q)`, less the work on
+        // zeros, so the results are bitwise those of the plain product.
+        let (world_from_body, axis) = match &body.joint.kind {
+            JointKind::Revolute { axis, .. } => {
+                let r = world_from_joint.rotation;
+                let rotation = if axis.into_inner() == Vector3::z() {
+                    // The DH case: r * (cos(q/2), 0, 0, sin(q/2)) written out. The general
+                    // product only adds zero terms to these, so the bits are the same.
+                    let (s, c) = (0.5 * position).sin_cos();
+                    let (w, x, y, z) = (r.w, r.i, r.j, r.k);
+                    UnitQuaternion::new_unchecked(Quaternion::new(
+                        w * c - z * s,
+                        x * c + y * s,
+                        y * c - x * s,
+                        z * c + w * s,
+                    ))
+                } else {
+                    r * UnitQuaternion::from_axis_angle(axis, position)
+                };
+                // A pure rotation: the body origin is the joint frame's (the general isometry
+                // product would rotate a zero translation).
+                let pose = Isometry3::from_parts(world_from_joint.translation, rotation);
+                let u = rotation * axis.into_inner();
+                let origin = world_from_joint.translation.vector;
+                (pose, stack(&u, &origin.cross(&u)))
             }
-            (JointKind::Prismatic { .. }, Some(axis)) => stack(
-                &Vector3::zeros(),
-                &(world_from_body.rotation * axis.into_inner()),
-            ),
-            _ => Motion::zeros(),
+            JointKind::Prismatic { axis, .. } => {
+                let r = world_from_joint.rotation;
+                let pose = Isometry3::from_parts(
+                    Translation3::from(
+                        world_from_joint.translation.vector + r * (axis.into_inner() * position),
+                    ),
+                    r,
+                );
+                (pose, stack(&Vector3::zeros(), &(r * axis.into_inner())))
+            }
+            JointKind::Fixed => (world_from_joint, Motion::zeros()),
         };
+        poses[i] = world_from_body;
+        axes[i] = axis;
     }
 }
 

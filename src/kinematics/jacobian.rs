@@ -24,12 +24,18 @@ pub fn frame_jacobian_into(
     frame: &Frame,
     jacobian: &mut DMatrix<f64>,
 ) {
+    debug_assert_eq!(jacobian.nrows(), 6);
     let point = frame_pose(kinematics, frame).translation.vector;
-    jacobian.fill(0.0);
+    // Column-major storage: column `dof` is entries 6 dof .. 6 dof + 6.
+    let entries = jacobian.as_mut_slice();
+    entries.fill(0.0);
     for (body, dof) in supporting_dofs(model, frame.body) {
         let axis = &kinematics.joint_motion_axis[body];
-        let column = stack(&linear_at_point(axis, &point), &angular(axis));
-        jacobian.column_mut(dof).copy_from(&column);
+        let linear = linear_at_point(axis, &point);
+        if let Some(column) = entries.get_mut(6 * dof..6 * dof + 6) {
+            column[..3].copy_from_slice(linear.as_slice());
+            column[3..].copy_from_slice(&[axis[0], axis[1], axis[2]]);
+        }
     }
 }
 

@@ -27,6 +27,11 @@ pub struct Kinematics {
     /// origin, world axes (zero for a fixed joint): body i moves with `S_i q'_i` relative to
     /// its parent.
     pub joint_motion_axis: Vec<Motion>,
+    /// A process-wide unique number of the fill ([`forward_kinematics`] draws a new one each
+    /// call; 0 before the first): what holds results derived from these poses (the dynamics'
+    /// body inertias) compares it to know they still apply. Code that edits the poses by hand
+    /// must call [`Kinematics::touch`].
+    pub generation: u64,
 }
 
 impl Kinematics {
@@ -35,6 +40,13 @@ impl Kinematics {
         Self {
             world_from_body: vec![Isometry3::identity(); n],
             joint_motion_axis: vec![Motion::zeros(); n],
+            generation: 0,
         }
+    }
+
+    /// Marks the poses as changed: a new [`Kinematics::generation`].
+    pub fn touch(&mut self) {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        self.generation = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
 }

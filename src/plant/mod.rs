@@ -14,7 +14,10 @@
 //! For a controller in lockstep, [`MujocoPlant::begin_step`] / [`MujocoPlant::finish_step`]
 //! split MuJoCo's step around it (`stepping.rs`: `mj_step1`, sensors, controller, `ctrl` and
 //! the tool wrench, `mj_step2`), with [`MujocoPlant::reset`], [`MujocoPlant::set_timestep`]
-//! and divergence reported as [`PlantError::Diverged`].
+//! and divergence reported as [`PlantError::Diverged`]. [`MujocoPlant::set_bridge`] chooses
+//! who calls MuJoCo's step functions: Python ([`Bridge::Python`], the reference) or Rust
+//! through MuJoCo's C entry points in the library the Python package loaded
+//! ([`Bridge::Direct`], `direct.rs`, no Python call per step); the results are identical.
 //!
 //! The interpreter is started once per process as the project venv ([`python_env`]); a
 //! missing or mismatched venv gives a [`PlantError`] that names `python/setup.sh`.
@@ -23,6 +26,7 @@
 //! first call starts the interpreter under a lock.
 
 mod convert;
+mod direct;
 mod mujoco;
 mod pinocchio;
 mod python_env;
@@ -33,10 +37,61 @@ use std::path::PathBuf;
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6xX, Vector3};
 use pyo3::{PyErr, Python};
 
+pub use self::direct::{
+    check_abi, mujoco_library_path, set_profiling_timer, CHECKED_MUJOCO_VERSION,
+    CHECKED_MUJOCO_VERSION_STRING,
+};
 pub use self::mujoco::MujocoPlant;
 pub use self::pinocchio::{pinocchio_available, pinocchio_reference};
 pub use self::python_env::{python_env, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR};
 pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
+
+/// How the stepping API reaches MuJoCo ([`MujocoPlant::set_bridge`]). Both step the same
+/// `mjModel` / `mjData`, compiled and owned by the Python package, with bitwise-identical
+/// results; they differ in who calls MuJoCo's step functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Bridge {
+    /// `mujoco.mj_step1` / `mujoco.mj_step2` called through the embedded interpreter each
+    /// step: the reference, and the fallback when the direct bridge refuses the library.
+    #[default]
+    Python,
+    /// MuJoCo's C entry points called from Rust in the library the Python package loaded
+    /// (`direct.rs`): no Python call per step.
+    Direct,
+}
+
+impl Bridge {
+    /// The names `--bridge` accepts.
+    pub const NAMES: [&'static str; 2] = ["python", "direct"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Bridge::Python => "python",
+            Bridge::Direct => "direct",
+        }
+    }
+}
+
+impl std::fmt::Display for Bridge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Bridge {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        match text {
+            "python" => Ok(Bridge::Python),
+            "direct" => Ok(Bridge::Direct),
+            other => Err(format!(
+                "unknown bridge '{other}' (known: {})",
+                Bridge::NAMES.join(", ")
+            )),
+        }
+    }
+}
 
 /// Model file formats the plant loads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -154,6 +209,21 @@ pub enum PlantError {
 
     #[error("stepping out of order: {detail}")]
     StepSequence { detail: &'static str },
+
+    /// The direct bridge refuses a MuJoCo release it was not checked against.
+    #[error("the direct MuJoCo bridge was checked against MuJoCo {checked_string} (mj_version() = {checked}), but {} is MuJoCo {found_string} (mj_version() = {found}): its structures and log handler may differ; use --bridge python (Bridge::Python), or re-check src/plant/direct.rs and src/plant/mj_guard.c against that release's headers and update CHECKED_MUJOCO_VERSION", library.display())]
+    MujocoAbi {
+        library: PathBuf,
+        found: i32,
+        found_string: String,
+        checked: i32,
+        checked_string: &'static str,
+    },
+
+    #[error(
+        "the direct MuJoCo bridge is unavailable: {detail}; use --bridge python (Bridge::Python)"
+    )]
+    DirectBridge { detail: String },
 }
 
 impl PlantError {

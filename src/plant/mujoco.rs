@@ -9,7 +9,8 @@ use pyo3::types::PyTuple;
 use super::convert::{self, field};
 use super::stepping::{Stepper, DEFAULT_TOOL_SITE};
 use super::{
-    python_env, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame, ToolPoint,
+    python_env, Bridge, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame,
+    ToolPoint,
 };
 
 /// Name of the Python adapter module (in [`super::PYTHON_DIR`]).
@@ -26,6 +27,8 @@ pub struct MujocoPlant {
     source: PathBuf,
     /// The site where the stepping API reads the tool pose and applies the tool wrench.
     pub(super) tool_site: String,
+    /// Who calls MuJoCo's step functions ([`MujocoPlant::set_bridge`]).
+    pub(super) bridge: Bridge,
     /// Views and buffers of the stepping API, made on first use (`stepping.rs`).
     pub(super) stepper: Option<Stepper>,
 }
@@ -107,6 +110,7 @@ impl MujocoPlant {
                 info,
                 source: path.to_path_buf(),
                 tool_site: DEFAULT_TOOL_SITE.to_owned(),
+                bridge: Bridge::default(),
                 stepper: None,
             })
         })

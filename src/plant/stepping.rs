@@ -27,9 +27,12 @@
 //! forces from one step to the next.
 //!
 //! Per step the Rust side allocates nothing: numpy views that alias `mjData` (from
-//! `millsim_plant.stepping_views`) are held as Python buffers and copied into and out of
-//! preallocated vectors, and the only Python calls are `mj_step1` and `mj_step2`
-//! themselves (plus reading `data.time`).
+//! `millsim_plant.stepping_views`) are held as Python buffers, whose memory is copied into
+//! and out of preallocated vectors. Who runs `mj_step1` and `mj_step2` is the plant's
+//! [`Bridge`]: with [`Bridge::Python`] they are the only Python calls of a step (plus reading
+//! `data.time`); with [`Bridge::Direct`] Rust calls MuJoCo's C entry points on the same
+//! `mjModel` / `mjData` (`direct.rs`) and a step makes no Python call at all. Both bridges
+//! share everything else here, so their trajectories are bitwise identical.
 //!
 //! Divergence: MuJoCo resets the state silently (`mj_resetData`, then it carries on) when
 //! `qpos`, `qvel` or `qacc` holds a NaN or a value above `mjMAXVAL` = 1e10, and ignores a
@@ -45,8 +48,9 @@ use pyo3::types::PyTuple;
 use pyo3::{intern, PyErr};
 
 use super::convert::field;
+use super::direct::DirectCalls;
 use super::mujoco::{check_len, MujocoPlant};
-use super::PlantError;
+use super::{Bridge, PlantError};
 use crate::spatial::Wrench;
 
 /// The site the stepping API uses unless [`MujocoPlant::set_tool_site`] names another: the
@@ -88,11 +92,23 @@ enum Phase {
     Failed(PlantError),
 }
 
-/// A numpy view into `mjData`, held as a Python buffer (the export keeps the array alive).
+/// A numpy view into `mjData`, held as a Python buffer: the export keeps the array (and so
+/// the `MjData`) alive and its memory in place, so the pointer taken once stays valid while
+/// the view lives. MuJoCo never reallocates `mjData` arrays.
 struct View<T: Element> {
-    name: &'static str,
-    buffer: PyBuffer<T>,
+    /// Keeps the export alive; the memory is reached through `data`.
+    _buffer: PyBuffer<T>,
+    /// The first element of the writable buffer.
+    data: *mut T,
+    len: usize,
+    /// Bytes from one element to the next: the element size for a contiguous view, more for
+    /// a field of a struct array (`warning.number` of `mjWarningStat[]`).
+    stride: usize,
 }
+
+// SAFETY: the buffer is an mjData array owned by the plant's MjData, which only the plant
+// touches, through `&mut self` (or `&self` for reads).
+unsafe impl<T: Element> Send for View<T> {}
 
 impl<T: Element + Copy> View<T> {
     fn new(views: &Bound<'_, PyAny>, name: &'static str, len: usize) -> Result<Self, PlantError> {
@@ -110,23 +126,71 @@ impl<T: Element + Copy> View<T> {
                 detail: format!("{} entries, expected {len}", buffer.item_count()),
             });
         }
-        Ok(Self { name, buffer })
+        let size = std::mem::size_of::<T>();
+        let stride = if buffer.is_c_contiguous() {
+            Some(size)
+        } else {
+            // A 1-D view with a positive stride that keeps elements apart and aligned.
+            match buffer.strides() {
+                [stride] => usize::try_from(*stride)
+                    .ok()
+                    .filter(|s| *s >= size && *s % std::mem::align_of::<T>() == 0),
+                _ => None,
+            }
+        };
+        let Some(stride) = stride.filter(|_| !buffer.readonly()) else {
+            return Err(PlantError::Output {
+                key: name.to_owned(),
+                detail: format!(
+                    "not a writable 1-D view into mjData (shape {:?}, strides {:?})",
+                    buffer.shape(),
+                    buffer.strides()
+                ),
+            });
+        };
+        Ok(Self {
+            data: buffer.buf_ptr().cast::<T>(),
+            _buffer: buffer,
+            len,
+            stride,
+        })
     }
 
-    fn read(&self, py: Python<'_>, into: &mut [T]) -> Result<(), PlantError> {
-        self.buffer
-            .copy_to_slice(py, into)
-            .map_err(|e| self.error(py, "reading", e))
+    fn contiguous(&self) -> bool {
+        self.stride == std::mem::size_of::<T>()
     }
 
-    fn write(&self, py: Python<'_>, from: &[T]) -> Result<(), PlantError> {
-        self.buffer
-            .copy_from_slice(py, from)
-            .map_err(|e| self.error(py, "writing", e))
+    /// Copies the view into `into` (the view's length).
+    fn read(&self, into: &mut [T]) {
+        debug_assert_eq!(into.len(), self.len);
+        let n = self.len.min(into.len());
+        if self.contiguous() {
+            // SAFETY: `data` points to `len` initialised elements (see the type's docs);
+            // `into` is Rust memory, so the two do not overlap. MuJoCo writes them only inside
+            // the step calls this plant makes, never during a copy.
+            unsafe { std::ptr::copy_nonoverlapping(self.data, into.as_mut_ptr(), n) }
+        } else {
+            for (i, value) in into.iter_mut().enumerate().take(n) {
+                // SAFETY: element i lies i strides past the first, inside the buffer; the
+                // stride keeps it aligned (checked in `new`).
+                *value = unsafe { self.data.byte_add(i * self.stride).read() };
+            }
+        }
     }
 
-    fn error(&self, py: Python<'_>, doing: &str, e: PyErr) -> PlantError {
-        PlantError::python(py, format!("{doing} mjData view '{}'", self.name), e)
+    /// Copies `from` (the view's length) into the view.
+    fn write(&self, from: &[T]) {
+        debug_assert_eq!(from.len(), self.len);
+        let n = self.len.min(from.len());
+        if self.contiguous() {
+            // SAFETY: as in `read`, and the buffer is writable.
+            unsafe { std::ptr::copy_nonoverlapping(from.as_ptr(), self.data, n) }
+        } else {
+            for (i, value) in from.iter().enumerate().take(n) {
+                // SAFETY: as in `read`.
+                unsafe { self.data.byte_add(i * self.stride).write(*value) }
+            }
+        }
     }
 }
 
@@ -139,6 +203,8 @@ pub(super) struct Stepper {
     step2: Py<PyAny>,
     args: Py<PyTuple>,
     data: Py<PyAny>,
+    /// The C entry points when the plant's bridge is [`Bridge::Direct`]; `None` for Python.
+    pub(super) direct: Option<DirectCalls>,
     qpos: View<f64>,
     qvel: View<f64>,
     qacc: View<f64>,
@@ -149,6 +215,12 @@ pub(super) struct Stepper {
     body_xfrc_applied: View<f64>,
     warning_number: View<i32>,
     warning_lastinfo: View<i32>,
+    /// `xaxis`, `xanchor` (njnt x 3).
+    joint_xaxis: View<f64>,
+    joint_xanchor: View<f64>,
+    /// `(joint id, is a hinge)` of every dof when every dof is a hinge or slide joint's
+    /// own (what [`MujocoPlant::tool_wrench_generalized_force`] handles); `None` otherwise.
+    dof_joints: Option<Vec<(usize, bool)>>,
     /// `(mjtWarning index, name)` of the warnings that mean divergence.
     divergence_warnings: Vec<(usize, String)>,
     /// Joint of each dof, when every joint has exactly one (hinges and slides).
@@ -162,6 +234,9 @@ pub(super) struct Stepper {
     site_pos: [f64; 3],
     site_mat: [f64; 9],
     com: [f64; 3],
+    /// Joint axes and anchors of the step begun (njnt x 3, row-major).
+    axes: Vec<f64>,
+    anchors: Vec<f64>,
 }
 
 impl Stepper {
@@ -230,6 +305,28 @@ impl Stepper {
         };
         let dof_names =
             (nq == nv && info.joint_names.len() == nv).then(|| info.joint_names.clone());
+        let njnt: usize = field(&views, "njnt")?;
+        let dof_joint_ids: Vec<usize> = field(&views, "dof_joint_ids")?;
+        let dof_joint_types: Vec<String> = field(&views, "dof_joint_types")?;
+        let one_dof_each = {
+            let mut ids = dof_joint_ids.clone();
+            ids.sort_unstable();
+            ids.dedup();
+            ids.len() == dof_joint_ids.len() && ids.iter().all(|id| *id < njnt)
+        };
+        let dof_joints = (one_dof_each
+            && dof_joint_types.iter().all(|t| t == "hinge" || t == "slide"))
+        .then(|| {
+            dof_joint_ids
+                .iter()
+                .zip(&dof_joint_types)
+                .map(|(id, kind)| (*id, kind == "hinge"))
+                .collect()
+        });
+        let direct = match plant.bridge {
+            Bridge::Python => None,
+            Bridge::Direct => Some(DirectCalls::new(py, model, data)?),
+        };
         let mut stepper = Stepper {
             site: plant.tool_site.clone(),
             step1: step("step1")?,
@@ -238,6 +335,7 @@ impl Stepper {
                 .map_err(|e| PlantError::python(py, "building the step arguments", e))?
                 .unbind(),
             data: data.clone().unbind(),
+            direct,
             qpos: View::new(&views, "qpos", nq)?,
             qvel: View::new(&views, "qvel", nv)?,
             qacc: View::new(&views, "qacc", nv)?,
@@ -248,6 +346,9 @@ impl Stepper {
             body_xfrc_applied: View::new(&views, "body_xfrc_applied", 6)?,
             warning_number: View::new(&views, "warning_number", warning_count)?,
             warning_lastinfo: View::new(&views, "warning_lastinfo", warning_count)?,
+            joint_xaxis: View::new(&views, "joint_xaxis", 3 * njnt)?,
+            joint_xanchor: View::new(&views, "joint_xanchor", 3 * njnt)?,
+            dof_joints,
             divergence_warnings,
             dof_names,
             actuator_names,
@@ -265,6 +366,8 @@ impl Stepper {
             site_pos: [0.0; 3],
             site_mat: [0.0; 9],
             com: [0.0; 3],
+            axes: vec![0.0; 3 * njnt],
+            anchors: vec![0.0; 3 * njnt],
         };
         stepper.sync_state(py)?;
         Ok(stepper)
@@ -273,10 +376,11 @@ impl Stepper {
     /// Sensors from `mjData` as it stands: time, q, q', and the tool pose (valid when the
     /// position stage has run, as after `mj_forward` or `mj_step1`).
     fn sync_state(&mut self, py: Python<'_>) -> Result<(), PlantError> {
-        self.qpos.read(py, &mut self.sensors.q)?;
-        self.qvel.read(py, &mut self.sensors.qd)?;
+        self.qpos.read(&mut self.sensors.q);
+        self.qvel.read(&mut self.sensors.qd);
         self.sensors.time = self.read_time(py)?;
-        self.read_tool(py)
+        self.read_tool();
+        Ok(())
     }
 
     fn read_time(&self, py: Python<'_>) -> Result<f64, PlantError> {
@@ -288,10 +392,14 @@ impl Stepper {
     }
 
     /// The tool pose and the centre of mass of its body, at the current position stage.
-    fn read_tool(&mut self, py: Python<'_>) -> Result<(), PlantError> {
-        self.site_xpos.read(py, &mut self.site_pos)?;
-        self.site_xmat.read(py, &mut self.site_mat)?;
-        self.body_xipos.read(py, &mut self.com)?;
+    fn read_tool(&mut self) {
+        self.site_xpos.read(&mut self.site_pos);
+        self.site_xmat.read(&mut self.site_mat);
+        self.body_xipos.read(&mut self.com);
+        if self.dof_joints.is_some() {
+            self.joint_xaxis.read(&mut self.axes);
+            self.joint_xanchor.read(&mut self.anchors);
+        }
         let m = &self.site_mat;
         // site_xmat is row-major; Matrix3::new takes its arguments row by row.
         let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
@@ -301,7 +409,6 @@ impl Stepper {
             Translation3::from(Vector3::from(self.site_pos)),
             UnitQuaternion::from_rotation_matrix(&rotation),
         );
-        Ok(())
     }
 
     fn dof_label(&self, index: usize) -> String {
@@ -334,22 +441,18 @@ impl Stepper {
 
     /// The divergence warnings MuJoCo raised since the last reset, as text; `None` if none.
     /// `mj_resetData` zeroes every counter, so any non-zero count is new.
-    fn raised_warnings(
-        &mut self,
-        py: Python<'_>,
-        ctrl: Option<&[f64]>,
-    ) -> Result<Option<String>, PlantError> {
-        self.warning_number.read(py, &mut self.warnings)?;
+    fn raised_warnings(&mut self, ctrl: Option<&[f64]>) -> Option<String> {
+        self.warning_number.read(&mut self.warnings);
         if self
             .divergence_warnings
             .iter()
             .all(|(i, _)| self.warnings[*i] == 0)
         {
-            return Ok(None);
+            return None;
         }
         // Error path from here on: allocation is fine.
         let mut lastinfo = vec![0; self.warnings.len()];
-        self.warning_lastinfo.read(py, &mut lastinfo)?;
+        self.warning_lastinfo.read(&mut lastinfo);
         let mut parts = Vec::new();
         for (index, name) in &self.divergence_warnings {
             if self.warnings[*index] == 0 {
@@ -374,7 +477,7 @@ impl Stepper {
             };
             parts.push(format!("{name}: {what}"));
         }
-        Ok(Some(parts.join("; ")))
+        Some(parts.join("; "))
     }
 
     /// The first entry of the new state that is not finite or beyond `mjMAXVAL`.
@@ -395,30 +498,60 @@ impl Stepper {
         None
     }
 
-    fn begin(&mut self, py: Python<'_>) -> Result<(), PlantError> {
+    /// `mj_step1`, through the bridge.
+    fn step1(&mut self) -> Result<(), PlantError> {
+        let result = match self.direct.as_mut() {
+            Some(direct) => direct.step1().map_err(|message| PlantError::MujocoFatal {
+                during: "running mj_step1".into(),
+                message,
+            }),
+            None => Python::attach(|py| {
+                self.step1
+                    .bind(py)
+                    .call1(self.args.bind(py))
+                    .map(drop)
+                    .map_err(|e| mujoco_error(py, "running mj_step1", e))
+            }),
+        };
+        result.map_err(|e| self.failed(e))
+    }
+
+    /// `mj_step2`, through the bridge; MuJoCo's `time` after it.
+    fn step2(&mut self) -> Result<f64, PlantError> {
+        let result =
+            match self.direct.as_mut() {
+                Some(direct) => direct.step2().map(|()| direct.time()).map_err(|message| {
+                    PlantError::MujocoFatal {
+                        during: "running mj_step2".into(),
+                        message,
+                    }
+                }),
+                None => Python::attach(|py| {
+                    self.step2
+                        .bind(py)
+                        .call1(self.args.bind(py))
+                        .map_err(|e| mujoco_error(py, "running mj_step2", e))?;
+                    self.read_time(py)
+                }),
+            };
+        result.map_err(|e| self.failed(e))
+    }
+
+    fn begin(&mut self) -> Result<(), PlantError> {
         if let Phase::Failed(error) = &self.phase {
             return Err(error.clone());
         }
-        self.step1
-            .bind(py)
-            .call1(self.args.bind(py))
-            .map_err(|e| mujoco_error(py, "running mj_step1", e))
-            .map_err(|e| self.failed(e))?;
+        self.step1()?;
         // mj_step1 checks qpos and qvel first and resets the state if they are bad.
-        if let Some(detail) = self.raised_warnings(py, None)? {
+        if let Some(detail) = self.raised_warnings(None) {
             return Err(self.diverged(detail));
         }
-        self.read_tool(py)?;
+        self.read_tool();
         self.phase = Phase::Begun;
         Ok(())
     }
 
-    fn finish(
-        &mut self,
-        py: Python<'_>,
-        ctrl: &[f64],
-        tip_wrench: &Wrench,
-    ) -> Result<(), PlantError> {
+    fn finish(&mut self, ctrl: &[f64], tip_wrench: &Wrench) -> Result<(), PlantError> {
         match &self.phase {
             Phase::Failed(error) => return Err(error.clone()),
             Phase::Ready => {
@@ -452,23 +585,19 @@ impl Stepper {
         let p_com = Vector3::from(self.com);
         let n_com = n_tip + (p_tip - p_com).cross(&f);
         let xfrc = [f.x, f.y, f.z, n_com.x, n_com.y, n_com.z];
-        self.ctrl.write(py, ctrl)?;
-        self.body_xfrc_applied.write(py, &xfrc)?;
-        self.step2
-            .bind(py)
-            .call1(self.args.bind(py))
-            .map_err(|e| mujoco_error(py, "running mj_step2", e))
-            .map_err(|e| self.failed(e))?;
-        if let Some(detail) = self.raised_warnings(py, Some(ctrl))? {
+        self.ctrl.write(ctrl);
+        self.body_xfrc_applied.write(&xfrc);
+        let time = self.step2()?;
+        if let Some(detail) = self.raised_warnings(Some(ctrl)) {
             return Err(self.diverged(detail));
         }
-        self.qpos.read(py, &mut self.sensors.q)?;
-        self.qvel.read(py, &mut self.sensors.qd)?;
-        self.qacc.read(py, &mut self.sensors.qdd_last)?;
+        self.qpos.read(&mut self.sensors.q);
+        self.qvel.read(&mut self.sensors.qd);
+        self.qacc.read(&mut self.sensors.qdd_last);
         if let Some(detail) = self.bad_state() {
             return Err(self.diverged(detail));
         }
-        self.sensors.time = self.read_time(py)?;
+        self.sensors.time = time;
         self.sensors.step += 1;
         self.phase = Phase::Ready;
         Ok(())
@@ -496,11 +625,72 @@ pub(super) fn mujoco_error(py: Python<'_>, during: &str, err: PyErr) -> PlantErr
 impl MujocoPlant {
     /// The stepping workspace, made on first use.
     fn stepper(&mut self) -> Result<&mut Stepper, PlantError> {
-        let stepper = match self.stepper.take() {
-            Some(stepper) => stepper,
-            None => Python::attach(|py| Stepper::new(self, py))?,
+        if self.stepper.is_none() {
+            let stepper = Python::attach(|py| Stepper::new(self, py))?;
+            self.stepper = Some(stepper);
+        }
+        self.stepper.as_mut().ok_or(PlantError::StepSequence {
+            detail: "the stepping workspace could not be made",
+        })
+    }
+
+    /// Chooses who calls MuJoCo's step functions, from the next step on (the state, the step
+    /// count and any pending error are kept). [`Bridge::Direct`] opens the library the Python
+    /// package loaded and checks it first: [`PlantError::MujocoAbi`] for a MuJoCo release the
+    /// bridge was not checked against, [`PlantError::DirectBridge`] when the library cannot
+    /// be reached or a global MuJoCo callback is set. On an error the bridge is unchanged.
+    pub fn set_bridge(&mut self, bridge: Bridge) -> Result<(), PlantError> {
+        let direct = match bridge {
+            Bridge::Python => None,
+            Bridge::Direct => Some(Python::attach(|py| {
+                DirectCalls::new(py, self.model.bind(py), self.data.bind(py))
+            })?),
         };
-        Ok(self.stepper.insert(stepper))
+        if let Some(stepper) = self.stepper.as_mut() {
+            stepper.direct = direct;
+        }
+        self.bridge = bridge;
+        Ok(())
+    }
+
+    /// Who calls MuJoCo's step functions (default [`Bridge::Python`]).
+    pub fn bridge(&self) -> Bridge {
+        self.bridge
+    }
+
+    /// Runs MuJoCo's `mj_step` `steps` times on the plant as it stands, through the C entry
+    /// point in one guarded loop, and nothing else: no ctrl, no wrench, no sensors, no checks.
+    /// The floor a lockstep step is measured against (`millsim bench`). With
+    /// `profiling_timer` the timer callback that `import mujoco` installs (`mjcb_time`) is put
+    /// back and the loop runs attached to the interpreter; without it the timer is off, as for
+    /// every direct step. Moves the state: a stepping plant must be
+    /// [`MujocoPlant::reset`] before its next step.
+    pub fn run_bare_steps(
+        &mut self,
+        steps: usize,
+        profiling_timer: bool,
+    ) -> Result<(), PlantError> {
+        let mut calls =
+            Python::attach(|py| DirectCalls::new(py, self.model.bind(py), self.data.bind(py)))?;
+        if let Some(stepper) = self.stepper.as_mut() {
+            stepper.state_overwritten(
+                "run_bare_steps() moved the plant's state: reset() the plant before stepping again",
+            );
+        }
+        let library = calls.library();
+        let result = if profiling_timer {
+            Python::attach(|_| {
+                library.set_profiling_timer(true);
+                calls.steps(steps)
+            })
+        } else {
+            library.set_profiling_timer(false);
+            calls.steps(steps)
+        };
+        result.map_err(|message| PlantError::MujocoFatal {
+            during: "running mj_step".into(),
+            message,
+        })
     }
 
     /// The site where the stepping API reads the tool pose and applies the tool wrench
@@ -595,6 +785,9 @@ impl MujocoPlant {
                 .map(drop)
         })?;
         let stepper = self.stepper()?;
+        if let Some(direct) = &stepper.direct {
+            direct.library().check_callbacks()?;
+        }
         Python::attach(|py| {
             stepper.sensors.step = 0;
             stepper.sensors.qdd_last.fill(0.0);
@@ -611,7 +804,7 @@ impl MujocoPlant {
     /// at the same state.
     pub fn begin_step(&mut self) -> Result<&PlantSensors, PlantError> {
         let stepper = self.stepper()?;
-        Python::attach(|py| stepper.begin(py))?;
+        stepper.begin()?;
         Ok(&stepper.sensors)
     }
 
@@ -625,8 +818,69 @@ impl MujocoPlant {
     /// MuJoCo, or a new state with a NaN or a magnitude above [`MUJOCO_MAX_VALUE`];
     /// [`PlantError::MujocoFatal`] when MuJoCo failed.
     pub fn finish_step(&mut self, ctrl: &[f64], tip_wrench: &Wrench) -> Result<(), PlantError> {
-        let stepper = self.stepper()?;
-        Python::attach(|py| stepper.finish(py, ctrl, tip_wrench))
+        self.stepper()?.finish(ctrl, tip_wrench)
+    }
+
+    /// `J_E^T W` for a wrench `W` on the robot at the tool site (force, and moment about the
+    /// site, world axes) at the state of the step begun: the generalized force MuJoCo applies
+    /// for it, from MuJoCo's own joint axes and anchors (`xaxis`, `xanchor`) and tool site, per
+    /// dof, `u . (n + (p_site - a) x f)` for a hinge and `u . f` for a slide (MuJoCo's dof
+    /// order; the paper's load is `Q = -J_E^T W`). No allocation.
+    ///
+    /// Errors: [`PlantError::StepSequence`] unless a step has begun;
+    /// [`PlantError::Dimension`] for an `out` of the wrong length;
+    /// [`PlantError::InvalidInput`] when a dof is not a hinge's or a slide's.
+    pub fn tool_wrench_generalized_force(
+        &self,
+        wrench: &Wrench,
+        out: &mut [f64],
+    ) -> Result<(), PlantError> {
+        let Some(stepper) = self.stepper.as_ref() else {
+            return Err(PlantError::StepSequence {
+                detail: "tool_wrench_generalized_force before begin_step",
+            });
+        };
+        if !matches!(stepper.phase, Phase::Begun) {
+            return Err(PlantError::StepSequence {
+                detail: "tool_wrench_generalized_force needs the step begun (begin_step, not yet finish_step)",
+            });
+        }
+        let Some(dof_joints) = stepper.dof_joints.as_ref() else {
+            return Err(PlantError::InvalidInput {
+                what: "joint types",
+                value: "a ball or free joint".into(),
+                requirement:
+                    "one hinge or slide joint per dof for the tool wrench's generalized force",
+            });
+        };
+        if out.len() != dof_joints.len() {
+            return Err(PlantError::Dimension {
+                what: "generalized force",
+                expected: dof_joints.len(),
+                got: out.len(),
+            });
+        }
+        let (f, n) = (wrench.force, wrench.moment);
+        let p = Vector3::from(stepper.site_pos);
+        for (value, (joint, hinge)) in out.iter_mut().zip(dof_joints) {
+            let row = 3 * joint;
+            let u = Vector3::new(
+                stepper.axes[row],
+                stepper.axes[row + 1],
+                stepper.axes[row + 2],
+            );
+            *value = if *hinge {
+                let a = Vector3::new(
+                    stepper.anchors[row],
+                    stepper.anchors[row + 1],
+                    stepper.anchors[row + 2],
+                );
+                u.dot(&(n + (p - a).cross(&f)))
+            } else {
+                u.dot(&f)
+            };
+        }
+        Ok(())
     }
 
     /// The sensors as of the last [`MujocoPlant::begin_step`], [`MujocoPlant::finish_step`]
@@ -679,7 +933,16 @@ mod tests {
 
     #[test]
     fn a_mujoco_fatal_error_is_an_error_not_an_exit() {
+        // The Python bindings turn mju_error into mujoco.FatalError; the direct bridge's
+        // guard (mj_guard.c) turns it into the same error, without a longjmp through Rust.
+        for bridge in [Bridge::Python, Bridge::Direct] {
+            fatal_error_case(bridge);
+        }
+    }
+
+    fn fatal_error_case(bridge: Bridge) {
         let mut plant = table1_plant();
+        plant.set_bridge(bridge).unwrap();
         let q = [0.1; 6];
         plant.reset(&q, &[0.0; 6]).unwrap();
         plant.begin_step().unwrap();
@@ -691,7 +954,7 @@ mod tests {
         assert!(
             matches!(&err, PlantError::MujocoFatal { during, message }
                 if during == "running mj_step1" && message.contains("joint type")),
-            "{err}"
+            "{bridge} bridge: {err}"
         );
         // The plant stays failed until reset.
         set_joint_type(&plant, 3); // mjJNT_HINGE

@@ -1,0 +1,84 @@
+//! Build steps of the millsim crate. Each is one function called from `main`.
+
+fn main() {
+    compile_mujoco_guard();
+    compile_log_schema();
+    record_git_commit();
+}
+
+/// The C error guard of the direct MuJoCo bridge (`src/plant/mj_guard.c`, see
+/// `src/plant/direct.rs`): the recovery point for `mju_error` must be set in C, because a
+/// `longjmp` may not cross Rust frames. It does not link against MuJoCo (it is handed the
+/// entry points found at run time), so it builds without the Python venv.
+fn compile_mujoco_guard() {
+    const SOURCE: &str = "src/plant/mj_guard.c";
+    println!("cargo:rerun-if-changed={SOURCE}");
+    cc::Build::new()
+        .file(SOURCE)
+        .std("c11")
+        .warnings(true)
+        .extra_warnings(true)
+        .warnings_into_errors(true)
+        .compile("millsim_mj_guard");
+}
+
+/// The protobuf schema of the MCAP run logs (`proto/millsim/log.proto`, see `src/log/`):
+/// compiled with protox (a Rust protobuf compiler, so no `protoc` is needed) into the
+/// `FileDescriptorSet` every log file embeds, and into Rust types by prost-build.
+fn compile_log_schema() {
+    use prost::Message;
+    const PROTO_DIR: &str = "proto";
+    const FILE: &str = "millsim/log.proto";
+    println!("cargo:rerun-if-changed={PROTO_DIR}");
+    let out_dir =
+        std::path::PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    let descriptors =
+        protox::compile([FILE], [PROTO_DIR]).unwrap_or_else(|e| panic!("{PROTO_DIR}/{FILE}: {e}"));
+    // The embedded copy goes without comments (source info): the .proto file is the
+    // documentation; the descriptors are what a decoder needs.
+    let mut embedded = descriptors.clone();
+    for file in &mut embedded.file {
+        file.source_code_info = None;
+    }
+    let descriptor_path = out_dir.join("millsim_log_descriptors.bin");
+    std::fs::write(&descriptor_path, embedded.encode_to_vec())
+        .unwrap_or_else(|e| panic!("cannot write {}: {e}", descriptor_path.display()));
+    prost_build::Config::new()
+        .out_dir(&out_dir)
+        .compile_fds(descriptors)
+        .unwrap_or_else(|e| panic!("prost-build on {PROTO_DIR}/{FILE}: {e}"));
+}
+
+/// `MILLSIM_GIT_COMMIT`: the commit the binary is built from (`git rev-parse HEAD`), or
+/// "unknown" outside a git checkout. The build script reruns when HEAD moves (HEAD, the
+/// branch it names, packed refs). Uncommitted changes are not detected: that would need
+/// `git status`, which rewrites the index.
+fn record_git_commit() {
+    let git = |args: &[&str]| -> Option<String> {
+        let output = std::process::Command::new("git")
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .ok()?;
+        let text = String::from_utf8(output.stdout).ok()?;
+        (output.status.success() && !text.trim().is_empty()).then(|| text.trim().to_string())
+    };
+    let commit = git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".to_string());
+    println!("cargo:rustc-env=MILLSIM_GIT_COMMIT={commit}");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut watched = Vec::new();
+    if let Some(git_dir) = git(&["rev-parse", "--git-dir"]) {
+        watched.push(root.join(git_dir).join("HEAD"));
+    }
+    if let Some(common) = git(&["rev-parse", "--git-common-dir"]) {
+        let common = root.join(common);
+        if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+            watched.push(common.join(branch));
+        }
+        watched.push(common.join("packed-refs"));
+    }
+    // A missing file would make cargo rerun the script on every build.
+    for path in watched.iter().filter(|p| p.exists()) {
+        println!("cargo:rerun-if-changed={}", path.display());
+    }
+}

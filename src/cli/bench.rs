@@ -1,0 +1,521 @@
+//! `millsim bench`: what one lockstep step costs, measured in one run against MuJoCo's bare
+//! `mj_step` and a plain-Python IDPD loop on the same MJCF, with the per-call cost of our
+//! dynamics and the peak memory of a short and a ten times longer run.
+//!
+//! Rows (µs per plant step, the median of `--repeats` timed runs of `--steps` steps):
+//! - (a) `mj_step` alone through the C entry point, in one loop, zero ctrl: the floor; with
+//!   the profiling timer off (as the direct bridge runs) and on (as `import mujoco` leaves it);
+//! - (b) the lockstep loop (`lockstep::run`) with IDPD-HC, the cutting model on the plant,
+//!   the load reconstruction and the MCAP log (`crate::log`), per bridge;
+//! - (c) the same without the log;
+//! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
+//!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
+
+use super::run::{log_settings, prepare_scenario, Prepared};
+use crate::bench::{self, KernelTiming, PythonIdpd, Stopwatch, Timings};
+use crate::control::controller_by_name;
+use crate::cutting::CuttingModel;
+use crate::lockstep::{self, Outcome, RunSetup, StepSink};
+use crate::log::{McapLog, RunEnd};
+use crate::plant::{self, Bridge, MujocoPlant, PYTHON_DIR};
+use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::sinks::MetricsSink;
+use crate::Error;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// The controller of the lockstep rows.
+const CONTROLLER: &str = "idpd-hc";
+/// Steps of the warm-up run before each timed series.
+const WARM_UP_STEPS: usize = 2000;
+/// The printed prefix of `--rss-probe`'s answer.
+const RSS_PREFIX: &str = "vmhwm_kib";
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scenario file [default: the paper's, models/paper_scenario.toml]
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// Plant steps per timed run (the path is planned for this many steps)
+    #[arg(long, value_name = "N", default_value_t = 20_000)]
+    steps: usize,
+    /// Timed runs per row; the median is printed
+    #[arg(long, value_name = "R", default_value_t = 5)]
+    repeats: usize,
+    /// Calls per batch of the per-call table (5 batches after a warm-up, the median printed)
+    #[arg(long, value_name = "N", default_value_t = bench::CALLS_PER_BATCH)]
+    calls: usize,
+    /// Steps of the short memory run, in a child process (the long one has ten times as
+    /// many); 0 skips the memory rows
+    #[arg(long, value_name = "N", default_value_t = 5_000)]
+    memory_steps: usize,
+    /// Working folder (emitted MJCF, MCAP logs) [default: a new folder in the temp dir,
+    /// removed at the end]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print only the per-call table (for profiling our dynamics)
+    #[arg(long)]
+    kernels_only: bool,
+    /// Run the lockstep once (direct bridge, everything on) for --steps steps and print the
+    /// peak RSS: the child process of the memory rows
+    #[arg(long, hide = true)]
+    rss_probe: bool,
+}
+
+/// The scenario planned for exactly `steps` plant steps, emitted into `out`.
+fn prepare(scenario: Option<&Path>, steps: usize, out: &Path) -> Result<Prepared, Error> {
+    let path = scenario.map_or_else(|| PathBuf::from(DEFAULT_SCENARIO), Path::to_path_buf);
+    let mut scenario = Scenario::load(&path)?;
+    if steps == 0 {
+        return Err(Error::Usage("--steps must be at least 1".into()));
+    }
+    scenario.timing.duration_s = steps as f64 * scenario.timing.plant_dt_s;
+    scenario.timing.transient_s = scenario.timing.transient_s.min(scenario.timing.duration_s);
+    scenario.validate(&format!("{} for {steps} bench steps", path.display()))?;
+    let mut prepared = prepare_scenario(scenario, out.to_path_buf())?;
+    prepared.bridge = Bridge::Direct;
+    Ok(prepared)
+}
+
+/// One plant per bridge, loaded from the prepared MJCF.
+fn load_plant(prepared: &Prepared, bridge: Bridge) -> Result<MujocoPlant, Error> {
+    let mut plant = MujocoPlant::load_mjcf(&prepared.mjcf)?;
+    plant.set_timestep(prepared.scenario.timing.plant_dt_s)?;
+    plant.set_bridge(bridge)?;
+    Ok(plant)
+}
+
+/// The start state of the path, q(0) and q'(0) as `lockstep::run` sets them.
+fn start_state(prepared: &Prepared) -> (Vec<f64>, Vec<f64>) {
+    let n = prepared.file.robot.dof_count();
+    let (_, start) = prepared.path.reference(0.0);
+    let offset = &prepared.scenario.start.initial_offset_rad;
+    (
+        (0..n).map(|i| start.q[i] - offset[i]).collect(),
+        (0..n).map(|i| start.qd[i]).collect(),
+    )
+}
+
+/// One lockstep run of `steps` steps with IDPD-HC and the metrics sink, and the MCAP log at
+/// `log` when given (started before the clock, finished inside it: the loop waits for the
+/// writer when it falls behind, and the end drains it). (wall, CPU) µs per step.
+fn lockstep_run(
+    prepared: &Prepared,
+    plant: &mut MujocoPlant,
+    steps: usize,
+    log: Option<&Path>,
+) -> Result<(f64, f64), Error> {
+    let s = &prepared.scenario;
+    let model = &prepared.file.robot;
+    let plant_cutting = CuttingModel::new(&prepared.process, s.plant.cutting_case)?;
+    let controller_cutting = CuttingModel::new(&prepared.process, s.controller.cutting_case)?;
+    let mut controller =
+        controller_by_name(CONTROLLER, model.clone(), s.gains(), controller_cutting)?;
+    let setup = RunSetup {
+        model,
+        path: &prepared.path,
+        plant_cutting: &plant_cutting,
+        steps,
+        control_period_steps: s.timing.control_period_steps,
+        initial_offset: &s.start.initial_offset_rad,
+    };
+    let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
+    let mut logger = match log {
+        Some(path) => Some(McapLog::start(log_settings(
+            prepared, CONTROLLER, plant, path,
+        ))?),
+        None => None,
+    };
+    let never = AtomicBool::new(false);
+    let clock = Stopwatch::start();
+    let outcome = {
+        let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics];
+        if let Some(logger) = logger.as_mut() {
+            sinks.push(logger);
+        }
+        lockstep::run(&setup, plant, controller.as_mut(), &mut sinks, &never)?
+    };
+    if let Some(logger) = logger {
+        logger.finish(RunEnd {
+            outcome: outcome.label().to_string(),
+            detail: String::new(),
+        })?;
+    }
+    let per_step = clock.per_call_us(steps);
+    if outcome != Outcome::Completed {
+        return Err(Error::CheckFailed(format!(
+            "the bench run did not complete: {outcome:?}"
+        )));
+    }
+    Ok(per_step)
+}
+
+/// (a): `mj_step` alone, (wall, CPU) µs per step.
+fn bare_run(
+    plant: &mut MujocoPlant,
+    q0: &[f64],
+    steps: usize,
+    profiling_timer: bool,
+) -> Result<(f64, f64), Error> {
+    let zeros = vec![0.0; q0.len()];
+    plant.reset(q0, &zeros)?;
+    let clock = Stopwatch::start();
+    plant.run_bare_steps(steps, profiling_timer)?;
+    Ok(clock.per_call_us(steps))
+}
+
+/// The Python bridge as a user gets it: with the profiling timer `import mujoco` installs
+/// (a direct run before would have cleared it).
+fn timer_as_python_leaves_it(bridge: Bridge) -> Result<(), Error> {
+    if bridge == Bridge::Python {
+        plant::set_profiling_timer(true)?;
+    }
+    Ok(())
+}
+
+/// The timed rows, in the order printed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Row {
+    Bare { timer: bool },
+    Lockstep { bridge: Bridge, log: bool },
+}
+
+const ROWS: [Row; 6] = [
+    Row::Bare { timer: false },
+    Row::Bare { timer: true },
+    Row::Lockstep {
+        bridge: Bridge::Direct,
+        log: true,
+    },
+    Row::Lockstep {
+        bridge: Bridge::Python,
+        log: true,
+    },
+    Row::Lockstep {
+        bridge: Bridge::Direct,
+        log: false,
+    },
+    Row::Lockstep {
+        bridge: Bridge::Python,
+        log: false,
+    },
+];
+
+impl Row {
+    fn label(self) -> String {
+        match self {
+            Row::Bare { timer } => format!(
+                "(a{}) mj_step alone, C entry point, zero ctrl, timer {}",
+                if timer { "'" } else { " " },
+                if timer { "on" } else { "off" }
+            ),
+            Row::Lockstep { bridge, log: true } => {
+                format!("(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log")
+            }
+            Row::Lockstep { bridge, log: false } => {
+                format!("(c)  lockstep, {bridge} bridge: the same, no log")
+            }
+        }
+    }
+}
+
+/// The plants of the timed rows: one for `mj_step` alone, one per bridge.
+struct Plants {
+    bare: MujocoPlant,
+    direct: MujocoPlant,
+    python: MujocoPlant,
+    q0: Vec<f64>,
+}
+
+impl Plants {
+    fn run(
+        &mut self,
+        prepared: &Prepared,
+        row: Row,
+        steps: usize,
+        log: &Path,
+    ) -> Result<(f64, f64), Error> {
+        match row {
+            Row::Bare { timer } => bare_run(&mut self.bare, &self.q0, steps, timer),
+            Row::Lockstep {
+                bridge,
+                log: logged,
+            } => {
+                let plant = match bridge {
+                    Bridge::Direct => &mut self.direct,
+                    Bridge::Python => &mut self.python,
+                };
+                timer_as_python_leaves_it(bridge)?;
+                let result = lockstep_run(prepared, plant, steps, logged.then_some(log));
+                if logged {
+                    let _ = std::fs::remove_file(log);
+                }
+                result
+            }
+        }
+    }
+}
+
+/// The child of the memory rows: one full run, then `vmhwm_kib <peak RSS>`.
+fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
+    let mut plant = load_plant(prepared, Bridge::Direct)?;
+    let log = prepared.out.join("rss-probe.mcap");
+    lockstep_run(prepared, &mut plant, steps, Some(&log))?;
+    let _ = std::fs::remove_file(&log);
+    println!("{RSS_PREFIX} {}", bench::peak_rss_kib()?);
+    Ok(())
+}
+
+/// Runs `millsim bench --rss-probe --steps <steps>` and returns its peak RSS, KiB.
+fn child_peak_rss(args: &Args, steps: usize, out: &Path) -> Result<u64, Error> {
+    let exe =
+        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
+    let dir = out.join(format!("rss-{steps}"));
+    let mut command = std::process::Command::new(&exe);
+    command
+        .args([
+            "bench",
+            "--rss-probe",
+            "--steps",
+            &steps.to_string(),
+            "--out",
+        ])
+        .arg(&dir);
+    if let Some(scenario) = &args.scenario {
+        command.arg("--scenario").arg(scenario);
+    }
+    let output = command
+        .output()
+        .map_err(|e| Error::io(format!("cannot run {}", exe.display()), e))?;
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let value = stdout.lines().find_map(|line| {
+        line.strip_prefix(RSS_PREFIX)
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    });
+    match value {
+        Some(kib) if output.status.success() => Ok(kib),
+        _ => Err(Error::CheckFailed(format!(
+            "the memory probe of {steps} steps failed ({}): {stdout}{}",
+            output.status,
+            String::from_utf8_lossy(&output.stderr)
+        ))),
+    }
+}
+
+pub fn run(args: Args) -> Result<(), Error> {
+    let (out, remove_out) = match &args.out {
+        Some(dir) => (dir.clone(), false),
+        None => (
+            std::env::temp_dir().join(format!("millsim-bench-{}", std::process::id())),
+            true,
+        ),
+    };
+    let result = bench(&args, &out);
+    if remove_out {
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    result
+}
+
+fn bench(args: &Args, out: &Path) -> Result<(), Error> {
+    let steps = args.steps;
+    let prepared = prepare(args.scenario.as_deref(), steps, out)?;
+    if args.rss_probe {
+        return rss_probe(&prepared, steps);
+    }
+    let s = &prepared.scenario;
+    let repeats = args.repeats.max(1);
+    let progress = |what: &str| eprintln!("bench: {what}");
+    let gains = s.gains();
+    let plant_cutting = CuttingModel::new(&prepared.process, s.plant.cutting_case)?;
+    let controller_cutting = CuttingModel::new(&prepared.process, s.controller.cutting_case)?;
+    let kernels = || {
+        bench::kernels(
+            &prepared.file.robot,
+            &prepared.path,
+            &plant_cutting,
+            &controller_cutting,
+            &gains,
+            args.calls,
+            bench::BATCHES,
+        )
+    };
+    if args.kernels_only {
+        print_kernels(&kernels()?, args.calls);
+        return Ok(());
+    }
+
+    // (a), (b), (c): every row once per round, `repeats` rounds, so that whatever else the
+    // machine does falls on all rows alike; each row warmed up first.
+    let (q0, _) = start_state(&prepared);
+    let mut plants = Plants {
+        bare: load_plant(&prepared, Bridge::Direct)?,
+        direct: load_plant(&prepared, Bridge::Direct)?,
+        python: load_plant(&prepared, Bridge::Python)?,
+        q0: q0.clone(),
+    };
+    let log = prepared.out.join("bench.mcap");
+    progress("warm-up");
+    for row in ROWS {
+        plants.run(&prepared, row, WARM_UP_STEPS.min(steps), &log)?;
+    }
+    let mut samples: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ROWS.len()];
+    for round in 0..repeats {
+        progress(&format!("round {} of {repeats}", round + 1));
+        for (row, samples) in ROWS.iter().zip(samples.iter_mut()) {
+            samples.push(plants.run(&prepared, *row, steps, &log)?);
+        }
+    }
+    drop(plants);
+    let timed: Vec<Timings> = samples.iter().map(|s| Timings::from_pairs(s)).collect();
+    // (d) plain Python.
+    progress("plain-Python IDPD");
+    let python = plant::venv_path().join("bin").join("python");
+    let script = Path::new(PYTHON_DIR).join("bench_python_idpd.py");
+    let (python_wall, python_cpu) = bench::python_idpd(&PythonIdpd {
+        python: &python,
+        script: &script,
+        mjcf: &prepared.mjcf,
+        steps,
+        plant_dt_s: s.timing.plant_dt_s,
+        q0: &q0,
+        gains: &gains,
+        repeats,
+    })?;
+    // Per call.
+    progress("per-call costs");
+    let kernels = kernels()?;
+    // Memory.
+    let memory = if args.memory_steps > 0 {
+        progress("peak RSS of a short and a ten times longer run");
+        let short = child_peak_rss(args, args.memory_steps, out)?;
+        let long = child_peak_rss(args, 10 * args.memory_steps, out)?;
+        Some((short, long))
+    } else {
+        None
+    };
+
+    let library = plant::mujoco_library_path()?;
+    println!(
+        "millsim bench: scenario '{}', {steps} plant steps of {} s per run, median of {repeats} runs; Table 1 MJCF {}",
+        s.scenario.name,
+        s.timing.plant_dt_s,
+        prepared.mjcf.display()
+    );
+    println!(
+        "MuJoCo {} ({}); controller {CONTROLLER}, control every {} step(s)",
+        plant::CHECKED_MUJOCO_VERSION_STRING,
+        library.display(),
+        s.timing.control_period_steps
+    );
+    println!();
+    let row_timing = |row: Row| {
+        ROWS.iter()
+            .position(|r| *r == row)
+            .map(|i| timed[i])
+            .expect("every row is timed")
+    };
+    let bare = row_timing(Row::Bare { timer: false });
+    let direct_all = row_timing(Row::Lockstep {
+        bridge: Bridge::Direct,
+        log: true,
+    });
+    println!(
+        "{:<70} {:>8} {:>8} {:>7} {:>7}",
+        "per plant step (wall clock; cpu: the stepping thread)",
+        "µs/step",
+        "cpu µs",
+        "/ (a)",
+        "(d) /"
+    );
+    let print_row = |label: &str, wall: f64, cpu: f64| {
+        println!(
+            "{label:<70} {wall:>8.3} {cpu:>8.3} {:>7.2} {:>7.2}",
+            wall / bare.wall.median_us,
+            python_wall / wall
+        );
+    };
+    for (row, timing) in ROWS.iter().zip(&timed) {
+        print_row(&row.label(), timing.wall.median_us, timing.cpu.median_us);
+    }
+    print_row(
+        "(d)  plain-Python IDPD loop (mj_fullM, qfrc_bias, PD), its own process",
+        python_wall,
+        python_cpu,
+    );
+    println!(
+        "  timer: the profiling callback (mjcb_time) `import mujoco` installs; direct steps clear it, the python bridge and (d) run with it"
+    );
+    println!(
+        "  wall - cpu: time the stepping thread waited, for the MCAP writer thread (its pool of batches full) or for a core"
+    );
+    println!();
+    print_kernels(&kernels, args.calls);
+    if let Some((short, long)) = memory {
+        println!();
+        println!(
+            "peak RSS (VmHWM of a child process: one run, direct bridge, IDPD-HC, metrics and MCAP log)"
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB",
+            args.memory_steps,
+            short as f64 / 1024.0
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB  ({:+.1} MiB, x{:.3})",
+            10 * args.memory_steps,
+            long as f64 / 1024.0,
+            (long as f64 - short as f64) / 1024.0,
+            long as f64 / short as f64
+        );
+    }
+    println!();
+    let rnea = kernels
+        .iter()
+        .find(|k| k.name == "rnea")
+        .map_or(f64::NAN, |k| k.timing.wall.median_us);
+    let verdict = |ok: bool| if ok { "yes" } else { "NO" };
+    let over_bare = direct_all.wall.median_us / bare.wall.median_us;
+    let over_bare_cpu = direct_all.cpu.median_us / bare.cpu.median_us;
+    let speedup = python_wall / direct_all.wall.median_us;
+    let speedup_cpu = python_cpu / direct_all.cpu.median_us;
+    println!("targets (figures of this run; CPU-time ratios in brackets):");
+    println!(
+        "  direct lockstep, everything on / mj_step alone (timer off): {over_bare:.2} [{over_bare_cpu:.2}] (at most 1.5: {})",
+        verdict(over_bare <= 1.5)
+    );
+    println!(
+        "  plain-Python IDPD / direct lockstep, everything on:         {speedup:.2} [{speedup_cpu:.2}] (at least 3: {})",
+        verdict(speedup >= 3.0)
+    );
+    println!(
+        "  RNEA per call:                                              {rnea:.3} µs (at most 0.5: {})",
+        verdict(rnea <= 0.5)
+    );
+    if let Some((short, long)) = memory {
+        let ratio = long as f64 / short as f64;
+        println!(
+            "  peak RSS, ten times the steps / the steps:                  {ratio:.3} (at most 1.1: {})",
+            verdict(ratio <= 1.1)
+        );
+    }
+    Ok(())
+}
+
+fn print_kernels(kernels: &[KernelTiming], calls: usize) {
+    println!(
+        "per call (median of {} batches of {calls} calls after {} warm-up calls; wall clock, and this thread's CPU time)",
+        bench::BATCHES,
+        calls / 10
+    );
+    println!(
+        "  {:<16} {:<66} {:>8} {:>8} {:>8}",
+        "", "", "µs/call", "min", "cpu µs"
+    );
+    for k in kernels {
+        println!(
+            "  {:<16} {:<66} {:>8.3} {:>8.3} {:>8.3}",
+            k.name, k.what, k.timing.wall.median_us, k.timing.wall.min_us, k.timing.cpu.median_us
+        );
+    }
+}

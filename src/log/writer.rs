@@ -1,0 +1,967 @@
+//! The MCAP log sink: the stepping thread copies each step's numbers into a preallocated
+//! batch; a writer thread encodes (protobuf), compresses and writes them.
+//!
+//! Why a thread: encoding, compressing and writing a step's five numeric messages costs
+//! 2-6 us (see [`LogCompression`]), about a whole lockstep step, so on the stepping thread
+//! it would double a run. The sink's share is a copy of ~110 numbers and a finiteness check;
+//! the rest runs on the machine's other core. Batches of at
+//! most [`BATCH_MAX_STEPS`] steps (and [`BATCH_MAX_SIM_S`] of simulated time) circulate in
+//! a pool of [`POOL_BATCHES`]: the hot loop never allocates, and a writer that falls behind
+//! makes the loop wait rather than letting memory grow.
+//!
+//! What a crash can lose: on Ctrl-C, SIGTERM, divergence or an error the loop ends, and
+//! [`McapLog::finish`] (or `Drop`) drains the batches, writes `/run/status` and the
+//! `outcome` metadata, and finishes the file (summary, indexes, footer). A hard kill loses
+//! the open chunk (at most [`CHUNK_MAX_BYTES`] uncompressed and at most [`CHUNK_MAX_SIM_S`]
+//! of simulated time) and the batches in flight (at most `POOL_BATCHES` batches); everything
+//! before is in complete chunks that `mcap recover` reads.
+
+use super::scene::{frame_transforms, scene_update, FrameNames};
+use super::schema::{self, log_time_ns, proto};
+use super::LogError;
+use crate::emit::Scene;
+use crate::kinematics::{forward_kinematics, Kinematics};
+use crate::lockstep::{StepRecord, StepSink};
+use crate::model::RobotModel;
+use crate::sinks::tool_pose_errors;
+use foxglove::Encode;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use nalgebra::{Isometry3, Vector3};
+use prost::Message;
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+/// Steps per batch handed to the writer thread, at most.
+pub const BATCH_MAX_STEPS: usize = 256;
+/// Simulated time per batch, at most, s.
+pub const BATCH_MAX_SIM_S: f64 = 0.02;
+/// Batches in circulation between the loop and the writer.
+pub const POOL_BATCHES: usize = 4;
+/// Uncompressed chunk size, at most, bytes: about 0.1 s of the paper's run (0.1 ms steps).
+pub const CHUNK_MAX_BYTES: u64 = 1 << 20;
+/// Simulated time per chunk, at most, s (bounds what a hard kill loses on coarse steps).
+pub const CHUNK_MAX_SIM_S: f64 = 1.0;
+/// Rate of `/tf` in simulated time, Hz.
+pub const DISPLAY_RATE_HZ: f64 = 50.0;
+/// zstd level when zstd is chosen: 1, the fastest the mcap crate takes (3 costs 40% more
+/// for 4% smaller files on these doubles).
+pub const ZSTD_LEVEL: u32 = 1;
+
+/// How chunks are compressed. The logged doubles hardly compress (lz4 keeps 78% of the
+/// bytes, zstd 72%), and compression is most of the writer thread's work: see
+/// [`LogCompression::Lz4`], the default.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LogCompression {
+    /// The default: about 960 bytes and 5-6 us of writer-thread time per step of the
+    /// paper's run on the project's 2-core machine (zstd: 880 bytes, 6-7 us; none: 1220
+    /// bytes, 2-3 us; `writer_throughput` below measures it).
+    #[default]
+    Lz4,
+    Zstd,
+    None,
+}
+
+impl LogCompression {
+    pub const NAMES: [&'static str; 3] = ["lz4", "zstd", "none"];
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "lz4" => Some(Self::Lz4),
+            "zstd" => Some(Self::Zstd),
+            "none" => Some(Self::None),
+            _ => None,
+        }
+    }
+
+    fn mcap(self) -> Option<Compression> {
+        match self {
+            Self::Lz4 => Some(Compression::Lz4),
+            Self::Zstd => Some(Compression::Zstd),
+            Self::None => None,
+        }
+    }
+}
+
+/// What a log file is made from besides the steps.
+pub struct LogSettings {
+    pub path: PathBuf,
+    /// The robot (for the link frames on `/tf` and the geometry on `/scene`).
+    pub model: RobotModel,
+    /// Tool, workpiece and platform drawn on `/scene`.
+    pub scene: Scene,
+    /// The tool tip's desired path, base frame, m: a line on `/scene`.
+    pub tool_path: Vec<Vector3<f64>>,
+    pub plant_dt_s: f64,
+    pub planned_steps: usize,
+    /// The `millsim` metadata record (versions, controller, scenario; no wall-clock time).
+    pub metadata: BTreeMap<String, String>,
+    pub attachments: Vec<LogAttachment>,
+    pub compression: LogCompression,
+}
+
+/// A file attached to the log (log and create time 0: no wall clock in the file).
+pub struct LogAttachment {
+    pub name: String,
+    pub media_type: String,
+    pub data: Vec<u8>,
+}
+
+/// How the run ended, as the log records it.
+#[derive(Clone, Debug)]
+pub struct RunEnd {
+    /// "completed", "interrupted", "diverged" or "error".
+    pub outcome: String,
+    pub detail: String,
+}
+
+/// A finished log file.
+#[derive(Clone, Debug)]
+pub struct WrittenLog {
+    pub path: PathBuf,
+    /// Steps on every numeric topic.
+    pub steps: u64,
+    /// Messages on all topics.
+    pub messages: u64,
+    /// File size, bytes.
+    pub bytes: u64,
+}
+
+/// One step's numbers, as the loop hands them over.
+#[derive(Clone, Debug)]
+struct StepSample {
+    step: u64,
+    time: f64,
+    /// The joint vectors, one block of dof values each, in [`Block`] order: contiguous, so
+    /// the copy in and the read on the other core stream through the cache.
+    joints: Vec<f64>,
+    wrench_estimate: [Vector3<f64>; 2],
+    reconstructed: bool,
+    reconstruction_rel_error: Option<f64>,
+    true_wrench: [Vector3<f64>; 2],
+    spindle_angle: f64,
+    tool_actual: Isometry3<f64>,
+    tool_desired: Isometry3<f64>,
+}
+
+/// The joint blocks of a [`StepSample`].
+#[derive(Clone, Copy)]
+enum Block {
+    Q,
+    Qd,
+    Qdd,
+    QDesired,
+    QdDesired,
+    QddDesired,
+    Torque,
+    LoadEstimate,
+    TrueLoad,
+}
+
+const BLOCKS: [(Block, &str); 9] = [
+    (Block::Q, "q"),
+    (Block::Qd, "q'"),
+    (Block::Qdd, "q''"),
+    (Block::QDesired, "q_d"),
+    (Block::QdDesired, "q'_d"),
+    (Block::QddDesired, "q''_d"),
+    (Block::Torque, "U"),
+    (Block::LoadEstimate, "Q_hat"),
+    (Block::TrueLoad, "Q"),
+];
+
+impl StepSample {
+    fn new(dof: usize) -> Self {
+        Self {
+            step: 0,
+            time: 0.0,
+            joints: vec![0.0; BLOCKS.len() * dof],
+            wrench_estimate: [Vector3::zeros(); 2],
+            reconstructed: false,
+            reconstruction_rel_error: None,
+            true_wrench: [Vector3::zeros(); 2],
+            spindle_angle: 0.0,
+            tool_actual: Isometry3::identity(),
+            tool_desired: Isometry3::identity(),
+        }
+    }
+
+    fn dof(&self) -> usize {
+        self.joints.len() / BLOCKS.len()
+    }
+
+    fn block(&self, block: Block) -> &[f64] {
+        let n = self.dof();
+        &self.joints[block as usize * n..(block as usize + 1) * n]
+    }
+
+    fn block_mut(&mut self, block: Block) -> &mut [f64] {
+        let n = self.dof();
+        &mut self.joints[block as usize * n..(block as usize + 1) * n]
+    }
+
+    /// Copies a record (no allocation) and refuses one with a non-finite number, so a log
+    /// never holds a NaN.
+    fn fill(&mut self, r: &StepRecord) -> Result<(), LogError> {
+        let n = self.dof();
+        self.step = r.step as u64;
+        self.time = r.time;
+        let sources: [&[f64]; 9] = [
+            r.q,
+            r.qd,
+            r.qdd_last,
+            &r.desired.q.as_slice()[..n],
+            &r.desired.qd.as_slice()[..n],
+            &r.desired.qdd.as_slice()[..n],
+            r.torque,
+            &r.estimate.generalized[..n],
+            r.true_load,
+        ];
+        for ((block, _), source) in BLOCKS.iter().zip(sources) {
+            self.block_mut(*block).copy_from_slice(source);
+        }
+        self.wrench_estimate = [r.estimate.wrench.force, r.estimate.wrench.moment];
+        self.reconstructed = r.estimate.reconstructed;
+        self.reconstruction_rel_error = r.reconstruction_rel_error;
+        self.true_wrench = [r.true_wrench.force, r.true_wrench.moment];
+        self.spindle_angle = r.spindle_angle;
+        self.tool_actual = *r.tool_actual;
+        self.tool_desired = *r.tool_desired;
+        self.check_finite(r.step)
+    }
+
+    fn check_finite(&self, step: usize) -> Result<(), LogError> {
+        if let Some(k) = self.joints.iter().position(|v| !v.is_finite()) {
+            return Err(LogError::NonFinite {
+                step,
+                field: BLOCKS[k / self.dof()].1,
+                value: self.joints[k],
+            });
+        }
+        let scalars = [
+            ("t", self.time),
+            ("the spindle angle", self.spindle_angle),
+            (
+                "reconstruction error",
+                self.reconstruction_rel_error.unwrap_or(0.0),
+            ),
+            ("W_hat", self.wrench_estimate[0].norm_squared()),
+            ("W_hat", self.wrench_estimate[1].norm_squared()),
+            ("W", self.true_wrench[0].norm_squared()),
+            ("W", self.true_wrench[1].norm_squared()),
+            (
+                "the tool pose",
+                self.tool_actual.translation.vector.norm_squared(),
+            ),
+            (
+                "the tool pose",
+                self.tool_actual.rotation.coords.norm_squared(),
+            ),
+            (
+                "the desired tool pose",
+                self.tool_desired.translation.vector.norm_squared(),
+            ),
+            (
+                "the desired tool pose",
+                self.tool_desired.rotation.coords.norm_squared(),
+            ),
+        ];
+        match scalars.iter().find(|(_, v)| !v.is_finite()) {
+            Some((field, value)) => Err(LogError::NonFinite {
+                step,
+                field,
+                value: *value,
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+#[derive(Default)]
+struct Batch {
+    samples: Vec<StepSample>,
+    len: usize,
+}
+
+enum ToWriter {
+    Steps(Batch),
+    End(RunEnd),
+}
+
+/// The sink. Create with [`McapLog::start`], hand it to `lockstep::run`, then
+/// [`McapLog::finish`] with the outcome. Dropped unfinished (an early return), it still
+/// finishes the file, recording the outcome "error".
+pub struct McapLog {
+    path: PathBuf,
+    current: Batch,
+    to_writer: mpsc::Sender<ToWriter>,
+    free: Receiver<Batch>,
+    thread: Option<JoinHandle<Result<WrittenLog, LogError>>>,
+}
+
+impl McapLog {
+    /// Creates the file and writes its header, schemas, channels, `millsim` metadata and
+    /// attachments before returning; steps then go through the writer thread.
+    pub fn start(settings: LogSettings) -> Result<Self, LogError> {
+        let dof = settings.model.dof_count();
+        let steps_per_second = 1.0 / settings.plant_dt_s;
+        let batch_steps =
+            ((BATCH_MAX_SIM_S * steps_per_second).floor() as usize).clamp(1, BATCH_MAX_STEPS);
+        let encoder = Encoder::create(settings)?;
+        let path = encoder.path.clone();
+        let (to_writer, from_loop) = mpsc::channel();
+        let (give_back, free) = mpsc::sync_channel(POOL_BATCHES);
+        let new_batch = || Batch {
+            samples: vec![StepSample::new(dof); batch_steps],
+            len: 0,
+        };
+        for _ in 1..POOL_BATCHES {
+            // Cannot fail: the receiver is alive and the channel holds POOL_BATCHES.
+            let _ = give_back.send(new_batch());
+        }
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || encoder.run(from_loop, give_back))
+            .map_err(|source| LogError::Io {
+                path: path.clone(),
+                context: "cannot start the log writer thread",
+                source,
+            })?;
+        Ok(Self {
+            path,
+            current: new_batch(),
+            to_writer,
+            free,
+            thread: Some(thread),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn stopped(&mut self) -> LogError {
+        // The writer has gone: its own error says why.
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => LogError::WriterStopped {
+                path: self.path.clone(),
+                detail: "the writer thread panicked".into(),
+            },
+            _ => LogError::WriterStopped {
+                path: self.path.clone(),
+                detail: "it ended before the run".into(),
+            },
+        }
+    }
+
+    fn hand_over(&mut self) -> Result<(), LogError> {
+        let Ok(next) = self.free.recv() else {
+            return Err(self.stopped());
+        };
+        let full = std::mem::replace(&mut self.current, next);
+        if self.to_writer.send(ToWriter::Steps(full)).is_err() {
+            return Err(self.stopped());
+        }
+        Ok(())
+    }
+
+    /// Writes the remaining steps, `/run/status` and the `outcome` metadata, and finishes
+    /// the file.
+    pub fn finish(mut self, end: RunEnd) -> Result<WrittenLog, LogError> {
+        self.finish_with(end)
+    }
+
+    fn finish_with(&mut self, end: RunEnd) -> Result<WrittenLog, LogError> {
+        let Some(thread) = self.thread.take() else {
+            return Err(LogError::WriterStopped {
+                path: self.path.clone(),
+                detail: "the log was already finished".into(),
+            });
+        };
+        let rest = std::mem::take(&mut self.current);
+        // A send fails only when the writer has stopped; joining it gives the reason.
+        let _ = self.to_writer.send(ToWriter::Steps(rest));
+        let _ = self.to_writer.send(ToWriter::End(end));
+        match thread.join() {
+            Ok(result) => result,
+            Err(_) => Err(LogError::WriterStopped {
+                path: self.path.clone(),
+                detail: "the writer thread panicked".into(),
+            }),
+        }
+    }
+}
+
+impl Drop for McapLog {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            let _ = self.finish_with(RunEnd {
+                outcome: "error".into(),
+                detail: "the run stopped before its log was finished".into(),
+            });
+        }
+    }
+}
+
+impl StepSink for McapLog {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        let batch = &mut self.current;
+        batch.samples[batch.len].fill(step)?;
+        batch.len += 1;
+        if batch.len == batch.samples.len() {
+            self.hand_over()?;
+        }
+        Ok(())
+    }
+}
+
+/// The writer thread's state: the MCAP writer, its channels, reusable messages.
+struct Encoder {
+    path: PathBuf,
+    writer: Writer<BufWriter<File>>,
+    channels: Channels,
+    sequences: [u32; 8],
+    buf: Vec<u8>,
+    messages: Messages,
+    model: RobotModel,
+    kinematics: Kinematics,
+    names: FrameNames,
+    scene: Option<foxglove::schemas::SceneUpdate>,
+    display_every: u64,
+    planned_steps: usize,
+    steps: u64,
+    messages_written: u64,
+    last_time: f64,
+}
+
+#[derive(Clone, Copy)]
+struct Channels {
+    numeric: [u16; 5],
+    status: u16,
+    transforms: u16,
+    scene: u16,
+}
+
+/// Index into `Encoder::sequences`.
+const SEQ_STATUS: usize = 5;
+const SEQ_TRANSFORMS: usize = 6;
+const SEQ_SCENE: usize = 7;
+
+#[derive(Default)]
+struct Messages {
+    joints: proto::Joints,
+    reference: proto::Reference,
+    control: proto::Control,
+    cutting: proto::Cutting,
+    tool: proto::Tool,
+    transforms: foxglove::schemas::FrameTransforms,
+}
+
+fn fill(dst: &mut Vec<f64>, src: &[f64]) {
+    dst.clear();
+    dst.extend_from_slice(src);
+}
+
+fn vector(v: &Vector3<f64>) -> Option<proto::Vector3> {
+    Some(proto::Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    })
+}
+
+fn pose(p: &Isometry3<f64>) -> Option<proto::Pose> {
+    let q = &p.rotation.coords; // i, j, k, w
+    Some(proto::Pose {
+        position: vector(&p.translation.vector),
+        orientation: Some(proto::Quaternion {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            w: q[3],
+        }),
+    })
+}
+
+fn wrench(force: &Vector3<f64>, moment: &Vector3<f64>) -> Option<proto::Wrench> {
+    Some(proto::Wrench {
+        force: vector(force),
+        moment: vector(moment),
+    })
+}
+
+impl Encoder {
+    fn create(settings: LogSettings) -> Result<Self, LogError> {
+        let path = settings.path;
+        let mcap_error = |context| {
+            let path = path.clone();
+            move |source| LogError::Mcap {
+                path,
+                context,
+                source,
+            }
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|source| LogError::Io {
+                path: dir.to_path_buf(),
+                context: "cannot create the log's directory",
+                source,
+            })?;
+        }
+        let file = File::create(&path).map_err(|source| LogError::Io {
+            path: path.clone(),
+            context: "cannot create the log file",
+            source,
+        })?;
+        let dof = settings.model.dof_count();
+        let steps_per_second = 1.0 / settings.plant_dt_s;
+        let chunk = ((estimated_bytes_per_step(dof) as f64 * steps_per_second * CHUNK_MAX_SIM_S)
+            as u64)
+            .clamp(4096, CHUNK_MAX_BYTES);
+        let level = match settings.compression {
+            LogCompression::Zstd => ZSTD_LEVEL,
+            _ => 0, // lz4: its default, fastest level
+        };
+        let mut writer = WriteOptions::new()
+            .compression(settings.compression.mcap())
+            .compression_level(level)
+            // No zstd worker threads: the machine's other core steps the plant.
+            .compression_threads(0)
+            .chunk_size(Some(chunk))
+            .create(BufWriter::with_capacity(1 << 16, file))
+            .map_err(mcap_error("cannot start the file"))?;
+
+        let millsim_schema = |writer: &mut Writer<_>, name: &str| {
+            writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
+        };
+        let no_metadata = BTreeMap::new();
+        let mut numeric = [0u16; 5];
+        for (id, (topic, name)) in numeric.iter_mut().zip(schema::NUMERIC_TOPICS) {
+            let schema_id =
+                millsim_schema(&mut writer, name).map_err(mcap_error("cannot add a schema"))?;
+            *id = writer
+                .add_channel(schema_id, topic, schema::ENCODING, &no_metadata)
+                .map_err(mcap_error("cannot add a channel"))?;
+        }
+        let status_schema = millsim_schema(&mut writer, schema::STATUS_SCHEMA)
+            .map_err(mcap_error("cannot add a schema"))?;
+        let status = writer
+            .add_channel(
+                status_schema,
+                schema::STATUS,
+                schema::ENCODING,
+                &no_metadata,
+            )
+            .map_err(mcap_error("cannot add a channel"))?;
+        let mut foxglove_channel = |schema: Option<foxglove::Schema>, topic: &str| {
+            let schema = schema.ok_or_else(|| LogError::Content {
+                path: path.clone(),
+                what: format!("the foxglove crate gives no schema for {topic}"),
+            })?;
+            let id = writer
+                .add_schema(&schema.name, &schema.encoding, &schema.data)
+                .map_err(mcap_error("cannot add a schema"))?;
+            writer
+                .add_channel(id, topic, schema::ENCODING, &no_metadata)
+                .map_err(mcap_error("cannot add a channel"))
+        };
+        let transforms = foxglove_channel(
+            foxglove::schemas::FrameTransforms::get_schema(),
+            schema::TRANSFORMS,
+        )?;
+        let scene = foxglove_channel(foxglove::schemas::SceneUpdate::get_schema(), schema::SCENE)?;
+
+        writer
+            .write_metadata(&Metadata {
+                name: schema::METADATA_RUN.into(),
+                metadata: settings.metadata,
+            })
+            .map_err(mcap_error("cannot write the metadata"))?;
+        for a in &settings.attachments {
+            writer
+                .attach(&Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: a.name.clone(),
+                    media_type: a.media_type.clone(),
+                    data: Cow::Borrowed(&a.data),
+                })
+                .map_err(mcap_error("cannot attach a file"))?;
+        }
+
+        let names = FrameNames::new(&settings.model);
+        let scene_message = scene_update(
+            &settings.model,
+            &names,
+            &settings.scene,
+            &settings.tool_path,
+        );
+        let display_every = ((1.0 / (DISPLAY_RATE_HZ * settings.plant_dt_s)).round() as u64).max(1);
+        Ok(Self {
+            path,
+            writer,
+            channels: Channels {
+                numeric,
+                status,
+                transforms,
+                scene,
+            },
+            sequences: [0; 8],
+            buf: Vec::with_capacity(4096),
+            messages: Messages::default(),
+            kinematics: Kinematics::new(&settings.model),
+            model: settings.model,
+            names,
+            scene: Some(scene_message),
+            display_every,
+            planned_steps: settings.planned_steps,
+            steps: 0,
+            messages_written: 0,
+            last_time: 0.0,
+        })
+    }
+
+    /// The thread's body: steps until the end, then the status and the file's end.
+    fn run(
+        mut self,
+        from_loop: Receiver<ToWriter>,
+        give_back: SyncSender<Batch>,
+    ) -> Result<WrittenLog, LogError> {
+        let end = loop {
+            match from_loop.recv() {
+                Ok(ToWriter::Steps(mut batch)) => {
+                    for sample in &batch.samples[..batch.len] {
+                        self.write_step(sample)?;
+                    }
+                    batch.len = 0;
+                    // Fails only at the end, when the loop no longer takes batches back.
+                    let _ = give_back.try_send(batch);
+                }
+                Ok(ToWriter::End(end)) => break end,
+                Err(_) => {
+                    break RunEnd {
+                        outcome: "error".into(),
+                        detail: "the run's log sink went away without finishing the log".into(),
+                    }
+                }
+            }
+        };
+        self.write_end(&end)?;
+        let mcap_error = |context| {
+            let path = self.path.clone();
+            move |source| LogError::Mcap {
+                path,
+                context,
+                source,
+            }
+        };
+        self.writer
+            .finish()
+            .map_err(mcap_error("cannot finish the file"))?;
+        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
+        Ok(WrittenLog {
+            path: self.path.clone(),
+            steps: self.steps,
+            messages: self.messages_written,
+            bytes,
+        })
+    }
+
+    fn put(&mut self, channel_id: u16, seq: usize, log_time: u64) -> Result<(), LogError> {
+        let header = MessageHeader {
+            channel_id,
+            sequence: self.sequences[seq],
+            log_time,
+            publish_time: log_time,
+        };
+        self.sequences[seq] = self.sequences[seq].wrapping_add(1);
+        self.messages_written += 1;
+        self.writer
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| LogError::Mcap {
+                path: self.path.clone(),
+                context: "cannot write a message",
+                source,
+            })
+    }
+
+    fn encode(buf: &mut Vec<u8>, message: &impl Message) {
+        buf.clear();
+        // Cannot fail: a Vec grows as needed.
+        let _ = message.encode(buf);
+    }
+
+    fn write_step(&mut self, s: &StepSample) -> Result<(), LogError> {
+        let log_time = log_time_ns(s.time);
+        let m = &mut self.messages;
+
+        let j = &mut m.joints;
+        j.time = s.time;
+        j.step = s.step;
+        fill(&mut j.position, s.block(Block::Q));
+        fill(&mut j.velocity, s.block(Block::Qd));
+        fill(&mut j.acceleration, s.block(Block::Qdd));
+        j.error.clear();
+        j.error.extend(
+            s.block(Block::QDesired)
+                .iter()
+                .zip(s.block(Block::Q))
+                .map(|(d, q)| d - q),
+        );
+        j.error_rate.clear();
+        j.error_rate.extend(
+            s.block(Block::QdDesired)
+                .iter()
+                .zip(s.block(Block::Qd))
+                .map(|(d, v)| d - v),
+        );
+        Self::encode(&mut self.buf, &m.joints);
+        self.put(self.channels.numeric[0], 0, log_time)?;
+
+        let m = &mut self.messages;
+        let r = &mut m.reference;
+        r.time = s.time;
+        r.step = s.step;
+        fill(&mut r.position, s.block(Block::QDesired));
+        fill(&mut r.velocity, s.block(Block::QdDesired));
+        fill(&mut r.acceleration, s.block(Block::QddDesired));
+        Self::encode(&mut self.buf, &m.reference);
+        self.put(self.channels.numeric[1], 1, log_time)?;
+
+        let m = &mut self.messages;
+        let c = &mut m.control;
+        c.time = s.time;
+        c.step = s.step;
+        fill(&mut c.torque, s.block(Block::Torque));
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        c.reconstructed = s.reconstructed;
+        c.reconstruction_rel_error = s.reconstruction_rel_error;
+        Self::encode(&mut self.buf, &m.control);
+        self.put(self.channels.numeric[2], 2, log_time)?;
+
+        let m = &mut self.messages;
+        let k = &mut m.cutting;
+        k.time = s.time;
+        k.step = s.step;
+        k.spindle_angle = s.spindle_angle;
+        let [force, moment] = &s.true_wrench;
+        k.wrench_base = wrench(force, moment);
+        // Tool axes of the actual tool pose; still about the tip (the same point).
+        let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
+        k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
+        fill(&mut k.load, s.block(Block::TrueLoad));
+        Self::encode(&mut self.buf, &m.cutting);
+        self.put(self.channels.numeric[3], 3, log_time)?;
+
+        let m = &mut self.messages;
+        let t = &mut m.tool;
+        t.time = s.time;
+        t.step = s.step;
+        t.actual = pose(&s.tool_actual);
+        t.desired = pose(&s.tool_desired);
+        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+        t.position_error =
+            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+        t.position_error_norm = position_error;
+        t.orientation_error =
+            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+        t.orientation_error_angle = orientation_error;
+        Self::encode(&mut self.buf, &m.tool);
+        self.put(self.channels.numeric[4], 4, log_time)?;
+
+        if s.step % self.display_every == 0 {
+            if let Some(mut scene) = self.scene.take() {
+                let stamp = super::scene::timestamp(log_time);
+                for entity in &mut scene.entities {
+                    entity.timestamp = Some(stamp);
+                }
+                Self::encode(&mut self.buf, &scene);
+                self.put(self.channels.scene, SEQ_SCENE, log_time)?;
+            }
+            forward_kinematics(&self.model, s.block(Block::Q), &mut self.kinematics);
+            frame_transforms(
+                &self.model,
+                &self.names,
+                &self.kinematics,
+                &s.tool_desired,
+                log_time,
+                &mut self.messages.transforms,
+            );
+            Self::encode(&mut self.buf, &self.messages.transforms);
+            self.put(self.channels.transforms, SEQ_TRANSFORMS, log_time)?;
+        }
+        self.steps += 1;
+        self.last_time = s.time;
+        Ok(())
+    }
+
+    fn write_end(&mut self, end: &RunEnd) -> Result<(), LogError> {
+        let status = proto::RunStatus {
+            time: self.last_time,
+            steps: self.steps,
+            outcome: end.outcome.clone(),
+            detail: end.detail.clone(),
+            planned_steps: self.planned_steps as u64,
+        };
+        Self::encode(&mut self.buf, &status);
+        self.put(
+            self.channels.status,
+            SEQ_STATUS,
+            log_time_ns(self.last_time),
+        )?;
+        let metadata = BTreeMap::from([
+            ("outcome".to_string(), end.outcome.clone()),
+            ("detail".to_string(), end.detail.clone()),
+            ("steps_logged".to_string(), self.steps.to_string()),
+            ("last_time_s".to_string(), self.last_time.to_string()),
+        ]);
+        self.writer
+            .write_metadata(&Metadata {
+                name: schema::METADATA_OUTCOME.into(),
+                metadata,
+            })
+            .map_err(|source| LogError::Mcap {
+                path: self.path.clone(),
+                context: "cannot write the outcome",
+                source,
+            })
+    }
+}
+
+/// Uncompressed bytes of one step on the numeric topics, about: ~11 doubles per joint and
+/// ~60 more, their protobuf tags, and a 31-byte record header per message.
+fn estimated_bytes_per_step(dof: usize) -> usize {
+    9 * (11 * dof + 60) + 31 * schema::NUMERIC_TOPICS.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::robot_file;
+
+    fn settings(path: PathBuf) -> LogSettings {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let file = robot_file::load(&root.join("models/table1_robot.toml")).unwrap();
+        LogSettings {
+            path,
+            model: file.robot,
+            scene: Scene::default(),
+            tool_path: Vec::new(),
+            plant_dt_s: 1e-4,
+            planned_steps: 20_000,
+            metadata: BTreeMap::new(),
+            attachments: Vec::new(),
+            compression: std::env::var("MILLSIM_BENCH_COMPRESSION")
+                .ok()
+                .and_then(|name| LogCompression::from_name(&name))
+                .unwrap_or_default(),
+        }
+    }
+
+    fn sample(k: usize) -> StepSample {
+        let mut s = StepSample::new(6);
+        let t = k as f64 * 1e-4;
+        s.step = k as u64;
+        s.time = t;
+        for (i, x) in s.joints.iter_mut().enumerate() {
+            *x = (t * 815.0 + i as f64).sin() * 123.456;
+        }
+        s.wrench_estimate = [Vector3::new(t, 2.0 * t, 3.0), Vector3::new(0.1, t, 0.3)];
+        s.true_wrench = s.wrench_estimate;
+        s.spindle_angle = 203.8 * t;
+        s
+    }
+
+    /// Steps back from a log (`MILLSIM_BENCH_LOG`), to time the writer on real numbers.
+    fn samples_from_log(path: &Path) -> Vec<StepSample> {
+        let log = crate::log::read_log(path).unwrap();
+        let v = |p: &Option<proto::Vector3>| {
+            let p = p.unwrap();
+            Vector3::new(p.x, p.y, p.z)
+        };
+        let iso = |p: &Option<proto::Pose>| {
+            let p = p.unwrap();
+            let q = p.orientation.unwrap();
+            Isometry3::from_parts(
+                v(&p.position).into(),
+                nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                    q.w, q.x, q.y, q.z,
+                )),
+            )
+        };
+        (0..log.steps())
+            .map(|k| {
+                let (j, r, c, u, t) = (
+                    &log.joints[k],
+                    &log.reference[k],
+                    &log.control[k],
+                    &log.cutting[k],
+                    &log.tool[k],
+                );
+                let mut s = StepSample::new(j.position.len());
+                s.step = j.step;
+                s.time = j.time;
+                s.joints = [
+                    &j.position,
+                    &j.velocity,
+                    &j.acceleration,
+                    &r.position,
+                    &r.velocity,
+                    &r.acceleration,
+                    &c.torque,
+                    &c.load_estimate,
+                    &u.load,
+                ]
+                .into_iter()
+                .flatten()
+                .copied()
+                .collect();
+                let w = c.wrench_estimate_base.unwrap();
+                s.wrench_estimate = [v(&w.force), v(&w.moment)];
+                let w = u.wrench_base.unwrap();
+                s.true_wrench = [v(&w.force), v(&w.moment)];
+                s.reconstructed = c.reconstructed;
+                s.reconstruction_rel_error = c.reconstruction_rel_error;
+                s.spindle_angle = u.spindle_angle;
+                s.tool_actual = iso(&t.actual);
+                s.tool_desired = iso(&t.desired);
+                s
+            })
+            .collect()
+    }
+
+    /// Writer-thread cost per step (run with `--ignored --nocapture`), on the steps of the
+    /// log `MILLSIM_BENCH_LOG` when set, else on synthetic ones; compression
+    /// `MILLSIM_BENCH_COMPRESSION` (lz4, zstd, none; default lz4).
+    #[test]
+    #[ignore]
+    fn writer_throughput() {
+        let dir = std::env::temp_dir().join(format!("millsim-writer-{}", std::process::id()));
+        let samples: Vec<StepSample> = match std::env::var_os("MILLSIM_BENCH_LOG") {
+            Some(path) => samples_from_log(Path::new(&path)),
+            None => (0..20_000).map(sample).collect(),
+        };
+        let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
+        let start = std::time::Instant::now();
+        for s in &samples {
+            encoder.write_step(s).unwrap();
+        }
+        encoder.writer.finish().unwrap();
+        let elapsed = start.elapsed().as_secs_f64();
+        let bytes = std::fs::metadata(dir.join("bench.mcap")).unwrap().len();
+        println!(
+            "{} steps: {:.2} us/step, {:.0} bytes/step",
+            samples.len(),
+            1e6 * elapsed / samples.len() as f64,
+            bytes as f64 / samples.len() as f64
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
