@@ -2,31 +2,11 @@
 //! runs): the paper's comparison on a short scenario, the regression gate, matched
 //! coefficients, divergence and bad scenarios.
 
+mod common;
+use common::{millsim, scratch, text};
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn millsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_millsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("millsim-lockstep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn text(output: &Output) -> String {
-    format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    )
-}
 
 fn metrics(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
@@ -43,7 +23,7 @@ fn joint_array(run: &Value, key: &str) -> Vec<f64> {
 
 #[test]
 fn compare_reproduces_the_papers_ordering_and_check_gates_it() {
-    let dir = scratch("compare");
+    let dir = scratch("lockstep", "compare");
     let out = dir.to_str().unwrap();
     let run = millsim(&["compare", "--duration", "0.3", "--out", out]);
     assert!(run.status.success(), "{}", text(&run));
@@ -103,7 +83,7 @@ fn idpd_with_the_true_coefficients_tracks_to_discretisation_error() {
     // step's and the path table's discretisation, ~1e-9 rad here (0.1 ms step, 200 IK nodes
     // per second). 1e-7 rad is two orders above that and three below IDPD's error with the
     // wrong coefficients (~1e-4 rad on joints 4-6).
-    let dir = scratch("matched");
+    let dir = scratch("lockstep", "matched");
     let run = millsim(&[
         "run",
         "--controller",
@@ -144,7 +124,7 @@ fn scenario_with(dir: &Path, from: &str, to: &str) -> PathBuf {
 
 #[test]
 fn a_diverging_run_stops_with_a_message_and_writes_no_metrics() {
-    let dir = scratch("diverge");
+    let dir = scratch("lockstep", "diverge");
     let scenario = scenario_with(&dir, "kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,");
     let out = dir.join("out");
     let run = millsim(&[
@@ -169,7 +149,7 @@ fn a_diverging_run_stops_with_a_message_and_writes_no_metrics() {
 
 #[test]
 fn bad_scenario_values_are_refused_by_name() {
-    let dir = scratch("bad");
+    let dir = scratch("lockstep", "bad");
     for (from, to, key) in [
         ("plant_dt_s = 1e-4", "plant_dt_s = nan", "timing.plant_dt_s"),
         ("duration_s = 5.0", "duration_s = -1.0", "timing.duration_s"),

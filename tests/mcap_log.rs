@@ -2,33 +2,13 @@
 //! `compare`'s metrics and table bit for bit from the logs alone, and a diverging run keeps
 //! its log up to the bad step with no NaN in it.
 
+mod common;
+use common::{millsim, scratch, text};
+
 use millsim::log::schema;
 use millsim::log::{read_log, LoggedRun};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn millsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_millsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("millsim-mcap-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn text(output: &Output) -> String {
-    format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    )
-}
+use std::path::Path;
 
 /// (topic, schema name, sequence, log time, payload) of every message, in file order.
 type RawMessage = (String, String, u32, u64, Vec<u8>);
@@ -57,7 +37,7 @@ fn raw_messages(path: &Path) -> Vec<RawMessage> {
 
 #[test]
 fn a_rerun_writes_identical_messages() {
-    let dir = scratch("determinism");
+    let dir = scratch("mcap", "determinism");
     let mut logs = Vec::new();
     for run in ["a", "b"] {
         let out = dir.join(run);
@@ -108,7 +88,7 @@ fn table_lines(stdout: &[u8]) -> Vec<String> {
 
 #[test]
 fn report_recomputes_compares_metrics_and_table_from_the_logs() {
-    let dir = scratch("report");
+    let dir = scratch("mcap", "report");
     let out = dir.to_str().unwrap();
     let compare = millsim(&["compare", "--duration", "0.3", "--out", out]);
     assert!(compare.status.success(), "{}", text(&compare));
@@ -224,7 +204,7 @@ fn assert_all_finite(log: &LoggedRun) {
 
 #[test]
 fn a_diverging_run_keeps_its_log_up_to_the_bad_step() {
-    let dir = scratch("diverge");
+    let dir = scratch("mcap", "diverge");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scenario = std::fs::read_to_string(root.join("models/paper_scenario.toml"))
         .unwrap()
