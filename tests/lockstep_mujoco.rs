@@ -3,10 +3,10 @@
 //! coefficients, divergence and bad scenarios.
 
 mod common;
-use common::{millsim, scratch, text};
+use common::{millsim, scenario_with, scratch, text};
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn metrics(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
@@ -104,22 +104,6 @@ fn idpd_with_the_true_coefficients_tracks_to_discretisation_error() {
         assert!(*rms < 1e-7, "joint {}: {rms:e}", joint + 1);
     }
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-fn scenario_with(dir: &Path, from: &str, to: &str) -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("models/paper_scenario.toml")).unwrap();
-    assert_eq!(text.matches(from).count(), 1, "'{from}' occurs once");
-    let text = text.replace(from, to).replace(
-        "model = \"table1_robot.toml\"",
-        &format!(
-            "model = \"{}\"",
-            root.join("models/table1_robot.toml").display()
-        ),
-    );
-    let path = dir.join("scenario.toml");
-    std::fs::write(&path, text).unwrap();
-    path
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! its log up to the bad step with no NaN in it.
 
 mod common;
-use common::{millsim, scratch, text};
+use common::{millsim, scenario_with, scratch, text};
 
 use millsim::log::schema;
 use millsim::log::{read_log, LoggedRun};
@@ -205,19 +205,7 @@ fn assert_all_finite(log: &LoggedRun) {
 #[test]
 fn a_diverging_run_keeps_its_log_up_to_the_bad_step() {
     let dir = scratch("mcap", "diverge");
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scenario = std::fs::read_to_string(root.join("models/paper_scenario.toml"))
-        .unwrap()
-        .replace("kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,")
-        .replace(
-            "model = \"table1_robot.toml\"",
-            &format!(
-                "model = \"{}\"",
-                root.join("models/table1_robot.toml").display()
-            ),
-        );
-    let scenario_path = dir.join("scenario.toml");
-    std::fs::write(&scenario_path, scenario).unwrap();
+    let scenario_path = scenario_with(&dir, "kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,");
     let out = dir.join("out");
     let run = millsim(&[
         "run",

@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests that run the `millsim` binary.
 #![allow(dead_code)] // each test crate uses its own subset
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs the binary built for this test run with `args`.
@@ -27,4 +27,22 @@ pub fn text(output: &Output) -> String {
         String::from_utf8_lossy(&output.stdout),
         String::from_utf8_lossy(&output.stderr)
     )
+}
+
+/// The paper's scenario with one exact piece of text replaced (it must occur once), its model
+/// path made absolute, written to `dir/scenario.toml`.
+pub fn scenario_with(dir: &Path, from: &str, to: &str) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("models/paper_scenario.toml")).unwrap();
+    assert_eq!(text.matches(from).count(), 1, "'{from}' occurs once");
+    let text = text.replace(from, to).replace(
+        "model = \"table1_robot.toml\"",
+        &format!(
+            "model = \"{}\"",
+            root.join("models/table1_robot.toml").display()
+        ),
+    );
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    path
 }
