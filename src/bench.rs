@@ -193,7 +193,7 @@ pub fn kernels(
     let mut dynamics = Dynamics::new(model);
     rows.push(KernelTiming {
         name: "rnea",
-        what: "RNEA U(q, q', q'') with the tool wrench, forward kinematics included",
+        what: "RNEA U(q, q', q'') with the tool wrench, joint transforms included",
         timing: time_calls(calls, repeats, || {
             black_box(rnea(
                 model,

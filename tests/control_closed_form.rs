@@ -121,9 +121,12 @@ fn run(
         if let (Some(reconstructed), Some(truth)) =
             (controller.reconstructed_load(), &last_true_load)
         {
-            // Floor 1 N*m: the joint loads are ~1e2 N*m while a tooth is in cut, and the
-            // tool leaves the cut for part of each tooth period, where Q = 0.
-            let scale = truth.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            // Relative to the previous torque: eq. (10) subtracts M q'' + psi + G, computed by
+            // RNEA, from U_{k-1}, where the plant found q'' with the CRBA's M; both sides are
+            // as large as U (far above the load while the 10 mrad offset is corrected), so
+            // their rounding scales with |U|, not with the load (~1e2 N*m).
+            let previous_torque = &last.as_ref().expect("a reconstruction needs a step").torque;
+            let scale = previous_torque.iter().fold(1.0f64, |m, v| m.max(v.abs()));
             let error = reconstructed
                 .iter()
                 .zip(truth)
@@ -182,8 +185,10 @@ fn exact_load_gives_the_critically_damped_closed_form() {
 #[test]
 fn hc_reconstructs_the_previous_load_exactly() {
     // Q_{k-1} = U - (M q'' + psi + G) with the plant's own q'' is the load the plant applied,
-    // up to the rounding of M q'' (~1e4 N*m here) against Q (~1e2 N*m): 1e-10 relative is
-    // four orders above that, and far below any modelling difference.
+    // up to rounding: two algorithms (CRBA in the plant, RNEA in the controller) each
+    // accurate to a few 1e-16 of |U|, compared after a 6 x 6 solve. Measured 2.3e-15 of
+    // |U|; 1e-13 leaves room, while a wrong term of eq. (10) (a missing psi, a load in the
+    // wrong axes) is far larger.
     let (_, mut hc) = controllers(2);
     let result = run(&mut hc, 1, 0.01, 2000, 1e-4);
     assert!(
@@ -191,7 +196,7 @@ fn hc_reconstructs_the_previous_load_exactly() {
         "the last update reconstructed the load"
     );
     assert!(
-        result.worst_reconstruction < 1e-10,
+        result.worst_reconstruction < 1e-13,
         "{:e}",
         result.worst_reconstruction
     );

@@ -9,7 +9,7 @@
 use super::split_law::SplitLaw;
 use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
-use crate::dynamics::rnea::{rnea_at_kinematics, RneaTerms};
+use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::model::RobotModel;
 use crate::spatial::Wrench;
 use nalgebra::Vector3;
@@ -53,7 +53,7 @@ impl IdpdHc {
             gravity: law.model.gravity,
             tool_wrench: None,
         };
-        rnea_at_kinematics(&law.model, &mut law.dynamics, &last.qd, &last.qdd, &free);
+        rnea_at_transforms(&law.model, &mut law.dynamics, &last.qd, &last.qdd, &free);
         for (i, q_load) in self.reconstructed_load.iter_mut().enumerate() {
             *q_load = last.torque[i] - law.dynamics.tau[i]; // eq. (10)
         }

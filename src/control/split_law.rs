@@ -8,7 +8,7 @@ use super::{
     check_gains, pd_acceleration, ControlError, Desired, Gains, LoadEstimate, Measurement,
 };
 use crate::cutting::CuttingModel;
-use crate::dynamics::rnea::{rnea_at_kinematics, RneaTerms};
+use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::dynamics::Dynamics;
 use crate::kinematics::{forward_kinematics, frame_jacobian_into, frame_pose};
 use crate::model::RobotModel;
@@ -20,7 +20,7 @@ pub struct SplitLaw {
     gains: Gains,
     /// The controller's empirical load model (its own coefficients).
     cutting: CuttingModel,
-    /// Workspace; its kinematics hold the configuration of the last
+    /// Workspace; its kinematics and joint transforms hold the configuration of the last
     /// [`SplitLaw::set_configuration`], and only that method may change them (it skips the
     /// work when asked for the configuration it holds).
     pub dynamics: Dynamics,
@@ -55,7 +55,7 @@ impl SplitLaw {
         })
     }
 
-    /// FK and J_E at `q`, kept in the workspace for the calls that follow. When the workspace
+    /// FK, J_E and the joint transforms at `q`, kept in the workspace for the calls that follow. When the workspace
     /// already holds exactly this `q` (bit for bit), they are kept as they are: IDPD-HC sets
     /// the previous step's configuration, which its previous update left there.
     pub fn set_configuration(&mut self, q: &[f64]) {
@@ -66,6 +66,7 @@ impl SplitLaw {
             return;
         }
         forward_kinematics(&self.model, q, &mut self.dynamics.kinematics);
+        self.dynamics.joint_transforms.fill(&self.model, q);
         frame_jacobian_into(
             &self.model,
             &self.dynamics.kinematics,
@@ -101,7 +102,7 @@ impl SplitLaw {
             gravity: self.model.gravity,
             tool_wrench: Some(&wrench),
         };
-        rnea_at_kinematics(
+        rnea_at_transforms(
             &self.model,
             &mut self.dynamics,
             measurement.qd,

@@ -17,9 +17,9 @@ pub mod crba;
 pub mod rnea;
 pub mod terms;
 
-use crate::kinematics::Kinematics;
+use crate::kinematics::{JointTransforms, Kinematics};
 use crate::model::RobotModel;
-use crate::spatial::{Force, Motion, WorldInertia};
+use crate::spatial::WorldInertia;
 use nalgebra::{DMatrix, DVector};
 
 pub use crba::mass_matrix;
@@ -30,19 +30,16 @@ pub use terms::{bias_forces, gravity_forces};
 /// the per-step path allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Dynamics {
+    /// World poses (CRBA works in world coordinates).
     pub kinematics: Kinematics,
-    /// Spatial velocity of each body (world Plücker coordinates).
-    pub velocities: Vec<Motion>,
-    /// Spatial acceleration of each body (gravity included when the algorithm asks).
-    pub accelerations: Vec<Motion>,
-    /// Net spatial force each body transmits to its parent through its joint.
-    pub joint_forces: Vec<Force>,
+    /// Poses relative to the parent (RNEA works in body coordinates).
+    pub joint_transforms: JointTransforms,
+    /// RNEA's per-body motions and joint forces, body axes.
+    pub body_states: Vec<rnea::BodyState>,
     /// Spatial inertia about the world origin (CRBA: composite inertia of the subtree).
     pub inertias: Vec<WorldInertia>,
     /// Each body's own spatial inertia about the world origin at the poses of `kinematics`
-    /// generation `body_inertias_of` ([`Dynamics::body_inertias`]): RNEA at a configuration
-    /// the workspace already holds (IDPD-HC's reconstruction at the previous step's q) reuses
-    /// them.
+    /// generation `body_inertias_of` ([`Dynamics::body_inertias`]).
     body_inertias: Vec<WorldInertia>,
     body_inertias_of: u64,
     /// Output of [`rnea()`] and the terms: generalized forces, length n.
@@ -77,9 +74,8 @@ impl Dynamics {
         let n = model.dof_count();
         Self {
             kinematics: Kinematics::new(model),
-            velocities: vec![Motion::zeros(); bodies],
-            accelerations: vec![Motion::zeros(); bodies],
-            joint_forces: vec![Force::zeros(); bodies],
+            joint_transforms: JointTransforms::new(model),
+            body_states: vec![rnea::BodyState::default(); bodies],
             inertias: vec![WorldInertia::zeros(); bodies],
             body_inertias: vec![WorldInertia::zeros(); bodies],
             body_inertias_of: 0,

@@ -1,9 +1,21 @@
-//! Recursive Newton–Euler inverse dynamics (Featherstone, RBDA §5.3, in world coordinates).
+//! Recursive Newton–Euler inverse dynamics in body coordinates (Luh, Walker and Paul 1980;
+//! Craig, *Introduction to Robotics*, §6.5), on any kinematic tree.
+//!
+//! Each body's quantities live in its own frame, where its inertia is constant: no inertia
+//! is turned into other axes (the world-frame form spends most of its time there), and a
+//! joint step costs two rotations of 3-vectors. Outward, body by body:
+//!
+//! - `w_i = R^T w_p + s q'`, `w'_i = R^T w'_p + (R^T w_p) x s q' + s q''` (revolute, axis s),
+//! - `a_i = R^T (a_p + w'_p x p + w_p x (w_p x p))` (+ `2 w_i x s q' + s q''`, prismatic),
+//! - `F_i = m (a_i + w'_i x c + w_i x (w_i x c))`, `N_i = I_c w'_i + w_i x I_c w_i + c x F_i`,
+//!
+//! with `R`, `p` the body's rotation and origin in its parent's frame, `c` its centre of
+//! mass; gravity enters as an upward acceleration of the world, `a_world = -g`. Inward:
+//! `f_p += R f_i`, `n_p += R n_i + p x R f_i`, and `tau_i = s . n_i` (revolute) or `s . f_i`.
 
 use super::Dynamics;
-use crate::kinematics::{body_motions, forward_kinematics};
-use crate::model::RobotModel;
-use crate::spatial::{cross_force, stack, Motion, Wrench};
+use crate::model::{JointKind, RobotModel};
+use crate::spatial::Wrench;
 use nalgebra::Vector3;
 
 /// What [`rnea`] includes besides `M q''` and the velocity terms.
@@ -13,6 +25,21 @@ pub struct RneaTerms<'a> {
     pub gravity: Vector3<f64>,
     /// External wrench acting on the robot at the tool frame E (see the module docs).
     pub tool_wrench: Option<&'a Wrench>,
+}
+
+/// One body's motion and the force its joint transmits, in the body's own frame.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BodyState {
+    /// Angular velocity, rad/s.
+    pub angular_velocity: Vector3<f64>,
+    /// Angular acceleration, rad/s^2.
+    pub angular_acceleration: Vector3<f64>,
+    /// Linear acceleration of the body origin (gravity included as `-g`), m/s^2.
+    pub linear_acceleration: Vector3<f64>,
+    /// Force the parent exerts on the body through the joint, N.
+    pub force: Vector3<f64>,
+    /// Its moment about the body origin, N*m.
+    pub moment: Vector3<f64>,
 }
 
 /// `U = M(q) q'' + psi(q, q') + G(q) - J_E^T W_E`, written to `data.tau` and returned.
@@ -29,56 +56,88 @@ pub fn rnea<'d>(
         gravity: model.gravity,
         tool_wrench,
     };
-    forward_kinematics(model, q, &mut data.kinematics);
-    rnea_at_kinematics(model, data, qd, qdd, &terms);
+    data.joint_transforms.fill(model, q);
+    rnea_at_transforms(model, data, qd, qdd, &terms);
     data.tau.as_slice()
 }
 
-/// RNEA on a workspace whose kinematics are already filled for the wanted q.
-pub fn rnea_at_kinematics(
+/// RNEA on a workspace whose joint transforms (`data.joint_transforms`) are already filled
+/// for the wanted q.
+pub fn rnea_at_transforms(
     model: &RobotModel,
     data: &mut Dynamics,
     qd: &[f64],
     qdd: &[f64],
     terms: &RneaTerms,
 ) {
-    // Forward pass: body velocities and accelerations; gravity enters as an upward
-    // acceleration of the world, so every body feels it through its inertia.
-    let root_acceleration = stack(&Vector3::zeros(), &(-terms.gravity));
-    body_motions(
-        model,
-        &data.kinematics,
-        qd,
-        qdd,
-        &root_acceleration,
-        &mut data.velocities,
-        &mut data.accelerations,
-    );
-    // Net force on each body: f_i = I_i a_i + v_i x* I_i v_i, minus external forces.
-    data.body_inertias(model);
-    for i in 0..model.bodies.len() {
-        let inertia = &data.body_inertias[i];
-        let v: &Motion = &data.velocities[i];
-        data.joint_forces[i] =
-            inertia.apply(&data.accelerations[i]) + cross_force(v, &inertia.apply(v));
+    let transforms = &data.joint_transforms;
+    let states = &mut data.body_states;
+    let world = BodyState {
+        linear_acceleration: -terms.gravity,
+        ..BodyState::default()
+    };
+    for (i, body) in model.bodies.iter().enumerate() {
+        let parent = body.parent.map_or(world, |p| states[p]);
+        let (rotation, offset) = (&transforms.rotation[i], &transforms.translation[i]);
+        let (w_p, dw_p) = (parent.angular_velocity, parent.angular_acceleration);
+        // The parent's motion carried to this origin, then into this body's axes.
+        let a_origin =
+            parent.linear_acceleration + dw_p.cross(offset) + w_p.cross(&w_p.cross(offset));
+        let mut w = rotation.tr_mul(&w_p);
+        let mut dw = rotation.tr_mul(&dw_p);
+        let mut a = rotation.tr_mul(&a_origin);
+        if let Some(dof) = body.dof {
+            match &body.joint.kind {
+                JointKind::Revolute { axis, .. } => {
+                    let rate = axis.into_inner() * qd[dof];
+                    dw += w.cross(&rate) + axis.into_inner() * qdd[dof];
+                    w += rate;
+                }
+                JointKind::Prismatic { axis, .. } => {
+                    let rate = axis.into_inner() * qd[dof];
+                    a += 2.0 * w.cross(&rate) + axis.into_inner() * qdd[dof];
+                }
+                JointKind::Fixed => {}
+            }
+        }
+        let inertia = &body.inertia;
+        let c = &inertia.com;
+        let force = inertia.mass * (a + dw.cross(c) + w.cross(&w.cross(c)));
+        let spin = inertia.inertia_about_com * w;
+        let moment = inertia.inertia_about_com * dw + w.cross(&spin) + c.cross(&force);
+        states[i] = BodyState {
+            angular_velocity: w,
+            angular_acceleration: dw,
+            linear_acceleration: a,
+            force,
+            moment,
+        };
     }
     if let Some(wrench) = terms.tool_wrench {
+        // The wrench acts on the robot: the joints need that much less.
         let tool = model.tool();
-        let point = (data.kinematics.world_from_body[tool.body] * tool.body_from_frame)
-            .translation
-            .vector;
-        data.joint_forces[tool.body] -= wrench.at_origin(&point);
+        let body_from_world = transforms.world_rotation(model, tool.body).transpose();
+        let force = body_from_world * wrench.force;
+        let moment =
+            body_from_world * wrench.moment + tool.body_from_frame.translation.vector.cross(&force);
+        states[tool.body].force -= force;
+        states[tool.body].moment -= moment;
     }
-    // Backward pass: accumulate each subtree's force into its parent, and project onto the
-    // joint axis: tau_i = S_i^T f_i.
-    for i in (0..model.bodies.len()).rev() {
-        let body = &model.bodies[i];
+    for (i, body) in model.bodies.iter().enumerate().rev() {
+        let state = states[i];
         if let Some(dof) = body.dof {
-            data.tau[dof] = data.kinematics.joint_motion_axis[i].dot(&data.joint_forces[i]);
+            data.tau[dof] = match &body.joint.kind {
+                JointKind::Revolute { axis, .. } => axis.dot(&state.moment),
+                JointKind::Prismatic { axis, .. } => axis.dot(&state.force),
+                JointKind::Fixed => 0.0,
+            };
         }
         if let Some(parent) = body.parent {
-            let child = data.joint_forces[i];
-            data.joint_forces[parent] += child;
+            let rotation = &transforms.rotation[i];
+            let force = rotation * state.force;
+            let moment = rotation * state.moment + transforms.translation[i].cross(&force);
+            states[parent].force += force;
+            states[parent].moment += moment;
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Kinematics of a [`RobotModel`](crate::model::RobotModel): poses of every body and
-//! named frame ([`forward`]), body velocities and accelerations ([`motion`]), and frame
+//! named frame ([`forward`]), each body's pose relative to its parent
+//! ([`joint_transforms`]), body velocities and accelerations ([`motion`]), and frame
 //! Jacobians with the term `J'(q, q') q'` ([`jacobian`]).
 //!
 //! Model versus workspace: the model is constant; [`Kinematics`] is a preallocated
@@ -8,6 +9,7 @@
 
 pub mod forward;
 pub mod jacobian;
+pub mod joint_transforms;
 pub mod motion;
 
 use crate::model::RobotModel;
@@ -16,6 +18,7 @@ use nalgebra::Isometry3;
 
 pub use forward::{forward_kinematics, frame_pose};
 pub use jacobian::{frame_jacobian, frame_jacobian_dot_times_qd, frame_jacobian_into};
+pub use joint_transforms::JointTransforms;
 pub use motion::body_motions;
 
 /// Workspace filled by [`forward_kinematics`] for one configuration q.
