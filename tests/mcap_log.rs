@@ -56,9 +56,8 @@ fn a_rerun_writes_identical_messages() {
         logs.push(out.join("idpd-hc.mcap"));
     }
     let (a, b) = (raw_messages(&logs[0]), raw_messages(&logs[1]));
-    // 500 steps on 5 numeric topics, /tf at 50 Hz (every 200 steps: 3), one /scene, one
-    // /run/status.
-    assert_eq!(a.len(), 500 * 5 + 3 + 1 + 1);
+    // 500 steps on /step, /tf at 50 Hz (every 200 steps: 3), one /scene, one /run/status.
+    assert_eq!(a.len(), 500 + 3 + 1 + 1);
     assert_eq!(a.len(), b.len());
     for (k, (x, y)) in a.iter().zip(&b).enumerate() {
         assert_eq!(x, y, "message {k} ({} at {} ns) differs", x.0, x.3);
@@ -68,12 +67,12 @@ fn a_rerun_writes_identical_messages() {
         std::fs::read(&logs[0]).unwrap() == std::fs::read(&logs[1]).unwrap(),
         "the two files differ outside the messages"
     );
-    // Sim time as log time, one message per step and topic.
-    let joints: Vec<&RawMessage> = a.iter().filter(|m| m.0 == schema::JOINTS).collect();
-    assert_eq!(joints.len(), 500);
-    assert_eq!(joints[0].3, 0);
-    assert_eq!(joints[1].3, 100_000);
-    assert_eq!(joints[499].2, 499);
+    // Sim time as log time, one message per step.
+    let steps: Vec<&RawMessage> = a.iter().filter(|m| m.0 == schema::STEP).collect();
+    assert_eq!(steps.len(), 500);
+    assert_eq!(steps[0].3, 0);
+    assert_eq!(steps[1].3, 100_000);
+    assert_eq!(steps[499].2, 499);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -166,7 +165,7 @@ fn assert_all_finite(log: &LoggedRun) {
             .into_iter()
             .flatten()
             .copied()
-            .chain([j.time])
+            .chain([log.time[k]])
             .collect()
         }),
         vectors(&|k| {

@@ -4,7 +4,8 @@
 here, independently of the Rust reader:
 
 - every channel decodes with the schema embedded in the file (protobuf descriptors), and
-  every numeric topic has one message per plant step, steps 0, 1, 2, ... in order;
+  /step has one message per plant step, steps 0, 1, 2, ... in order, each with all five
+  groups (joints, reference, control, cutting, tool);
 - the metrics recomputed in Python from the logged messages alone (per-joint RMS and max of
   e after the transient and overall, convergence time, tool position and orientation errors
   from the logged poses, the load-estimate errors, the IDPD-HC self-check) equal those
@@ -13,7 +14,7 @@ here, independently of the Rust reader:
 - a run stopped with SIGINT midway exits non-zero without a panic, and its file still
   opens, reads to its last message and says it was interrupted;
 - a run killed with SIGKILL leaves a file without summary whose closed chunks still read
-  back, every numeric topic from step 0 without a gap.
+  back, /step from step 0 without a gap.
 
 The binary is `target/release/millsim` (built by `cargo test --release`, which the README's
 test command runs first); it is built here when missing.
@@ -38,13 +39,9 @@ REPO = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 BINARY = TARGET / "release" / "millsim"
 
-NUMERIC_TOPICS = {
-    "/joints": "millsim.Joints",
-    "/reference": "millsim.Reference",
-    "/control": "millsim.Control",
-    "/cutting": "millsim.Cutting",
-    "/tool": "millsim.Tool",
-}
+STEP_TOPIC = "/step"
+STEP_SCHEMA = "millsim.Step"
+GROUPS = ("joints", "reference", "control", "cutting", "tool")
 DURATION_S = 0.3
 # The same numbers summed in another order (Python's float loop against the Rust
 # accumulator; numpy is not used so the order is the file's): a few ulps of 1e-16 per
@@ -104,25 +101,30 @@ def metrics(compare_dir) -> dict:
     return json.loads((compare_dir / "metrics.json").read_text())
 
 
-def check_numeric_topics(log: dict, steps: int) -> None:
-    for topic, schema in NUMERIC_TOPICS.items():
-        entries = log["messages"][topic]
-        assert len(entries) == steps, topic
-        for k, (name, log_time, m) in enumerate(entries):
-            assert name == schema
-            assert m.step == k, (topic, k)
-            # Log time is the simulated time in ns.
-            assert log_time == round(m.time * 1e9), (topic, k)
+def check_steps(log: dict, steps: int) -> None:
+    entries = log["messages"][STEP_TOPIC]
+    assert len(entries) == steps
+    for k, (name, log_time, m) in enumerate(entries):
+        assert name == STEP_SCHEMA
+        assert m.step == k, k
+        # Log time is the simulated time in ns.
+        assert log_time == round(m.time * 1e9), k
+        assert all(m.HasField(group) for group in GROUPS), k
+
+
+def group(log: dict, name: str) -> list:
+    """One group of every /step message, in step order."""
+    return [getattr(m, name) for _, _, m in log["messages"][STEP_TOPIC]]
 
 
 def test_every_channel_decodes_with_one_message_per_step(decoded, metrics):
     for controller, log in decoded.items():
         steps = metrics["runs"][controller]["steps"]
         assert steps == round(DURATION_S / 1e-4)
-        check_numeric_topics(log, steps)
+        check_steps(log, steps)
         summary = log["summary"]
         topics = {c.topic for c in summary.channels.values()}
-        assert topics == set(NUMERIC_TOPICS) | {"/run/status", "/tf", "/scene"}
+        assert topics == {STEP_TOPIC, "/run/status", "/tf", "/scene"}
         assert len(summary.chunk_indexes) > 1
         assert all(c.compression == "lz4" for c in summary.chunk_indexes)
         assert summary.statistics.message_count == sum(
@@ -145,14 +147,14 @@ def test_every_channel_decodes_with_one_message_per_step(decoded, metrics):
 
 
 # Our forward kinematics (the /tf frames, from the logged q) against MuJoCo's tool site
-# (the /tool pose the plant reported): two double-precision implementations of the same
+# (the tool pose the plant reported): two double-precision implementations of the same
 # chain of 7 transforms, O(1 m), agree to ~1e-15 m; 1e-12 still catches any wrong frame.
 FRAME_TOL = 1e-12
 
 
 def check_frames_follow_the_plant(log: dict) -> None:
-    tool = {m.step: m for _, _, m in log["messages"]["/tool"]}
-    step_at = {round(m.time * 1e9): m.step for _, _, m in log["messages"]["/joints"]}
+    tool = {m.step: m.tool for _, _, m in log["messages"][STEP_TOPIC]}
+    step_at = {round(m.time * 1e9): m.step for _, _, m in log["messages"][STEP_TOPIC]}
     for _, log_time, tf in log["messages"]["/tf"]:
         step = step_at[log_time]
         frames = {t.child_frame_id: t for t in tf.transforms}
@@ -212,13 +214,10 @@ def close(a: float, b: float) -> bool:
 
 
 def recomputed_metrics(log: dict, transient_s: float) -> dict:
-    joints = [m for _, _, m in log["messages"]["/joints"]]
-    reference = [m for _, _, m in log["messages"]["/reference"]]
-    control = [m for _, _, m in log["messages"]["/control"]]
-    cutting = [m for _, _, m in log["messages"]["/cutting"]]
-    tool = [m for _, _, m in log["messages"]["/tool"]]
+    times = [m.time for _, _, m in log["messages"][STEP_TOPIC]]
+    joints, reference, control, cutting, tool = (group(log, name) for name in GROUPS)
     dof = len(joints[0].error)
-    after = [k for k, j in enumerate(joints) if j.time >= transient_s]
+    after = [k for k, t in enumerate(times) if t >= transient_s]
     for j, r in zip(joints, reference):
         # The logged e is q_d - q of the logged q and q_d.
         assert list(j.error) == [d - q for d, q in zip(r.position, j.position)]
@@ -240,7 +239,7 @@ def recomputed_metrics(log: dict, transient_s: float) -> dict:
         for c, w in zip(control, cutting)
     ]
     worst = [max(abs(e) for e in j.error) for j in joints]
-    unconverged = [j.time for j, w in zip(joints, worst) if w > 0.05 * worst[0]]
+    unconverged = [t for t, w in zip(times, worst) if w > 0.05 * worst[0]]
     last = unconverged[-1] if unconverged else 0.0
     reconstruction = [
         c.reconstruction_rel_error for c in control if c.HasField("reconstruction_rel_error")
@@ -251,7 +250,7 @@ def recomputed_metrics(log: dict, transient_s: float) -> dict:
         "max_error_rad": [max(abs(joints[k].error[i]) for k in after) for i in range(dof)],
         "rms_error_overall_rad": [rms([j.error[i] for j in joints]) for i in range(dof)],
         "max_error_overall_rad": [max(abs(j.error[i]) for j in joints) for i in range(dof)],
-        "convergence_time_s": None if last >= joints[-1].time else last,
+        "convergence_time_s": None if last >= times[-1] else last,
         "tool_position_rms_mm": 1e3 * rms([position[k] for k in after]),
         "tool_position_max_mm": 1e3 * max(position[k] for k in after),
         "tool_orientation_rms_mrad": 1e3 * rms([orientation[k] for k in after]),
@@ -316,9 +315,9 @@ def test_an_interrupted_run_finishes_its_file(tmp_path):
     assert status[2].outcome == "interrupted"
     assert 0 < steps < status[2].planned_steps == 300_000
     assert result["metadata"]["outcome"]["outcome"] == "interrupted"
-    check_numeric_topics(result, steps)
-    # Read to the last message: the last step of every numeric topic is there.
-    assert result["messages"]["/joints"][-1][2].step == steps - 1
+    check_steps(result, steps)
+    # Read to the last message: the last step is there.
+    assert result["messages"][STEP_TOPIC][-1][2].step == steps - 1
     written = json.loads((out / "metrics.json").read_text())
     assert written["runs"]["idpd-hc"]["outcome"] == "interrupted"
     assert written["runs"]["idpd-hc"]["steps"] == steps
@@ -357,13 +356,11 @@ def test_a_hard_kill_loses_at_most_the_open_chunk(tmp_path):
                     steps[record.channel_id].append(record.log_time)
         except Exception:  # the open chunk: its header is still a placeholder
             pass
-    # The five numeric topics, each from step 0 without a gap, through the last closed
-    # chunk (more than 4 MiB of ~1 kB steps); a chunk may end between two messages of one
-    # step.
-    numeric = [times for times in steps.values() if len(times) > 100]
-    assert len(numeric) == 5
-    lengths = [len(t) for t in numeric]
-    assert min(lengths) > 3000 and max(lengths) - min(lengths) <= 1
-    for times in numeric:
-        # Simulated time in ns: steps of 0.1 ms (MuJoCo's summed time rounds to the ns).
-        assert all(abs(t - k * 100_000) <= 1 for k, t in enumerate(times))
+    # /step from step 0 without a gap through the last closed chunk (more than 4 MiB of
+    # ~1 kB steps); /tf has one message per 200 steps, /scene one.
+    per_step = [times for times in steps.values() if len(times) > 100]
+    assert len(per_step) == 1
+    (times,) = per_step
+    assert len(times) > 3000
+    # Simulated time in ns: steps of 0.1 ms (MuJoCo's summed time rounds to the ns).
+    assert all(abs(t - k * 100_000) <= 1 for k, t in enumerate(times))

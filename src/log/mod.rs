@@ -1,16 +1,17 @@
 //! Every step of a closed-loop run to an MCAP file, and back.
 //!
-//! One file per controller run (`DIR/<controller>.mcap`). Numeric topics carry one message
-//! per plant step, protobuf-encoded with the schema of `proto/millsim/log.proto` embedded in
-//! the file:
+//! One file per controller run (`DIR/<controller>.mcap`). `/step` carries one message per
+//! plant step, protobuf-encoded with the schema of `proto/millsim/log.proto` embedded in the
+//! file; its groups:
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `/joints` | `millsim.Joints` | q, q', q'' measured; e = q_d - q, e' = q'_d - q' |
-//! | `/reference` | `millsim.Reference` | q_d, q'_d, q''_d |
-//! | `/control` | `millsim.Control` | U, Q_hat, W_hat, IDPD-HC's self-check |
-//! | `/cutting` | `millsim.Cutting` | spindle angle; the true wrench (base and tool axes), Q |
-//! | `/tool` | `millsim.Tool` | actual and desired tool pose, their error |
+//! | `/step` | `millsim.Step` | time and step number, and the groups below |
+//! | `/step.joints` | `millsim.Joints` | q, q', q'' measured; e = q_d - q, e' = q'_d - q' |
+//! | `/step.reference` | `millsim.Reference` | q_d, q'_d, q''_d |
+//! | `/step.control` | `millsim.Control` | U, Q_hat, W_hat, IDPD-HC's self-check |
+//! | `/step.cutting` | `millsim.Cutting` | spindle angle; the true wrench (base and tool axes), Q |
+//! | `/step.tool` | `millsim.Tool` | actual and desired tool pose, their error |
 //! | `/run/status` | `millsim.RunStatus` | once, at the end: how the run ended |
 //! | `/tf` | `foxglove.FrameTransforms` | every link frame, DH frame and the tool (display rate) |
 //! | `/scene` | `foxglove.SceneUpdate` | links, tool, workpiece, platform, tool path (once) |

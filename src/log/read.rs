@@ -26,6 +26,9 @@ pub struct LoggedRun {
     pub outcome: BTreeMap<String, String>,
     /// Attachments by name.
     pub attachments: BTreeMap<String, Vec<u8>>,
+    /// The parts of every `/step` message, one entry per step in each: simulated time (s),
+    /// and the five groups.
+    pub time: Vec<f64>,
     pub joints: Vec<proto::Joints>,
     pub reference: Vec<proto::Reference>,
     pub control: Vec<proto::Control>,
@@ -103,11 +106,13 @@ pub fn read_log(path: &Path) -> Result<LoggedRun, LogError> {
             .schema
             .as_ref()
             .map_or("", |s| s.name.as_str());
-        let expected = schema::NUMERIC_TOPICS
-            .iter()
-            .chain([&(schema::STATUS, schema::STATUS_SCHEMA)])
-            .find(|(t, _)| *t == topic)
-            .map(|(_, s)| *s);
+        let expected = [
+            (schema::STEP, schema::STEP_SCHEMA),
+            (schema::STATUS, schema::STATUS_SCHEMA),
+        ]
+        .into_iter()
+        .find(|(t, _)| *t == topic)
+        .map(|(_, s)| s);
         if let Some(expected) = expected {
             if schema_name != expected || message.channel.message_encoding != schema::ENCODING {
                 return Err(content(format!(
@@ -119,27 +124,17 @@ pub fn read_log(path: &Path) -> Result<LoggedRun, LogError> {
         let data = &message.data[..];
         let s = schema_name;
         match topic {
-            schema::JOINTS => run
-                .joints
-                .push(decode(path, topic, s, run.joints.len(), data)?),
-            schema::REFERENCE => {
-                run.reference
-                    .push(decode(path, topic, s, run.reference.len(), data)?)
+            schema::STEP => {
+                let index = run.time.len();
+                let step: proto::Step = decode(path, topic, s, index, data)?;
+                run.add_step(step, index)?;
             }
-            schema::CONTROL => run
-                .control
-                .push(decode(path, topic, s, run.control.len(), data)?),
-            schema::CUTTING => run
-                .cutting
-                .push(decode(path, topic, s, run.cutting.len(), data)?),
-            schema::TOOL => run.tool.push(decode(path, topic, s, run.tool.len(), data)?),
             schema::STATUS => run.status = Some(decode(path, topic, s, 0, data)?),
             schema::TRANSFORMS => run.transforms += 1,
             schema::SCENE => run.scenes += 1,
             _ => {}
         }
     }
-    run.check_steps()?;
     Ok(run)
 }
 
@@ -169,9 +164,9 @@ fn wrench_parts(w: &Option<proto::Wrench>) -> (Vector3<f64>, Vector3<f64>) {
 }
 
 impl LoggedRun {
-    /// Steps on every numeric topic.
+    /// Steps logged on `/step`.
     pub fn steps(&self) -> usize {
-        self.joints.len()
+        self.time.len()
     }
 
     fn content(&self, what: String) -> LogError {
@@ -181,43 +176,33 @@ impl LoggedRun {
         }
     }
 
-    /// Every numeric topic has one message per step, steps 0, 1, 2, ... in order.
-    fn check_steps(&self) -> Result<(), LogError> {
-        let n = self.joints.len();
-        let topics: [(&str, Vec<u64>); 5] = [
-            (schema::JOINTS, self.joints.iter().map(|m| m.step).collect()),
-            (
-                schema::REFERENCE,
-                self.reference.iter().map(|m| m.step).collect(),
-            ),
-            (
-                schema::CONTROL,
-                self.control.iter().map(|m| m.step).collect(),
-            ),
-            (
-                schema::CUTTING,
-                self.cutting.iter().map(|m| m.step).collect(),
-            ),
-            (schema::TOOL, self.tool.iter().map(|m| m.step).collect()),
-        ];
-        for (topic, steps) in topics {
-            if steps.len() != n {
-                return Err(self.content(format!(
-                    "{topic} has {} messages, {} has {n}",
-                    steps.len(),
-                    schema::JOINTS
-                )));
-            }
-            if let Some((k, step)) = steps
-                .iter()
-                .enumerate()
-                .find(|(k, step)| **step != *k as u64)
-            {
-                return Err(self.content(format!(
-                    "message {k} on {topic} is step {step}, expected step {k}"
-                )));
-            }
+    /// Appends the `index`-th `/step` message: it must be step `index` and hold all five
+    /// groups.
+    fn add_step(&mut self, step: proto::Step, index: usize) -> Result<(), LogError> {
+        if step.step != index as u64 {
+            return Err(self.content(format!(
+                "message {index} on {} is step {}, expected step {index}",
+                schema::STEP,
+                step.step
+            )));
         }
+        let missing = |group: &str| {
+            self.content(format!(
+                "message {index} on {} has no {group} group",
+                schema::STEP
+            ))
+        };
+        let joints = step.joints.ok_or_else(|| missing("joints"))?;
+        let reference = step.reference.ok_or_else(|| missing("reference"))?;
+        let control = step.control.ok_or_else(|| missing("control"))?;
+        let cutting = step.cutting.ok_or_else(|| missing("cutting"))?;
+        let tool = step.tool.ok_or_else(|| missing("tool"))?;
+        self.time.push(step.time);
+        self.joints.push(joints);
+        self.reference.push(reference);
+        self.control.push(control);
+        self.cutting.push(cutting);
+        self.tool.push(tool);
         Ok(())
     }
 
@@ -290,13 +275,13 @@ impl LoggedRun {
                 tool_pose_errors(&isometry(&tool.actual), &isometry(&tool.desired));
             if joints.error.len() != dof {
                 return Err(self.content(format!(
-                    "step {k}: {} has {} joint errors, the robot {dof} joints",
-                    schema::JOINTS,
+                    "step {k}: {}.joints has {} joint errors, the robot {dof} joints",
+                    schema::STEP,
                     joints.error.len()
                 )));
             }
             accumulator.add(&StepErrors {
-                time: joints.time,
+                time: self.time[k],
                 joint_error: &joints.error,
                 tool_position_error_m: position,
                 tool_orientation_error_rad: orientation,
@@ -319,12 +304,15 @@ impl LoggedRun {
     pub fn error_series(&self, points: usize) -> Result<(Vec<f64>, Vec<[f64; JOINTS]>), LogError> {
         let every = self.planned_steps()?.div_ceil(points.max(1)).max(1) as u64;
         let (mut time, mut errors) = (Vec::new(), Vec::new());
-        for j in self.joints.iter().filter(|j| j.step % every == 0) {
+        for (k, j) in self.joints.iter().enumerate() {
+            if k as u64 % every != 0 {
+                continue;
+            }
             let mut e = [0.0; JOINTS];
             for (value, logged) in e.iter_mut().zip(&j.error) {
                 *value = *logged;
             }
-            time.push(j.time);
+            time.push(self.time[k]);
             errors.push(e);
         }
         Ok((time, errors))

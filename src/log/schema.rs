@@ -15,23 +15,12 @@ pub const DESCRIPTORS: &[u8] =
 /// The MCAP schema and message encoding of every channel.
 pub const ENCODING: &str = "protobuf";
 
-pub const JOINTS: &str = "/joints";
-pub const REFERENCE: &str = "/reference";
-pub const CONTROL: &str = "/control";
-pub const CUTTING: &str = "/cutting";
-pub const TOOL: &str = "/tool";
+/// The topic with one message per plant step: every numeric quantity of the step.
+pub const STEP: &str = "/step";
+pub const STEP_SCHEMA: &str = "millsim.Step";
 pub const STATUS: &str = "/run/status";
 pub const TRANSFORMS: &str = "/tf";
 pub const SCENE: &str = "/scene";
-
-/// The topics with one message per plant step, and their schemas.
-pub const NUMERIC_TOPICS: [(&str, &str); 5] = [
-    (JOINTS, "millsim.Joints"),
-    (REFERENCE, "millsim.Reference"),
-    (CONTROL, "millsim.Control"),
-    (CUTTING, "millsim.Cutting"),
-    (TOOL, "millsim.Tool"),
-];
 
 pub const STATUS_SCHEMA: &str = "millsim.RunStatus";
 
@@ -61,7 +50,7 @@ mod tests {
         let file = &set.file[0];
         assert_eq!(file.package(), "millsim");
         assert!(file.source_code_info.is_none());
-        for (_, schema) in NUMERIC_TOPICS.iter().chain([&(STATUS, STATUS_SCHEMA)]) {
+        for schema in [STEP_SCHEMA, STATUS_SCHEMA] {
             let name = schema.strip_prefix("millsim.").unwrap();
             assert!(
                 file.message_type.iter().any(|m| m.name() == name),

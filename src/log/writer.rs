@@ -1,9 +1,9 @@
 //! The MCAP log sink: the stepping thread copies each step's numbers into a preallocated
 //! batch; a writer thread encodes (protobuf), compresses and writes them.
 //!
-//! Why a thread: encoding, compressing and writing a step's five numeric messages costs
-//! 2-6 us (see [`LogCompression`]), about a whole lockstep step, so on the stepping thread
-//! it would double a run. The sink's share is a copy of ~110 numbers and a finiteness check;
+//! Why a thread: encoding, compressing and writing a step's `/step` message costs a few us
+//! (see [`LogCompression`]), about a whole lockstep step, so on the stepping thread it would
+//! double a run. The sink's share is a copy of ~110 numbers and a finiteness check;
 //! the rest runs on the machine's other core. Batches of at
 //! most [`BATCH_MAX_STEPS`] steps (and [`BATCH_MAX_SIM_S`] of simulated time) circulate in
 //! a pool of [`POOL_BATCHES`]: the hot loop never allocates, and a writer that falls behind
@@ -124,7 +124,7 @@ pub struct RunEnd {
 #[derive(Clone, Debug)]
 pub struct WrittenLog {
     pub path: PathBuf,
-    /// Steps on every numeric topic.
+    /// Steps on `/step`.
     pub steps: u64,
     /// Messages on all topics.
     pub messages: u64,
@@ -426,7 +426,7 @@ struct Encoder {
     path: PathBuf,
     writer: Writer<BufWriter<File>>,
     channels: Channels,
-    sequences: [u32; 8],
+    sequences: [u32; 4],
     buf: Vec<u8>,
     messages: Messages,
     model: RobotModel,
@@ -442,25 +442,38 @@ struct Encoder {
 
 #[derive(Clone, Copy)]
 struct Channels {
-    numeric: [u16; 5],
+    step: u16,
     status: u16,
     transforms: u16,
     scene: u16,
 }
 
 /// Index into `Encoder::sequences`.
-const SEQ_STATUS: usize = 5;
-const SEQ_TRANSFORMS: usize = 6;
-const SEQ_SCENE: usize = 7;
+const SEQ_STEP: usize = 0;
+const SEQ_STATUS: usize = 1;
+const SEQ_TRANSFORMS: usize = 2;
+const SEQ_SCENE: usize = 3;
 
-#[derive(Default)]
+/// Reused messages: their vectors keep their capacity from step to step.
 struct Messages {
-    joints: proto::Joints,
-    reference: proto::Reference,
-    control: proto::Control,
-    cutting: proto::Cutting,
-    tool: proto::Tool,
+    step: proto::Step,
     transforms: foxglove::schemas::FrameTransforms,
+}
+
+impl Default for Messages {
+    fn default() -> Self {
+        Self {
+            step: proto::Step {
+                joints: Some(Default::default()),
+                reference: Some(Default::default()),
+                control: Some(Default::default()),
+                cutting: Some(Default::default()),
+                tool: Some(Default::default()),
+                ..Default::default()
+            },
+            transforms: Default::default(),
+        }
+    }
 }
 
 fn fill(dst: &mut Vec<f64>, src: &[f64]) {
@@ -541,14 +554,11 @@ impl Encoder {
             writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
         };
         let no_metadata = BTreeMap::new();
-        let mut numeric = [0u16; 5];
-        for (id, (topic, name)) in numeric.iter_mut().zip(schema::NUMERIC_TOPICS) {
-            let schema_id =
-                millsim_schema(&mut writer, name).map_err(mcap_error("cannot add a schema"))?;
-            *id = writer
-                .add_channel(schema_id, topic, schema::ENCODING, &no_metadata)
-                .map_err(mcap_error("cannot add a channel"))?;
-        }
+        let step_schema = millsim_schema(&mut writer, schema::STEP_SCHEMA)
+            .map_err(mcap_error("cannot add a schema"))?;
+        let step = writer
+            .add_channel(step_schema, schema::STEP, schema::ENCODING, &no_metadata)
+            .map_err(mcap_error("cannot add a channel"))?;
         let status_schema = millsim_schema(&mut writer, schema::STATUS_SCHEMA)
             .map_err(mcap_error("cannot add a schema"))?;
         let status = writer
@@ -607,12 +617,12 @@ impl Encoder {
             path,
             writer,
             channels: Channels {
-                numeric,
+                step,
                 status,
                 transforms,
                 scene,
             },
-            sequences: [0; 8],
+            sequences: [0; 4],
             buf: Vec::with_capacity(4096),
             messages: Messages::default(),
             kinematics: Kinematics::new(&settings.model),
@@ -699,82 +709,64 @@ impl Encoder {
 
     fn write_step(&mut self, s: &StepSample) -> Result<(), LogError> {
         let log_time = log_time_ns(s.time);
-        let m = &mut self.messages;
+        let m = &mut self.messages.step;
+        m.time = s.time;
+        m.step = s.step;
 
-        let j = &mut m.joints;
-        j.time = s.time;
-        j.step = s.step;
-        fill(&mut j.position, s.block(Block::Q));
-        fill(&mut j.velocity, s.block(Block::Qd));
-        fill(&mut j.acceleration, s.block(Block::Qdd));
-        j.error.clear();
-        j.error.extend(
-            s.block(Block::QDesired)
-                .iter()
-                .zip(s.block(Block::Q))
-                .map(|(d, q)| d - q),
-        );
-        j.error_rate.clear();
-        j.error_rate.extend(
-            s.block(Block::QdDesired)
-                .iter()
-                .zip(s.block(Block::Qd))
-                .map(|(d, v)| d - v),
-        );
-        Self::encode(&mut self.buf, &m.joints);
-        self.put(self.channels.numeric[0], 0, log_time)?;
-
-        let m = &mut self.messages;
-        let r = &mut m.reference;
-        r.time = s.time;
-        r.step = s.step;
-        fill(&mut r.position, s.block(Block::QDesired));
-        fill(&mut r.velocity, s.block(Block::QdDesired));
-        fill(&mut r.acceleration, s.block(Block::QddDesired));
-        Self::encode(&mut self.buf, &m.reference);
-        self.put(self.channels.numeric[1], 1, log_time)?;
-
-        let m = &mut self.messages;
-        let c = &mut m.control;
-        c.time = s.time;
-        c.step = s.step;
-        fill(&mut c.torque, s.block(Block::Torque));
-        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
-        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
-        c.reconstructed = s.reconstructed;
-        c.reconstruction_rel_error = s.reconstruction_rel_error;
-        Self::encode(&mut self.buf, &m.control);
-        self.put(self.channels.numeric[2], 2, log_time)?;
-
-        let m = &mut self.messages;
-        let k = &mut m.cutting;
-        k.time = s.time;
-        k.step = s.step;
-        k.spindle_angle = s.spindle_angle;
-        let [force, moment] = &s.true_wrench;
-        k.wrench_base = wrench(force, moment);
-        // Tool axes of the actual tool pose; still about the tip (the same point).
-        let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
-        k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
-        fill(&mut k.load, s.block(Block::TrueLoad));
-        Self::encode(&mut self.buf, &m.cutting);
-        self.put(self.channels.numeric[3], 3, log_time)?;
-
-        let m = &mut self.messages;
-        let t = &mut m.tool;
-        t.time = s.time;
-        t.step = s.step;
-        t.actual = pose(&s.tool_actual);
-        t.desired = pose(&s.tool_desired);
-        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
-        t.position_error =
-            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
-        t.position_error_norm = position_error;
-        t.orientation_error =
-            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
-        t.orientation_error_angle = orientation_error;
-        Self::encode(&mut self.buf, &m.tool);
-        self.put(self.channels.numeric[4], 4, log_time)?;
+        if let Some(j) = m.joints.as_mut() {
+            fill(&mut j.position, s.block(Block::Q));
+            fill(&mut j.velocity, s.block(Block::Qd));
+            fill(&mut j.acceleration, s.block(Block::Qdd));
+            j.error.clear();
+            j.error.extend(
+                s.block(Block::QDesired)
+                    .iter()
+                    .zip(s.block(Block::Q))
+                    .map(|(d, q)| d - q),
+            );
+            j.error_rate.clear();
+            j.error_rate.extend(
+                s.block(Block::QdDesired)
+                    .iter()
+                    .zip(s.block(Block::Qd))
+                    .map(|(d, v)| d - v),
+            );
+        }
+        if let Some(r) = m.reference.as_mut() {
+            fill(&mut r.position, s.block(Block::QDesired));
+            fill(&mut r.velocity, s.block(Block::QdDesired));
+            fill(&mut r.acceleration, s.block(Block::QddDesired));
+        }
+        if let Some(c) = m.control.as_mut() {
+            fill(&mut c.torque, s.block(Block::Torque));
+            fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+            c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+            c.reconstructed = s.reconstructed;
+            c.reconstruction_rel_error = s.reconstruction_rel_error;
+        }
+        if let Some(k) = m.cutting.as_mut() {
+            k.spindle_angle = s.spindle_angle;
+            let [force, moment] = &s.true_wrench;
+            k.wrench_base = wrench(force, moment);
+            // Tool axes of the actual tool pose; still about the tip (the same point).
+            let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
+            k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
+            fill(&mut k.load, s.block(Block::TrueLoad));
+        }
+        if let Some(t) = m.tool.as_mut() {
+            t.actual = pose(&s.tool_actual);
+            t.desired = pose(&s.tool_desired);
+            let (position_error, orientation_error) =
+                tool_pose_errors(&s.tool_actual, &s.tool_desired);
+            t.position_error =
+                vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+            t.position_error_norm = position_error;
+            t.orientation_error =
+                vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+            t.orientation_error_angle = orientation_error;
+        }
+        Self::encode(&mut self.buf, &self.messages.step);
+        self.put(self.channels.step, SEQ_STEP, log_time)?;
 
         if s.step % self.display_every == 0 {
             if let Some(mut scene) = self.scene.take() {
@@ -835,10 +827,10 @@ impl Encoder {
     }
 }
 
-/// Uncompressed bytes of one step on the numeric topics, about: ~11 doubles per joint and
-/// ~60 more, their protobuf tags, and a 31-byte record header per message.
+/// Uncompressed bytes of one step on /step, about: ~11 doubles per joint and ~60 more,
+/// their protobuf tags, and the message's 31-byte record header.
 fn estimated_bytes_per_step(dof: usize) -> usize {
-    9 * (11 * dof + 60) + 31 * schema::NUMERIC_TOPICS.len()
+    9 * (11 * dof + 60) + 31
 }
 
 #[cfg(test)]
@@ -906,8 +898,8 @@ mod tests {
                     &log.tool[k],
                 );
                 let mut s = StepSample::new(j.position.len());
-                s.step = j.step;
-                s.time = j.time;
+                s.step = k as u64;
+                s.time = log.time[k];
                 s.joints = [
                     &j.position,
                     &j.velocity,
