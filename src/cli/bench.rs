@@ -7,6 +7,7 @@
 //!   the profiling timer off (as the direct bridge runs) and on (as `import mujoco` leaves it);
 //! - (b) the lockstep loop (`lockstep::run`) with IDPD-HC, the cutting model on the plant,
 //!   the load reconstruction and the MCAP log (`crate::log`), per bridge;
+//! - (b') the same with the log's chunks uncompressed (what lz4 costs);
 //! - (c) the same without the log;
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
@@ -16,7 +17,7 @@ use crate::bench::{self, KernelTiming, PythonIdpd, Stopwatch, Timings};
 use crate::control::controller_by_name;
 use crate::cutting::CuttingModel;
 use crate::lockstep::{self, Outcome, RunSetup, StepSink};
-use crate::log::{McapLog, RunEnd};
+use crate::log::{LogCompression, McapLog, RunEnd};
 use crate::plant::{self, Bridge, MujocoPlant, PYTHON_DIR};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
 use crate::sinks::MetricsSink;
@@ -97,13 +98,14 @@ fn start_state(prepared: &Prepared) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// One lockstep run of `steps` steps with IDPD-HC and the metrics sink, and the MCAP log at
-/// `log` when given (started before the clock, finished inside it: the loop waits for the
-/// writer when it falls behind, and the end drains it). (wall, CPU) µs per step.
+/// `log` with its compression when given (started before the clock, finished inside it: the
+/// loop waits for the writer when it falls behind, and the end drains it). (wall, CPU) µs
+/// per step.
 fn lockstep_run(
     prepared: &Prepared,
     plant: &mut MujocoPlant,
     steps: usize,
-    log: Option<&Path>,
+    log: Option<(&Path, LogCompression)>,
 ) -> Result<(f64, f64), Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
@@ -121,9 +123,11 @@ fn lockstep_run(
     };
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut logger = match log {
-        Some(path) => Some(McapLog::start(log_settings(
-            prepared, CONTROLLER, plant, path,
-        ))?),
+        Some((path, compression)) => {
+            let mut settings = log_settings(prepared, CONTROLLER, plant, path);
+            settings.compression = compression;
+            Some(McapLog::start(settings)?)
+        }
         None => None,
     };
     let never = AtomicBool::new(false);
@@ -176,28 +180,37 @@ fn timer_as_python_leaves_it(bridge: Bridge) -> Result<(), Error> {
 /// The timed rows, in the order printed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Row {
-    Bare { timer: bool },
-    Lockstep { bridge: Bridge, log: bool },
+    Bare {
+        timer: bool,
+    },
+    Lockstep {
+        bridge: Bridge,
+        log: Option<LogCompression>,
+    },
 }
 
-const ROWS: [Row; 6] = [
+const ROWS: [Row; 7] = [
     Row::Bare { timer: false },
     Row::Bare { timer: true },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: true,
+        log: Some(LogCompression::Lz4),
     },
     Row::Lockstep {
         bridge: Bridge::Python,
-        log: true,
+        log: Some(LogCompression::Lz4),
     },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: false,
+        log: Some(LogCompression::None),
+    },
+    Row::Lockstep {
+        bridge: Bridge::Direct,
+        log: None,
     },
     Row::Lockstep {
         bridge: Bridge::Python,
-        log: false,
+        log: None,
     },
 ];
 
@@ -209,10 +222,17 @@ impl Row {
                 if timer { "'" } else { " " },
                 if timer { "on" } else { "off" }
             ),
-            Row::Lockstep { bridge, log: true } => {
-                format!("(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log")
+            Row::Lockstep {
+                bridge,
+                log: Some(LogCompression::None),
+            } => format!("(b') lockstep, {bridge} bridge: the same, log chunks uncompressed"),
+            Row::Lockstep {
+                bridge,
+                log: Some(_),
+            } => {
+                format!("(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log (lz4)")
             }
-            Row::Lockstep { bridge, log: false } => {
+            Row::Lockstep { bridge, log: None } => {
                 format!("(c)  lockstep, {bridge} bridge: the same, no log")
             }
         }
@@ -239,15 +259,15 @@ impl Plants {
             Row::Bare { timer } => bare_run(&mut self.bare, &self.q0, steps, timer),
             Row::Lockstep {
                 bridge,
-                log: logged,
+                log: compression,
             } => {
                 let plant = match bridge {
                     Bridge::Direct => &mut self.direct,
                     Bridge::Python => &mut self.python,
                 };
                 timer_as_python_leaves_it(bridge)?;
-                let result = lockstep_run(prepared, plant, steps, logged.then_some(log));
-                if logged {
+                let result = lockstep_run(prepared, plant, steps, compression.map(|c| (log, c)));
+                if compression.is_some() {
                     let _ = std::fs::remove_file(log);
                 }
                 result
@@ -260,7 +280,12 @@ impl Plants {
 fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
     let mut plant = load_plant(prepared, Bridge::Direct)?;
     let log = prepared.out.join("rss-probe.mcap");
-    lockstep_run(prepared, &mut plant, steps, Some(&log))?;
+    lockstep_run(
+        prepared,
+        &mut plant,
+        steps,
+        Some((&log, LogCompression::default())),
+    )?;
     let _ = std::fs::remove_file(&log);
     println!("{RSS_PREFIX} {}", bench::peak_rss_kib()?);
     Ok(())
@@ -418,7 +443,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let bare = row_timing(Row::Bare { timer: false });
     let direct_all = row_timing(Row::Lockstep {
         bridge: Bridge::Direct,
-        log: true,
+        log: Some(LogCompression::Lz4),
     });
     println!(
         "{:<70} {:>8} {:>8} {:>7} {:>7}",

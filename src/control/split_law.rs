@@ -10,17 +10,17 @@ use super::{
 use crate::cutting::CuttingModel;
 use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::dynamics::Dynamics;
-use crate::kinematics::{forward_kinematics, frame_jacobian_into, frame_pose};
+use crate::kinematics::frame_jacobian_from_transforms;
 use crate::model::RobotModel;
 use crate::spatial::Wrench;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Rotation3, UnitQuaternion};
 
 pub struct SplitLaw {
     pub model: RobotModel,
     gains: Gains,
     /// The controller's empirical load model (its own coefficients).
     cutting: CuttingModel,
-    /// Workspace; its kinematics and joint transforms hold the configuration of the last
+    /// Workspace; its joint transforms hold the configuration of the last
     /// [`SplitLaw::set_configuration`], and only that method may change them (it skips the
     /// work when asked for the configuration it holds).
     pub dynamics: Dynamics,
@@ -55,7 +55,7 @@ impl SplitLaw {
         })
     }
 
-    /// FK, J_E and the joint transforms at `q`, kept in the workspace for the calls that follow. When the workspace
+    /// The joint transforms and J_E at `q`, kept in the workspace for the calls that follow. When the workspace
     /// already holds exactly this `q` (bit for bit), they are kept as they are: IDPD-HC sets
     /// the previous step's configuration, which its previous update left there.
     pub fn set_configuration(&mut self, q: &[f64]) {
@@ -65,11 +65,10 @@ impl SplitLaw {
         if held {
             return;
         }
-        forward_kinematics(&self.model, q, &mut self.dynamics.kinematics);
         self.dynamics.joint_transforms.fill(&self.model, q);
-        frame_jacobian_into(
+        frame_jacobian_from_transforms(
             &self.model,
-            &self.dynamics.kinematics,
+            &self.dynamics.joint_transforms,
             self.model.tool(),
             &mut self.jacobian,
         );
@@ -82,9 +81,18 @@ impl SplitLaw {
     /// The empirical wrench on the tool at the configuration set, its feed frame turned
     /// from the tool frame as the path prescribes.
     pub fn empirical_wrench(&self, time: f64, desired: &Desired) -> Wrench {
-        let tool = frame_pose(&self.dynamics.kinematics, self.model.tool());
+        let tool = self.model.tool();
+        let world_from_tool = self.dynamics.joint_transforms.world_rotation[tool.body]
+            * tool
+                .body_from_frame
+                .rotation
+                .to_rotation_matrix()
+                .into_inner();
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+            world_from_tool,
+        ));
         self.cutting
-            .wrench_on_tool(time, &(tool.rotation * desired.feed_in_tool))
+            .wrench_on_tool(time, &(rotation * desired.feed_in_tool))
     }
 
     /// eq. (2) at the measured state, compensating `wrench` (the configuration set must be

@@ -81,6 +81,15 @@ pub struct Cutter {
     pub(super) slice_height: f64,
     pub(super) entry: f64,
     pub(super) exit: f64,
+    /// Lag between neighbouring slices, k_beta a / slices, rad.
+    pub(super) slice_lag: f64,
+    /// (sin, cos) of `k * slice_lag` for every slice k: the force turns a tooth's angle by
+    /// a table entry instead of calling sin_cos per slice.
+    pub(super) slice_lag_trig: Vec<(f64, f64)>,
+    /// (sin, cos) of the tooth pitch.
+    pub(super) pitch_trig: (f64, f64),
+    /// Turns the immersion angle can pass 0 along the flute in cut: ceil(lag / 2 pi).
+    pub(super) wraps: usize,
 }
 
 impl Cutter {
@@ -131,14 +140,23 @@ impl Cutter {
             spec.axial_slices
         };
         let (entry, exit) = immersion_angles(spec.mode, spec.radial_width, spec.diameter);
+        let slice_height = spec.axial_depth / slices as f64;
+        let slice_lag = lag_per_height * slice_height;
+        let pitch = TAU / spec.teeth as f64;
         Ok(Self {
             radius: 0.5 * spec.diameter,
-            pitch: TAU / spec.teeth as f64,
+            pitch,
             lag_per_height,
             slices,
-            slice_height: spec.axial_depth / slices as f64,
+            slice_height,
             entry,
             exit,
+            slice_lag,
+            slice_lag_trig: (0..slices)
+                .map(|k| (k as f64 * slice_lag).sin_cos())
+                .collect(),
+            pitch_trig: pitch.sin_cos(),
+            wraps: (lag_per_height * spec.axial_depth / TAU).ceil() as usize,
             spec,
         })
     }

@@ -50,57 +50,76 @@ pub fn cutting_load(
     let k = coefficients;
     let c = cutter.spec.feed_per_tooth;
     let dz = cutter.slice_height;
-    // Lag between neighbouring slices, and its sine and cosine for stepping sin/cos of the
-    // immersion angle down a flute without calling sin_cos per slice.
-    let step = cutter.lag_per_height * dz;
-    let (sin_step, cos_step) = step.sin_cos();
+    let step = cutter.slice_lag;
     let base = spindle_angle.rem_euclid(TAU);
     let mut load = CuttingLoad::default();
     let mut tangential_sum = 0.0;
+    // (sin, cos) of the current tooth's first slice; the next tooth's is one pitch on.
+    let (mut sin_first, mut cos_first) = (base - 0.5 * step).sin_cos();
+    let (sin_pitch, cos_pitch) = cutter.pitch_trig;
     for tooth in 0..cutter.spec.teeth {
-        // phi_j(z) at the first slice's mid-height, then one step of lag per slice.
-        let mut phi = base + tooth as f64 * cutter.pitch - 0.5 * step;
-        // (sin, cos) of the previous slice's phi when that slice was in cut and no wrap
-        // happened since, so that the next pair follows by rotation.
-        let mut trig: Option<(f64, f64)> = None;
-        for slice in 0..cutter.slices {
-            if slice > 0 {
-                phi -= step;
-            }
-            // phi stays within a few turns of [0, 2 pi): a loop of adds is cheaper than fmod.
-            let mut wrapped = false;
-            while phi >= TAU {
-                phi -= TAU;
-                wrapped = true;
-            }
-            while phi < 0.0 {
-                phi += TAU;
-                wrapped = true;
-            }
-            if phi < cutter.entry || phi > cutter.exit {
-                trig = None;
+        // phi_j(z) of the first slice (at its mid-height), in [0, 2 pi); slice k lags it by
+        // k steps, so down the flute phi may pass 0 (`wraps` times at most): the slices in
+        // cut are one run per turn.
+        let first = (base + tooth as f64 * cutter.pitch - 0.5 * step).rem_euclid(TAU);
+        for turn in 0..=cutter.wraps {
+            let top = first + turn as f64 * TAU;
+            let (start, end) = slices_in_cut(cutter, top, step);
+            if start >= end {
                 continue;
             }
-            let (sin, cos) = match trig {
-                // sin(phi - d) = sin cos_d - cos sin_d, cos(phi - d) = cos cos_d + sin sin_d.
-                Some((s, c)) if !wrapped => {
-                    (s * cos_step - c * sin_step, c * cos_step + s * sin_step)
-                }
-                _ => phi.sin_cos(),
-            };
-            trig = Some((sin, cos));
-            let h = c * sin; // chip thickness h = c sin(phi)
-            let d_ft = (k.ktc * h + k.kte) * dz; // dFt = (Ktc h + Kte) dz
-            let d_fr = (k.krc * h + k.kre) * dz; // dFr = (Krc h + Kre) dz
-            let d_fa = (k.kac * h + k.kae) * dz; // dFa = (Kac h + Kae) dz
-            load.fx += -d_ft * cos - d_fr * sin;
-            load.fy += d_ft * sin - d_fr * cos;
-            load.fz += d_fa;
-            tangential_sum += d_ft;
+            // sin(a - b) = sin a cos b - cos a sin b, cos(a - b) = cos a cos b + sin a sin b.
+            let (sin_lag, cos_lag) = cutter.slice_lag_trig[start];
+            let mut sin = sin_first * cos_lag - cos_first * sin_lag;
+            let mut cos = cos_first * cos_lag + sin_first * sin_lag;
+            let (sin_step, cos_step) = cutter.slice_lag_trig.get(1).copied().unwrap_or((0.0, 1.0));
+            for _ in start..end {
+                let h = c * sin; // chip thickness h = c sin(phi)
+                let d_ft = (k.ktc * h + k.kte) * dz; // dFt = (Ktc h + Kte) dz
+                let d_fr = (k.krc * h + k.kre) * dz; // dFr = (Krc h + Kre) dz
+                let d_fa = (k.kac * h + k.kae) * dz; // dFa = (Kac h + Kae) dz
+                load.fx += -d_ft * cos - d_fr * sin;
+                load.fy += d_ft * sin - d_fr * cos;
+                load.fz += d_fa;
+                tangential_sum += d_ft;
+                (sin, cos) = (
+                    sin * cos_step - cos * sin_step,
+                    cos * cos_step + sin * sin_step,
+                );
+            }
         }
+        (sin_first, cos_first) = (
+            sin_first * cos_pitch + cos_first * sin_pitch,
+            cos_first * cos_pitch - sin_first * sin_pitch,
+        );
     }
     load.mz = cutter.radius * tangential_sum;
     load
+}
+
+/// The slices `start..end` whose immersion angle `top - k step` lies in the engaged arc
+/// `[entry, exit]` (the whole flute, or none, for a straight one: `step = 0`).
+fn slices_in_cut(cutter: &Cutter, top: f64, step: f64) -> (usize, usize) {
+    let (entry, exit, slices) = (cutter.entry, cutter.exit, cutter.slices);
+    if step <= 0.0 {
+        let engaged = (entry..=exit).contains(&top);
+        return (0, if engaged { slices } else { 0 });
+    }
+    // k >= (top - exit) / step and k <= (top - entry) / step; `as` truncates toward zero
+    // (and saturates), which is floor for the non-negative values that matter here.
+    let low = (top - exit) / step;
+    let high = (top - entry) / step;
+    if high < 0.0 {
+        return (0, 0);
+    }
+    let start = if low <= 0.0 {
+        0
+    } else {
+        let whole = low as usize;
+        whole + usize::from((whole as f64) < low)
+    };
+    let end = (high as usize).saturating_add(1).min(slices);
+    (start, end.max(start))
 }
 
 #[cfg(test)]
@@ -141,6 +160,73 @@ mod tests {
             }
         }
         sum.map(|s| s / samples as f64)
+    }
+
+    /// The sum of the slice forces written plainly: every tooth and slice, its own
+    /// sin_cos, wrapped with rem_euclid.
+    fn slice_by_slice(cutter: &Cutter, k: &CuttingCoefficients, spindle_angle: f64) -> [f64; 4] {
+        let spec = cutter.spec();
+        let (dz, c) = (cutter.slice_height, spec.feed_per_tooth);
+        let step = cutter.lag_per_height * dz;
+        let mut sum = [0.0; 4];
+        for tooth in 0..spec.teeth {
+            for slice in 0..cutter.slices() {
+                let phi = (spindle_angle + tooth as f64 * cutter.pitch
+                    - (slice as f64 + 0.5) * step)
+                    .rem_euclid(TAU);
+                if phi < cutter.entry_angle() || phi > cutter.exit_angle() {
+                    continue;
+                }
+                let (sin, cos) = phi.sin_cos();
+                let h = c * sin;
+                let (d_ft, d_fr, d_fa) = (
+                    (k.ktc * h + k.kte) * dz,
+                    (k.krc * h + k.kre) * dz,
+                    (k.kac * h + k.kae) * dz,
+                );
+                sum[0] += -d_ft * cos - d_fr * sin;
+                sum[1] += d_ft * sin - d_fr * cos;
+                sum[2] += d_fa;
+                sum[3] += cutter.radius * d_ft;
+            }
+        }
+        sum
+    }
+
+    #[test]
+    fn the_fast_sum_is_the_slice_by_slice_sum() {
+        // Table 1's cutter, and a long helical flute whose immersion angle passes 0 twice
+        // along the cut (lag 2 tan(60 deg) 40 mm / 10 mm = 13.9 rad). The fast sum turns the
+        // angles by table entries; the plain one calls sin_cos per slice: they differ by the
+        // rounding of a few products of O(1) terms, ~1e-15 of the force.
+        let p = table1();
+        let k = p.cases[0].coefficients;
+        let long = Cutter::new(CutterSpec {
+            helix_angle: 60f64.to_radians(),
+            axial_depth: 0.04,
+            axial_slices: 200,
+            ..CutterSpec::from_process(&p)
+        })
+        .unwrap();
+        assert!(long.wraps >= 2);
+        for cutter in [
+            cutter(MillingMode::Down, 30.0),
+            cutter(MillingMode::Up, 30.0),
+            long,
+        ] {
+            for i in 0..500 {
+                let angle = -3.0 + 0.0371 * i as f64;
+                let fast = cutting_load(&cutter, &k, angle).as_array();
+                let plain = slice_by_slice(&cutter, &k, angle);
+                let scale = plain.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                for (a, b) in fast.iter().zip(&plain) {
+                    assert!(
+                        (a - b).abs() < 1e-12 * scale,
+                        "angle {angle}: {fast:?} vs {plain:?}"
+                    );
+                }
+            }
+        }
     }
 
     fn reference(cutter: &Cutter, k: &CuttingCoefficients) -> [f64; 4] {

@@ -36,6 +36,8 @@ pub struct Dynamics {
     pub joint_transforms: JointTransforms,
     /// RNEA's per-body motions and joint forces, body axes.
     pub body_states: Vec<rnea::BodyState>,
+    /// Each body's joint motion, from the model.
+    joint_motions: Vec<rnea::JointMotion>,
     /// Spatial inertia about the world origin (CRBA: composite inertia of the subtree).
     pub inertias: Vec<WorldInertia>,
     /// Each body's own spatial inertia about the world origin at the poses of `kinematics`
@@ -76,6 +78,11 @@ impl Dynamics {
             kinematics: Kinematics::new(model),
             joint_transforms: JointTransforms::new(model),
             body_states: vec![rnea::BodyState::default(); bodies],
+            joint_motions: model
+                .bodies
+                .iter()
+                .map(|b| rnea::JointMotion::of(&b.joint.kind))
+                .collect(),
             inertias: vec![WorldInertia::zeros(); bodies],
             body_inertias: vec![WorldInertia::zeros(); bodies],
             body_inertias_of: 0,

@@ -27,6 +27,29 @@ pub struct RneaTerms<'a> {
     pub tool_wrench: Option<&'a Wrench>,
 }
 
+/// A joint's motion subspace in its body's frame, as RNEA uses it (the DH case, a hinge about
+/// z, written out).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum JointMotion {
+    RevoluteZ,
+    Revolute(Vector3<f64>),
+    Prismatic(Vector3<f64>),
+    Fixed,
+}
+
+impl JointMotion {
+    pub fn of(kind: &JointKind) -> Self {
+        match kind {
+            JointKind::Revolute { axis, .. } if axis.into_inner() == Vector3::z() => {
+                Self::RevoluteZ
+            }
+            JointKind::Revolute { axis, .. } => Self::Revolute(axis.into_inner()),
+            JointKind::Prismatic { axis, .. } => Self::Prismatic(axis.into_inner()),
+            JointKind::Fixed => Self::Fixed,
+        }
+    }
+}
+
 /// One body's motion and the force its joint transmits, in the body's own frame.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct BodyState {
@@ -72,32 +95,48 @@ pub fn rnea_at_transforms(
 ) {
     let transforms = &data.joint_transforms;
     let states = &mut data.body_states;
-    let world = BodyState {
-        linear_acceleration: -terms.gravity,
-        ..BodyState::default()
-    };
     for (i, body) in model.bodies.iter().enumerate() {
-        let parent = body.parent.map_or(world, |p| states[p]);
         let (rotation, offset) = (&transforms.rotation[i], &transforms.translation[i]);
-        let (w_p, dw_p) = (parent.angular_velocity, parent.angular_acceleration);
-        // The parent's motion carried to this origin, then into this body's axes.
-        let a_origin =
-            parent.linear_acceleration + dw_p.cross(offset) + w_p.cross(&w_p.cross(offset));
-        let mut w = rotation.tr_mul(&w_p);
-        let mut dw = rotation.tr_mul(&dw_p);
-        let mut a = rotation.tr_mul(&a_origin);
+        // The parent's motion carried to this origin, then into this body's axes (the world
+        // is at rest, accelerating upward at -g).
+        let (mut w, mut dw, mut a) = match body.parent {
+            Some(p) => {
+                let parent = &states[p];
+                let (w_p, dw_p) = (&parent.angular_velocity, &parent.angular_acceleration);
+                let a_origin =
+                    parent.linear_acceleration + dw_p.cross(offset) + w_p.cross(&w_p.cross(offset));
+                (
+                    rotation.tr_mul(w_p),
+                    rotation.tr_mul(dw_p),
+                    rotation.tr_mul(&a_origin),
+                )
+            }
+            None => (
+                Vector3::zeros(),
+                Vector3::zeros(),
+                rotation.tr_mul(&-terms.gravity),
+            ),
+        };
         if let Some(dof) = body.dof {
-            match &body.joint.kind {
-                JointKind::Revolute { axis, .. } => {
-                    let rate = axis.into_inner() * qd[dof];
-                    dw += w.cross(&rate) + axis.into_inner() * qdd[dof];
+            let (rate, accel) = (qd[dof], qdd[dof]);
+            match data.joint_motions[i] {
+                JointMotion::RevoluteZ => {
+                    // w x (0, 0, q') and (0, 0, q'') written out.
+                    dw.x += w.y * rate;
+                    dw.y -= w.x * rate;
+                    dw.z += accel;
+                    w.z += rate;
+                }
+                JointMotion::Revolute(axis) => {
+                    let rate = axis * rate;
+                    dw += w.cross(&rate) + axis * accel;
                     w += rate;
                 }
-                JointKind::Prismatic { axis, .. } => {
-                    let rate = axis.into_inner() * qd[dof];
-                    a += 2.0 * w.cross(&rate) + axis.into_inner() * qdd[dof];
+                JointMotion::Prismatic(axis) => {
+                    let rate = axis * rate;
+                    a += 2.0 * w.cross(&rate) + axis * accel;
                 }
-                JointKind::Fixed => {}
+                JointMotion::Fixed => {}
             }
         }
         let inertia = &body.inertia;
@@ -116,7 +155,7 @@ pub fn rnea_at_transforms(
     if let Some(wrench) = terms.tool_wrench {
         // The wrench acts on the robot: the joints need that much less.
         let tool = model.tool();
-        let body_from_world = transforms.world_rotation(model, tool.body).transpose();
+        let body_from_world = transforms.world_rotation[tool.body].transpose();
         let force = body_from_world * wrench.force;
         let moment =
             body_from_world * wrench.moment + tool.body_from_frame.translation.vector.cross(&force);
@@ -124,18 +163,19 @@ pub fn rnea_at_transforms(
         states[tool.body].moment -= moment;
     }
     for (i, body) in model.bodies.iter().enumerate().rev() {
-        let state = states[i];
+        let (force, moment) = (states[i].force, states[i].moment);
         if let Some(dof) = body.dof {
-            data.tau[dof] = match &body.joint.kind {
-                JointKind::Revolute { axis, .. } => axis.dot(&state.moment),
-                JointKind::Prismatic { axis, .. } => axis.dot(&state.force),
-                JointKind::Fixed => 0.0,
+            data.tau[dof] = match data.joint_motions[i] {
+                JointMotion::RevoluteZ => moment.z,
+                JointMotion::Revolute(axis) => axis.dot(&moment),
+                JointMotion::Prismatic(axis) => axis.dot(&force),
+                JointMotion::Fixed => 0.0,
             };
         }
         if let Some(parent) = body.parent {
             let rotation = &transforms.rotation[i];
-            let force = rotation * state.force;
-            let moment = rotation * state.moment + transforms.translation[i].cross(&force);
+            let force = rotation * force;
+            let moment = rotation * moment + transforms.translation[i].cross(&force);
             states[parent].force += force;
             states[parent].moment += moment;
         }

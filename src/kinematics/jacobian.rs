@@ -5,8 +5,8 @@
 //! of frame F is `[v_F; omega] = J(q) q'`.
 
 use super::forward::supporting_dofs;
-use super::{frame_pose, Kinematics};
-use crate::model::{Frame, RobotModel};
+use super::{frame_pose, JointTransforms, Kinematics};
+use crate::model::{Frame, JointKind, RobotModel};
 use crate::spatial::{angular, linear_at_point, stack, Motion};
 use nalgebra::{DMatrix, Vector6};
 
@@ -35,6 +35,41 @@ pub fn frame_jacobian_into(
         if let Some(column) = entries.get_mut(6 * dof..6 * dof + 6) {
             column[..3].copy_from_slice(linear.as_slice());
             column[3..].copy_from_slice(&[axis[0], axis[1], axis[2]]);
+        }
+    }
+}
+
+/// [`frame_jacobian_into`] from filled joint transforms (their world poses) instead of a
+/// forward-kinematics workspace: the controllers' path, which needs the transforms for RNEA
+/// anyway.
+pub fn frame_jacobian_from_transforms(
+    model: &RobotModel,
+    transforms: &JointTransforms,
+    frame: &Frame,
+    jacobian: &mut DMatrix<f64>,
+) {
+    debug_assert_eq!(jacobian.nrows(), 6);
+    let point = transforms.world_origin[frame.body]
+        + transforms.world_rotation[frame.body] * frame.body_from_frame.translation.vector;
+    let entries = jacobian.as_mut_slice();
+    entries.fill(0.0);
+    for (body, dof) in supporting_dofs(model, frame.body) {
+        let Some(column) = entries.get_mut(6 * dof..6 * dof + 6) else {
+            continue;
+        };
+        let rotation = &transforms.world_rotation[body];
+        match &model.bodies[body].joint.kind {
+            JointKind::Revolute { axis, .. } => {
+                // The joint axis passes through the body origin: v = u x (p - o).
+                let u = rotation * axis.into_inner();
+                let linear = u.cross(&(point - transforms.world_origin[body]));
+                column[..3].copy_from_slice(linear.as_slice());
+                column[3..].copy_from_slice(u.as_slice());
+            }
+            JointKind::Prismatic { axis, .. } => {
+                column[..3].copy_from_slice((rotation * axis.into_inner()).as_slice());
+            }
+            JointKind::Fixed => {}
         }
     }
 }

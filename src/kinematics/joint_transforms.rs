@@ -1,9 +1,11 @@
-//! Each body's pose relative to its parent at one configuration: the form the body-frame
-//! recursive algorithms ([`crate::dynamics::rnea()`]) work in.
+//! Each body's pose relative to its parent at one configuration, the form the body-frame
+//! recursive algorithms ([`crate::dynamics::rnea()`]) work in, and composed from it the
+//! world pose of every body as rotation matrix and origin (what the tool Jacobian needs).
 //!
-//! `parent_from_body[i] = parent_from_joint[i] * joint_motion(q_i)`, kept as a rotation
-//! matrix and a translation. Unlike [`super::forward_kinematics`] nothing is composed to the
-//! world: one sine and cosine and a few products per joint.
+//! `parent_from_body[i] = parent_from_joint[i] * joint_motion(q_i)`,
+//! `world_from_body[i] = world_from_body[parent] * parent_from_body[i]`: one sine and cosine
+//! per joint and matrix products. [`super::forward_kinematics`] gives the same world poses
+//! as isometries (quaternions) for the rest of the crate.
 
 use crate::model::{JointKind, RobotModel};
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -19,6 +21,10 @@ pub struct JointTransforms {
     pub rotation: Vec<Matrix3<f64>>,
     /// The body origin in the parent's coordinates, m.
     pub translation: Vec<Vector3<f64>>,
+    /// `world_R_body` at the configuration filled.
+    pub world_rotation: Vec<Matrix3<f64>>,
+    /// The body origin in world coordinates, m.
+    pub world_origin: Vec<Vector3<f64>>,
 }
 
 impl JointTransforms {
@@ -38,15 +44,18 @@ impl JointTransforms {
             .iter()
             .map(|body| body.parent_from_joint.translation.vector)
             .collect();
+        let bodies = model.bodies.len();
         Self {
             rotation: joint_rotation.clone(),
             joint_rotation,
             translation,
+            world_rotation: vec![Matrix3::identity(); bodies],
+            world_origin: vec![Vector3::zeros(); bodies],
         }
     }
 
-    /// Fills the relative poses at `q` (length `model.dof_count()`). The workspace must
-    /// have been made for `model`.
+    /// Fills the relative and world poses at `q` (length `model.dof_count()`). The
+    /// workspace must have been made for `model`.
     pub fn fill(&mut self, model: &RobotModel, q: &[f64]) {
         debug_assert_eq!(q.len(), model.dof_count());
         debug_assert_eq!(self.rotation.len(), model.bodies.len());
@@ -73,26 +82,26 @@ impl JointTransforms {
                 }
                 JointKind::Fixed => {}
             }
+            // Parents come first, so theirs are already in place.
+            (self.world_rotation[i], self.world_origin[i]) = match body.parent {
+                Some(p) => (
+                    self.world_rotation[p] * self.rotation[i],
+                    self.world_origin[p] + self.world_rotation[p] * self.translation[i],
+                ),
+                None => (self.rotation[i], self.translation[i]),
+            };
         }
-    }
-
-    /// The world's rotation of `body`: the product of the relative rotations from the root.
-    pub fn world_rotation(&self, model: &RobotModel, body: usize) -> Matrix3<f64> {
-        let mut rotation = self.rotation[body];
-        let mut ancestor = model.bodies[body].parent;
-        while let Some(parent) = ancestor {
-            rotation = self.rotation[parent] * rotation;
-            ancestor = model.bodies[parent].parent;
-        }
-        rotation
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::{forward_kinematics, Kinematics};
+    use crate::kinematics::{
+        forward_kinematics, frame_jacobian, frame_jacobian_from_transforms, Kinematics,
+    };
     use crate::model::robot_file;
+    use nalgebra::DMatrix;
     use std::path::Path;
 
     #[test]
@@ -120,7 +129,14 @@ mod tests {
                 (origin - pose.translation.vector).amax() < 1e-14,
                 "body {i}"
             );
-            assert!((transforms.world_rotation(&model, i) - expected).amax() < 1e-14);
+            assert!((transforms.world_rotation[i] - expected).amax() < 1e-14);
+            assert!((transforms.world_origin[i] - pose.translation.vector).amax() < 1e-14);
         }
+        // The tool Jacobian from either: columns of O(1) m and 1, the same rounding bound.
+        let tool = model.tool();
+        let expected = frame_jacobian(&model, &kinematics, tool);
+        let mut jacobian = DMatrix::zeros(6, 6);
+        frame_jacobian_from_transforms(&model, &transforms, tool, &mut jacobian);
+        assert!((jacobian - &expected).amax() < 1e-14, "{expected}");
     }
 }

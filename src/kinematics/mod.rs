@@ -17,7 +17,10 @@ use crate::spatial::Motion;
 use nalgebra::Isometry3;
 
 pub use forward::{forward_kinematics, frame_pose};
-pub use jacobian::{frame_jacobian, frame_jacobian_dot_times_qd, frame_jacobian_into};
+pub use jacobian::{
+    frame_jacobian, frame_jacobian_dot_times_qd, frame_jacobian_from_transforms,
+    frame_jacobian_into,
+};
 pub use joint_transforms::JointTransforms;
 pub use motion::body_motions;
 

@@ -53,14 +53,15 @@ pub const DISPLAY_RATE_HZ: f64 = 50.0;
 /// for 4% smaller files on these doubles).
 pub const ZSTD_LEVEL: u32 = 1;
 
-/// How chunks are compressed. The logged doubles hardly compress (lz4 keeps 78% of the
-/// bytes, zstd 72%), and compression is most of the writer thread's work: see
+/// How chunks are compressed. The logged doubles hardly compress (lz4 keeps 88% of the
+/// bytes, zstd 80%), and compression is most of the writer thread's work: see
 /// [`LogCompression::Lz4`], the default.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LogCompression {
-    /// The default: about 960 bytes and 5-6 us of writer-thread time per step of the
-    /// paper's run on the project's 2-core machine (zstd: 880 bytes, 6-7 us; none: 1220
-    /// bytes, 2-3 us; `writer_throughput` below measures it).
+    /// The default: about 875 bytes and 3.4-4.9 us of writer-thread time per step of the
+    /// paper's run on the project's 2-core machine (zstd: 800 bytes, ~7 us; none: 1000
+    /// bytes, 1.2-1.8 us; `writer_throughput` below measures it, the spread is the machine's
+    /// from one sitting to the next).
     #[default]
     Lz4,
     Zstd,
