@@ -12,11 +12,10 @@
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
 
-use super::run::{log_settings, prepare_scenario, Prepared};
+use super::run::{log_settings, prepare_scenario, Prepared, RunParts};
 use crate::bench::{self, KernelTiming, PythonIdpd, Stopwatch, Timings};
-use crate::control::controller_by_name;
 use crate::cutting::CuttingModel;
-use crate::lockstep::{self, Outcome, RunSetup, StepSink};
+use crate::lockstep::{self, Outcome, StepSink};
 use crate::log::{LogCompression, McapLog, RunEnd};
 use crate::plant::{self, Bridge, MujocoPlant, PYTHON_DIR};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
@@ -109,18 +108,11 @@ fn lockstep_run(
 ) -> Result<(f64, f64), Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
-    let plant_cutting = CuttingModel::new(&prepared.process, s.plant.cutting_case)?;
-    let controller_cutting = CuttingModel::new(&prepared.process, s.controller.cutting_case)?;
-    let mut controller =
-        controller_by_name(CONTROLLER, model.clone(), s.gains(), controller_cutting)?;
-    let setup = RunSetup {
-        model,
-        path: &prepared.path,
-        plant_cutting: &plant_cutting,
-        steps,
-        control_period_steps: s.timing.control_period_steps,
-        initial_offset: &s.start.initial_offset_rad,
-    };
+    let RunParts {
+        plant_cutting,
+        mut controller,
+    } = prepared.run_parts(CONTROLLER)?;
+    let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut logger = match log {
         Some((path, compression)) => {

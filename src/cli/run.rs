@@ -1,6 +1,6 @@
 //! `millsim run` and `millsim compare`: the closed loop on the MuJoCo plant.
 
-use crate::control::{controller_by_name, CONTROLLER_NAMES};
+use crate::control::{controller_by_name, Controller, CONTROLLER_NAMES};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
 use crate::lockstep::{self, Outcome, RunSetup, StepSink};
@@ -118,6 +118,46 @@ pub(super) struct Prepared {
     pub bridge: Bridge,
 }
 
+/// What a controller run needs besides the plant and the sinks.
+pub(super) struct RunParts {
+    /// The process as the plant cuts it (the scenario's plant case).
+    pub plant_cutting: CuttingModel,
+    /// The controller, with its own empirical cutting model (the controller case).
+    pub controller: Box<dyn Controller>,
+}
+
+impl Prepared {
+    /// The cutting models and controller `name` of the scenario.
+    pub(super) fn run_parts(&self, name: &str) -> Result<RunParts, Error> {
+        let s = &self.scenario;
+        let plant_cutting = CuttingModel::new(&self.process, s.plant.cutting_case)?;
+        let controller_cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
+        let controller =
+            controller_by_name(name, self.file.robot.clone(), s.gains(), controller_cutting)?;
+        Ok(RunParts {
+            plant_cutting,
+            controller,
+        })
+    }
+
+    /// The loop's fixed inputs for `steps` steps of the scenario.
+    pub(super) fn run_setup<'a>(
+        &'a self,
+        plant_cutting: &'a CuttingModel,
+        steps: usize,
+    ) -> RunSetup<'a> {
+        let s = &self.scenario;
+        RunSetup {
+            model: &self.file.robot,
+            path: &self.path,
+            plant_cutting,
+            steps,
+            control_period_steps: s.timing.control_period_steps,
+            initial_offset: &s.start.initial_offset_rad,
+        }
+    }
+}
+
 pub(super) fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
     let scenario_path = args
         .scenario
@@ -229,21 +269,15 @@ pub(super) fn run_controller_logged(
 ) -> Result<Finished, Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
-    let plant_cutting = CuttingModel::new(&prepared.process, s.plant.cutting_case)?;
-    let controller_cutting = CuttingModel::new(&prepared.process, s.controller.cutting_case)?;
-    let mut controller = controller_by_name(name, model.clone(), s.gains(), controller_cutting)?;
+    let RunParts {
+        plant_cutting,
+        mut controller,
+    } = prepared.run_parts(name)?;
     let mut plant = MujocoPlant::load_mjcf(&prepared.mjcf)?;
     plant.set_timestep(s.timing.plant_dt_s)?;
     plant.set_bridge(prepared.bridge)?;
     let steps = s.steps();
-    let setup = RunSetup {
-        model,
-        path: &prepared.path,
-        plant_cutting: &plant_cutting,
-        steps,
-        control_period_steps: s.timing.control_period_steps,
-        initial_offset: &s.start.initial_offset_rad,
-    };
+    let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut progress = ProgressSink::new(name, steps);
     let mut logger = match log {

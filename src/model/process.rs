@@ -8,6 +8,7 @@
 //! and the value. What the numbers mean in the force model is documented in
 //! [`crate::cutting`].
 
+use super::robot_file::{parse_table, read_model_text, section};
 use super::ModelError;
 use serde::Deserialize;
 use std::path::Path;
@@ -455,39 +456,13 @@ pub fn process_from_table(table: &toml::Table, path: &str) -> Result<MillingProc
 
 /// Loads only the process part of a model file (the robot sections are not looked at).
 pub fn load_process(path: &Path) -> Result<MillingProcess, ModelError> {
-    let path_text = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-        path: path_text.clone(),
-        source,
-    })?;
+    let (text, path_text) = read_model_text(path)?;
     parse_process(&text, &path_text)
 }
 
 /// Parses the process part of a model file's text; `path` only labels the messages.
 pub fn parse_process(text: &str, path: &str) -> Result<MillingProcess, ModelError> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| ModelError::Syntax {
-        path: path.to_string(),
-        message: e.to_string(),
-    })?;
-    process_from_table(&table, path)
-}
-
-fn section<T: serde::de::DeserializeOwned>(
-    table: &toml::Table,
-    key: &str,
-    path: &str,
-) -> Result<T, ModelError> {
-    let value = table.get(key).ok_or_else(|| ModelError::Syntax {
-        path: path.to_string(),
-        message: format!("missing section `{key}`"),
-    })?;
-    value
-        .clone()
-        .try_into()
-        .map_err(|e: toml::de::Error| ModelError::Syntax {
-            path: path.to_string(),
-            message: format!("in `{key}`: {}", e.message()),
-        })
+    process_from_table(&parse_table(text, path)?, path)
 }
 
 #[cfg(test)]

@@ -120,20 +120,31 @@ pub struct RobotFile {
 
 /// Loads and validates a robot file.
 pub fn load(path: &Path) -> Result<RobotFile, ModelError> {
+    let (text, path_text) = read_model_text(path)?;
+    parse(&text, &path_text)
+}
+
+/// A model file's text and its path as the messages show it.
+pub fn read_model_text(path: &Path) -> Result<(String, String), ModelError> {
     let path_text = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path_text.clone(),
         source,
     })?;
-    parse(&text, &path_text)
+    Ok((text, path_text))
+}
+
+/// A model file's text as a TOML table; `path` only labels the messages.
+pub fn parse_table(text: &str, path: &str) -> Result<toml::Table, ModelError> {
+    toml::from_str(text).map_err(|e| ModelError::Syntax {
+        path: path.to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// Parses a robot file's text; `path` only labels the messages.
 pub fn parse(text: &str, path: &str) -> Result<RobotFile, ModelError> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| ModelError::Syntax {
-        path: path.to_string(),
-        message: e.to_string(),
-    })?;
+    let table = parse_table(text, path)?;
     if let Some(unknown) = table.keys().find(|k| !KNOWN_SECTIONS.contains(&k.as_str())) {
         return Err(ModelError::Syntax {
             path: path.to_string(),

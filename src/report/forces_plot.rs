@@ -4,12 +4,11 @@
 //! The format follows the file name: `.png` (raster; text drawn with DejaVu Sans from the
 //! `dejavu` crate, so no system font is needed) or `.svg`.
 
-use super::plot_common::{render, tick_formatter, DrawResult, Figure};
+use super::plot_common::{draw_title_and_notes, render, tick_formatter, DrawResult, Figure};
 use super::ReportError;
 use crate::cutting::CuttingLoad;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::Path;
 
 /// One curve per case.
@@ -78,20 +77,7 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let series = &figure.series;
     root.fill(&WHITE)?;
-    let header_height = 50 + 24 * figure.notes.len() as u32;
-    let (header, body) = root.split_vertically(header_height);
-    header.draw(&Text::new(
-        figure.title.clone(),
-        (20, 12),
-        ("sans-serif", 26).into_font().style(FontStyle::Bold),
-    ))?;
-    for (i, note) in figure.notes.iter().enumerate() {
-        header.draw(&Text::new(
-            note.clone(),
-            (20, 48 + 24 * i as i32),
-            ("sans-serif", 18).into_font(),
-        ))?;
-    }
+    let body = draw_title_and_notes(root, &figure.title, &figure.notes)?;
 
     let (t_min, t_max) = series
         .iter()

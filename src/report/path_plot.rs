@@ -5,11 +5,12 @@
 //!
 //! The format follows the file name (`.png` or `.svg`, see [`super::plot_common::PlotFormat`]).
 
-use super::plot_common::{padded_range, render, tick_formatter, DrawResult, Figure};
+use super::plot_common::{
+    draw_title_and_notes, padded_range, render, tick_formatter, DrawResult, Figure,
+};
 use super::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::Path;
 
 /// What to draw.
@@ -59,20 +60,7 @@ fn draw<DB: DrawingBackend>(
     figure: &PathFigure<'_>,
 ) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let header_height = 50 + 24 * figure.notes.len() as u32;
-    let (header, body) = root.split_vertically(header_height);
-    header.draw(&Text::new(
-        figure.title.clone(),
-        (20, 12),
-        ("sans-serif", 26).into_font().style(FontStyle::Bold),
-    ))?;
-    for (i, note) in figure.notes.iter().enumerate() {
-        header.draw(&Text::new(
-            note.clone(),
-            (20, 48 + 24 * i as i32),
-            ("sans-serif", 18).into_font(),
-        ))?;
-    }
+    let body = draw_title_and_notes(root, &figure.title, &figure.notes)?;
     let (body_w, _) = body.dim_in_pixel();
     let (left, right) = body.split_horizontally(body_w * 45 / 100);
     draw_top_view(&left, figure)?;

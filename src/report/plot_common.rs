@@ -6,7 +6,8 @@
 use super::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::{
-    BitMapBackend, DrawingArea, DrawingAreaErrorKind, DrawingBackend, IntoDrawingArea, SVGBackend,
+    BitMapBackend, DrawingArea, DrawingAreaErrorKind, DrawingBackend, IntoDrawingArea, IntoFont,
+    SVGBackend, Text,
 };
 use plotters::style::{register_font, FontStyle};
 use std::path::Path;
@@ -18,6 +19,30 @@ pub type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>
 /// A figure that draws itself on any plotters backend.
 pub trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB>;
+}
+
+/// Splits `root` into a header holding `title` (bold) and one line per note, and the body
+/// below it, which is returned.
+pub fn draw_title_and_notes<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    notes: &[String],
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let header_height = 50 + 24 * notes.len() as u32;
+    let (header, body) = root.split_vertically(header_height);
+    header.draw(&Text::new(
+        title.to_string(),
+        (20, 12),
+        ("sans-serif", 26).into_font().style(FontStyle::Bold),
+    ))?;
+    for (i, note) in notes.iter().enumerate() {
+        header.draw(&Text::new(
+            note.clone(),
+            (20, 48 + 24 * i as i32),
+            ("sans-serif", 18).into_font(),
+        ))?;
+    }
+    Ok(body)
 }
 
 /// Image format, from the file name's extension.
