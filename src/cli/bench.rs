@@ -98,14 +98,13 @@ fn start_state(prepared: &Prepared) -> (Vec<f64>, Vec<f64>) {
 
 /// One lockstep run of `steps` steps with IDPD-HC and the metrics sink, and the MCAP log at
 /// `log` with its compression when given (started before the clock, finished inside it: the
-/// loop waits for the writer when it falls behind, and the end drains it). (wall, CPU) µs
-/// per step.
+/// loop waits for the writer when it falls behind, and the end drains it).
 fn lockstep_run(
     prepared: &Prepared,
     plant: &mut MujocoPlant,
     steps: usize,
     log: Option<(&Path, LogCompression)>,
-) -> Result<(f64, f64), Error> {
+) -> Result<RowTiming, Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
     let RunParts {
@@ -131,33 +130,52 @@ fn lockstep_run(
         }
         lockstep::run(&setup, plant, controller.as_mut(), &mut sinks, &never)?
     };
-    if let Some(logger) = logger {
-        logger.finish(RunEnd {
+    let written = match logger {
+        Some(logger) => Some(logger.finish(RunEnd {
             outcome: outcome.label().to_string(),
             detail: String::new(),
-        })?;
-    }
-    let per_step = clock.per_call_us(steps);
+        })?),
+        None => None,
+    };
+    let (wall, cpu) = clock.per_call_us(steps);
     if outcome != Outcome::Completed {
         return Err(Error::CheckFailed(format!(
             "the bench run did not complete: {outcome:?}"
         )));
     }
-    Ok(per_step)
+    Ok(RowTiming {
+        wall,
+        cpu,
+        writer_cpu: written.map(|w| 1e6 * w.writer_cpu_s / steps as f64),
+    })
 }
 
-/// (a): `mj_step` alone, (wall, CPU) µs per step.
+/// One timed run of a row, µs per step: wall clock and CPU time of the stepping thread, and
+/// the CPU time of the MCAP writer thread when the row logs.
+#[derive(Clone, Copy, Debug)]
+struct RowTiming {
+    wall: f64,
+    cpu: f64,
+    writer_cpu: Option<f64>,
+}
+
+/// (a): `mj_step` alone.
 fn bare_run(
     plant: &mut MujocoPlant,
     q0: &[f64],
     steps: usize,
     profiling_timer: bool,
-) -> Result<(f64, f64), Error> {
+) -> Result<RowTiming, Error> {
     let zeros = vec![0.0; q0.len()];
     plant.reset(q0, &zeros)?;
     let clock = Stopwatch::start();
     plant.run_bare_steps(steps, profiling_timer)?;
-    Ok(clock.per_call_us(steps))
+    let (wall, cpu) = clock.per_call_us(steps);
+    Ok(RowTiming {
+        wall,
+        cpu,
+        writer_cpu: None,
+    })
 }
 
 /// The Python bridge as a user gets it: with the profiling timer `import mujoco` installs
@@ -246,7 +264,7 @@ impl Plants {
         row: Row,
         steps: usize,
         log: &Path,
-    ) -> Result<(f64, f64), Error> {
+    ) -> Result<RowTiming, Error> {
         match row {
             Row::Bare { timer } => bare_run(&mut self.bare, &self.q0, steps, timer),
             Row::Lockstep {
@@ -376,7 +394,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     for row in ROWS {
         plants.run(&prepared, row, WARM_UP_STEPS.min(steps), &log)?;
     }
-    let mut samples: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ROWS.len()];
+    let mut samples: Vec<Vec<RowTiming>> = vec![Vec::new(); ROWS.len()];
     for round in 0..repeats {
         progress(&format!("round {} of {repeats}", round + 1));
         for (row, samples) in ROWS.iter().zip(samples.iter_mut()) {
@@ -384,7 +402,18 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         }
     }
     drop(plants);
-    let timed: Vec<Timings> = samples.iter().map(|s| Timings::from_pairs(s)).collect();
+    let timed: Vec<Timings> = samples
+        .iter()
+        .map(|s| Timings::from_pairs(&s.iter().map(|t| (t.wall, t.cpu)).collect::<Vec<_>>()))
+        .collect();
+    // The writer thread's CPU per step, median over the rounds, for the rows that log.
+    let writer_cpu: Vec<Option<f64>> = samples
+        .iter()
+        .map(|s| {
+            let values: Vec<f64> = s.iter().filter_map(|t| t.writer_cpu).collect();
+            bench::Timing::from_samples(&values).map(|stats| stats.median_us)
+        })
+        .collect();
     // (d) plain Python.
     progress("plain-Python IDPD");
     let python = plant::venv_path().join("bin").join("python");
@@ -466,6 +495,17 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     println!(
         "  wall - cpu: time the stepping thread waited, for the MCAP writer thread (its pool of batches full) or for a core"
     );
+    for (row, writer) in ROWS.iter().zip(&writer_cpu) {
+        if let Some(writer) = writer {
+            println!(
+                "  the MCAP writer thread of {}: {writer:.3} µs CPU per step",
+                row.label()
+                    .split_once(':')
+                    .map_or(row.label().as_str(), |(head, _)| head)
+                    .trim_end()
+            );
+        }
+    }
     println!();
     print_kernels(&kernels, args.calls);
     if let Some((short, long)) = memory {
@@ -506,7 +546,8 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         verdict(speedup >= 3.0)
     );
     println!(
-        "  RNEA per call:                                              {rnea:.3} µs (at most 0.5: {})",
+        "  RNEA per call:                                              {rnea:.3} µs, {:.2} of mj_step (at most 0.5 µs: {})",
+        rnea / bare.wall.median_us,
         verdict(rnea <= 0.5)
     );
     if let Some((short, long)) = memory {

@@ -131,6 +131,8 @@ pub struct WrittenLog {
     pub messages: u64,
     /// File size, bytes.
     pub bytes: u64,
+    /// CPU time of the writer thread from its first step to the finished file, s.
+    pub writer_cpu_s: f64,
 }
 
 /// One step's numbers, as the loop hands them over.
@@ -644,6 +646,7 @@ impl Encoder {
         from_loop: Receiver<ToWriter>,
         give_back: SyncSender<Batch>,
     ) -> Result<WrittenLog, LogError> {
+        let cpu_start = crate::bench::thread_cpu_seconds();
         let end = loop {
             match from_loop.recv() {
                 Ok(ToWriter::Steps(mut batch)) => {
@@ -681,6 +684,7 @@ impl Encoder {
             steps: self.steps,
             messages: self.messages_written,
             bytes,
+            writer_cpu_s: crate::bench::thread_cpu_seconds() - cpu_start,
         })
     }
 
