@@ -1,11 +1,14 @@
 //! `millsim crosscheck` against real MuJoCo (and Pinocchio, installed by
 //! `python/setup.sh --test`): the Table 1 robot and two third-party URDFs of different
-//! structure pass at 1e-10 relative, and the check does fail when the plant differs from our
-//! model by a part in a million.
+//! structure agree to 1e-12 relative in every row, and the check does fail when the plant
+//! differs from our model by a part in a million.
 //!
-//! Why 1e-10: two double-precision dynamics codes on these arms agree to ~1e-15..1e-13
-//! relative (cancellation in psi = bias - G costs the most); 1e-10 leaves margin for
-//! conditioning while any modelling difference (a unit, a sign, a frame) is O(1e-6) or larger.
+//! Why 1e-12: two double-precision dynamics codes on these arms agree to ~1e-15..2e-13
+//! relative (cancellation in psi = bias - G costs the most: 6e-14 on Table 1, 2e-13 on the
+//! Panda); the samples are seeded, so the figures are the same on every run, and 1e-12 still
+//! leaves 5x while any modelling difference (a unit, a sign, a frame) is O(1e-6) or larger.
+//! The command's own pass/fail uses its `--tolerance`, 1e-10 by default, for arms of the
+//! user's that may be worse conditioned.
 
 use millsim::crosscheck::reference::{MujocoReference, Reference};
 use millsim::crosscheck::{run, sampling};
@@ -50,7 +53,7 @@ fn assert_all_rows_agree(report: &Value, samples: u64) {
     assert_eq!(rows.len(), 11, "every quantity has a row");
     for row in rows {
         let rel = row["max_rel_error"].as_f64().unwrap();
-        assert!(rel <= 1e-10, "{}: {rel:e}", row["quantity"]);
+        assert!(rel <= 1e-12, "{}: {rel:e}", row["quantity"]);
         assert!(row["samples"].as_u64().unwrap() >= samples);
         let references: Vec<&str> = row["references"]
             .as_array()
