@@ -3,7 +3,7 @@
 //! coefficients, divergence and bad scenarios.
 
 mod common;
-use common::{millsim, scenario_with, scratch, text};
+use common::{diverging_run, millsim, scenario_with, scratch, text};
 
 use serde_json::Value;
 use std::path::Path;
@@ -109,17 +109,7 @@ fn idpd_with_the_true_coefficients_tracks_to_discretisation_error() {
 #[test]
 fn a_diverging_run_stops_with_a_message_and_writes_no_metrics() {
     let dir = scratch("lockstep", "diverge");
-    let scenario = scenario_with(&dir, "kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,");
-    let out = dir.join("out");
-    let run = millsim(&[
-        "run",
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--duration",
-        "0.2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (run, out) = diverging_run(&dir);
     let message = text(&run);
     assert!(!run.status.success(), "{message}");
     assert!(message.contains("diverged at step"), "{message}");

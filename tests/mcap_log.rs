@@ -3,7 +3,7 @@
 //! its log up to the bad step with no NaN in it.
 
 mod common;
-use common::{millsim, scenario_with, scratch, text};
+use common::{diverging_run, millsim, scratch, text};
 
 use millsim::log::schema;
 use millsim::log::{read_log, LoggedRun};
@@ -204,17 +204,7 @@ fn assert_all_finite(log: &LoggedRun) {
 #[test]
 fn a_diverging_run_keeps_its_log_up_to_the_bad_step() {
     let dir = scratch("mcap", "diverge");
-    let scenario_path = scenario_with(&dir, "kp_per_s2 = [22500.0,", "kp_per_s2 = [1e13,");
-    let out = dir.join("out");
-    let run = millsim(&[
-        "run",
-        "--scenario",
-        scenario_path.to_str().unwrap(),
-        "--duration",
-        "0.2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (run, out) = diverging_run(&dir);
     let message = text(&run);
     assert!(!run.status.success(), "{message}");
     assert!(message.contains("diverged at step"), "{message}");

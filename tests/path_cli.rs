@@ -2,6 +2,8 @@
 //! workpiece out of reach, bad path parameters): non-zero exit, a message naming the key,
 //! no panic.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -29,27 +31,8 @@ fn text(bytes: &[u8]) -> String {
 /// A copy of the model file with the first line starting with `key =` in `[section]`
 /// replaced, written to the scratch directory.
 fn model_with(name: &str, section: &str, key: &str, line: &str) -> PathBuf {
-    let source = std::fs::read_to_string(MODEL).unwrap();
-    let mut in_section = false;
-    let mut done = false;
-    let lines: Vec<String> = source
-        .lines()
-        .map(|l| {
-            let t = l.trim_start();
-            if t.starts_with('[') {
-                in_section = t == format!("[{section}]");
-            }
-            if in_section && !done && t.starts_with(&format!("{key} =")) {
-                done = true;
-                line.to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    assert!(done, "no `{key} =` in [{section}]");
     let path = scratch(name);
-    std::fs::write(&path, lines.join("\n")).unwrap();
+    std::fs::write(&path, common::model_with_line(section, key, line)).unwrap();
     path
 }
 

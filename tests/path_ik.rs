@@ -6,6 +6,9 @@
 //! acceptance bound; Newton stops at 1e-12, so the margin covers the table's interpolation
 //! between nodes too.
 
+mod common;
+
+use common::model_with_line;
 use millsim::model::robot_file::{self, RobotFile};
 use millsim::path::{plan, PathError, PathSpec, PlannedPath, PoseIk, ToolHeading};
 use nalgebra::Isometry3;
@@ -14,30 +17,6 @@ const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.to
 
 fn model_text() -> String {
     std::fs::read_to_string(MODEL).expect("model file")
-}
-
-/// The model text with the first line that starts with `key =` after the line `[section]`
-/// replaced by `line`.
-fn with_line(section: &str, key: &str, line: &str) -> String {
-    let mut in_section = false;
-    let mut done = false;
-    let out: Vec<String> = model_text()
-        .lines()
-        .map(|l| {
-            let t = l.trim_start();
-            if t.starts_with('[') {
-                in_section = t == format!("[{section}]");
-            }
-            if in_section && !done && t.starts_with(&format!("{key} =")) {
-                done = true;
-                line.to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    assert!(done, "no line `{key} =` in [{section}]");
-    out.join("\n")
 }
 
 fn load(text: &str) -> RobotFile {
@@ -176,7 +155,7 @@ fn rates_with_a_turning_tool_agree_with_central_differences() {
     // (sigma_min > 0.2), at h = 1e-4 s: the joints move up to ~1 rad/s and
     // |q'''| ~ 10 rad/s^3 there, truncation 2e-8 rad/s; Newton's 1e-11 rad over 2h is
     // 5e-8 rad/s. Tolerances 1e-6 relative to max(1, |q'_d|) and 1e-4 rad/s^2 for q''_d.
-    let file = load(&with_line(
+    let file = load(&model_with_line(
         "path",
         "tool_heading",
         "tool_heading = \"feed\"",
@@ -253,7 +232,7 @@ fn the_branch_never_changes_and_q_d_is_continuous() {
 
 #[test]
 fn a_workpiece_out_of_reach_is_refused_naming_the_key() {
-    let text = with_line(
+    let text = model_with_line(
         "workpiece",
         "top_face_center_mm",
         "top_face_center_mm = [6296.6, -136.0, 765.0]",
@@ -273,7 +252,7 @@ fn a_workpiece_out_of_reach_is_refused_naming_the_key() {
     }
     // Within the reach bound but still beyond what the arm reaches with the tool vertical:
     // Newton does not converge, and the message names the same key.
-    let text = with_line(
+    let text = model_with_line(
         "workpiece",
         "top_face_center_mm",
         "top_face_center_mm = [2596.6, -136.0, 765.0]",
@@ -315,7 +294,7 @@ fn a_path_without_a_workpiece_box_is_refused_naming_the_section() {
 fn a_tool_turning_with_the_feed_is_refused_near_the_wrist_singularity() {
     // The reason for the default `tool_heading = "fixed"`: turning E with the feed swings
     // the wrist centre around the tip once per turn and through theta_5 ~ 0.
-    let file = load(&with_line(
+    let file = load(&model_with_line(
         "path",
         "tool_heading",
         "tool_heading = \"feed\"",
@@ -420,7 +399,7 @@ fn nan_and_negative_path_parameters_are_refused_by_key() {
         ),
     ];
     for (section, key, line, expected) in cases {
-        let file = load(&with_line(section, key, line));
+        let file = load(&model_with_line(section, key, line));
         match PathSpec::from_file(&file, "test.toml") {
             Err(e) => {
                 let message = e.to_string();
@@ -433,7 +412,7 @@ fn nan_and_negative_path_parameters_are_refused_by_key() {
         }
     }
     // A seed on another branch than the declared one.
-    let file = load(&with_line(
+    let file = load(&model_with_line(
         "path",
         "seed_joint_deg",
         "seed_joint_deg = [10.0, -60.0, 37.0, 92.0, 100.0, 100.0]",
