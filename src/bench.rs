@@ -16,7 +16,9 @@
 use crate::control::{Controller, Desired, Gains, IdpdHc, LastStep, Measurement};
 use crate::cutting::CuttingModel;
 use crate::dynamics::{mass_matrix, rnea, Dynamics};
-use crate::kinematics::{forward_kinematics, frame_jacobian_into, Kinematics};
+use crate::kinematics::{
+    forward_kinematics, frame_jacobian_from_transforms, JointTransforms, Kinematics,
+};
 use crate::model::RobotModel;
 use crate::path::PlannedPath;
 use crate::spatial::Wrench;
@@ -292,12 +294,13 @@ pub fn kernels(
         }),
     });
     let mut jacobian = DMatrix::zeros(6, n);
+    let mut transforms = JointTransforms::new(model);
     rows.push(KernelTiming {
         name: "tool_jacobian",
-        what: "forward kinematics and the tool Jacobian J_E(q)",
+        what: "the controllers' J_E(q): joint transforms and the tool Jacobian",
         timing: time_calls(calls, repeats, || {
-            forward_kinematics(model, black_box(&q), &mut kinematics);
-            frame_jacobian_into(model, &kinematics, model.tool(), &mut jacobian);
+            transforms.fill(model, black_box(&q));
+            frame_jacobian_from_transforms(model, &transforms, model.tool(), &mut jacobian);
             black_box(&jacobian);
         }),
     });
