@@ -116,7 +116,6 @@ pub fn run(
     let mut previous_true_load: Option<Vec<f64>> = None;
     let mut last_step: Option<LastStep> = None;
     let (mut q, mut qd, mut qdd_last) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let (mut q_d, mut qd_d, mut qdd_d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let period = setup.control_period_steps.max(1) as usize;
 
     for step in 0..setup.steps {
@@ -142,11 +141,6 @@ pub fn run(
         // 2. Reference, and the feed direction it prescribes relative to the tool.
         let (tool_reference, desired) = setup.path.reference(time);
         let feed_in_tool = tool_reference.feed_frame_in_tool();
-        for i in 0..n {
-            q_d[i] = desired.q[i];
-            qd_d[i] = desired.qd[i];
-            qdd_d[i] = desired.qdd[i];
-        }
         // 3. Controller.
         let mut reconstruction_rel_error = None;
         if step % period == 0 {
@@ -157,9 +151,9 @@ pub fn run(
                 last_step: last_step.as_ref(),
             };
             let reference = Desired {
-                q: &q_d,
-                qd: &qd_d,
-                qdd: &qdd_d,
+                q: &desired.q.as_slice()[..n],
+                qd: &desired.qd.as_slice()[..n],
+                qdd: &desired.qdd.as_slice()[..n],
                 feed_in_tool,
             };
             controller.update(&measurement, &reference, &mut torque)?;
