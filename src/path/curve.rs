@@ -12,7 +12,7 @@
 //! so each turn moves the curve inward by one pitch. Its arc length is closed-form in
 //! `rho = r / b`: `ds = b sqrt(1 + rho^2) d(-rho)`, so `s = b (F(rho_start) - F(rho))`
 //! with `F(rho) = (rho sqrt(1 + rho^2) + asinh rho) / 2`; [`Spiral::at`] inverts it by
-//! Newton's method (monotone, 3 to 5 iterations, no allocation).
+//! Newton's method (monotone, two iterations from a close start, no allocation).
 //!
 //! Along s, with `h = sqrt(r^2 + b^2)`:
 //!
@@ -93,9 +93,24 @@ pub struct Spiral {
 }
 
 /// `F(rho) = (rho sqrt(1 + rho^2) + asinh rho) / 2`, the arc length of `r = b u` from the
-/// pole in units of b.
+/// pole in units of b, and its slope `F'(rho) = sqrt(1 + rho^2)`.
+///
+/// Both share the one square root: for `rho >= 1`, `asinh rho = ln(rho + sqrt(1 + rho^2))`
+/// (the argument is at least 2.4, so the logarithm keeps full relative precision), which
+/// costs half of the library's `asinh` (a `log1p` and a square root of its own). Below 1
+/// the library's `asinh` keeps its accuracy near zero.
+fn arc_function_and_slope(rho: f64) -> (f64, f64) {
+    let root = (1.0 + rho * rho).sqrt();
+    let asinh = if rho >= 1.0 {
+        (rho + root).ln()
+    } else {
+        rho.asinh()
+    };
+    (0.5 * (rho * root + asinh), root)
+}
+
 fn arc_function(rho: f64) -> f64 {
-    0.5 * (rho * (1.0 + rho * rho).sqrt() + rho.asinh())
+    arc_function_and_slope(rho).0
 }
 
 impl Spiral {
@@ -194,17 +209,27 @@ impl Spiral {
 
     /// `rho = r / b` at arc length s (clamped to [0, length]): the root of
     /// `b (F(rho_start) - F(rho)) = s`. F is increasing and convex, so Newton's method
-    /// from the right of the root converges monotonically; the start `sqrt(rho_start^2 -
-    /// 2 s / b)` is within ~1/rho of it, and 3 to 5 iterations reach rounding.
+    /// converges monotonically once right of the root, and one step from any point lands
+    /// there.
+    ///
+    /// The start uses `F(rho) = rho^2 / 2 + ln(2 rho) / 2 + 1/4 + O(1 / rho^2)`: matched at
+    /// rho_start, `rho^2 = rho_start^2 - 2 s / b + ln(rho_start / rho)`. The first guess
+    /// drops the logarithm (off by ~ln(rho_start / rho) / (2 rho)); putting it back with the
+    /// first guess inside leaves ~1e-8 relative for Table 1's spiral (rho 43 to 71), so one
+    /// Newton step reaches rounding (quadratic convergence) and a second confirms it.
     fn rho_at(&self, s: f64) -> f64 {
         let s = s.clamp(0.0, self.length);
         let target = self.f_start - s / self.b;
-        let guess = (self.rho_start * self.rho_start - 2.0 * s / self.b).max(0.0);
-        // F(rho) > rho^2 / 2 for rho > 0, so the guess lies at or left of the root; one step
-        // from any point lands right of it (convexity), after which the steps shrink.
+        let coarse = (self.rho_start * self.rho_start - 2.0 * s / self.b).max(0.0);
+        let guess = if coarse > 1.0 {
+            coarse + 0.5 * (self.rho_start * self.rho_start / coarse).ln()
+        } else {
+            coarse
+        };
         let mut rho = guess.sqrt().max(self.rho_end);
         for _ in 0..60 {
-            let step = (arc_function(rho) - target) / (1.0 + rho * rho).sqrt();
+            let (value, slope) = arc_function_and_slope(rho);
+            let step = (value - target) / slope;
             rho -= step;
             if step.abs() <= 4.0 * f64::EPSILON * rho.max(1.0) {
                 break;
@@ -225,12 +250,13 @@ impl Spiral {
         // circle's direction.
         let heading = phi + sigma * (FRAC_PI_2 + (1.0 / rho).atan());
         let (sin_psi, cos_psi) = heading.sin_cos();
+        let (sin_phi, cos_phi) = phi.sin_cos();
         let h2 = r * r + b * b;
         let h = h2.sqrt();
         CurvePoint {
             arc_length: s.clamp(0.0, self.length),
             radius: r,
-            position: self.centre + Vector3::new(r * phi.cos(), r * phi.sin(), 0.0),
+            position: self.centre + Vector3::new(r * cos_phi, r * sin_phi, 0.0),
             tangent: Vector3::new(cos_psi, sin_psi, 0.0),
             normal: Vector3::new(-sin_psi, cos_psi, 0.0),
             heading,
@@ -280,6 +306,39 @@ mod tests {
         // Newton returns the start and the end radius at s = 0 and s = length.
         assert!((sp.at(0.0).radius - 0.025).abs() < 1e-17);
         assert!((sp.at(sp.length()).radius - 0.015).abs() < 1e-16);
+    }
+
+    #[test]
+    fn the_shared_root_form_of_asinh_is_the_librarys() {
+        // ln(rho + sqrt(1 + rho^2)) against the library's asinh over the range the spirals
+        // use (and the switch at 1): a few roundings of values of order 1 to 10, so 4 ulp.
+        for i in 0..=4000 {
+            let rho = 1.0 + 0.05 * i as f64;
+            let (value, slope) = arc_function_and_slope(rho);
+            let reference = 0.5 * (rho * (1.0 + rho * rho).sqrt() + rho.asinh());
+            assert!(
+                (value - reference).abs() <= 4.0 * f64::EPSILON * reference,
+                "rho = {rho}: {value} vs {reference}"
+            );
+            assert_eq!(slope, (1.0 + rho * rho).sqrt());
+        }
+    }
+
+    #[test]
+    fn the_inverse_arc_length_is_exact_inside() {
+        // b (F(rho_start) - F(rho(s))) = s: F' = sqrt(1 + rho^2) ~ 70 turns a rounding of rho
+        // (~1e-14) into ~1e-12 of F, times b = 3.5e-4 m: ~4e-16 m; bound 1e-14 m. The two
+        // turns cover rho from the start to the end; the start alone (no Newton step,
+        // ~1e-8 relative in rho) misses by ~1e-8 m.
+        for turn in [Turn::Clockwise, Turn::Counterclockwise] {
+            let sp = spiral(turn);
+            for i in 0..=997 {
+                let s = sp.length() * i as f64 / 997.0;
+                let rho = sp.rho_at(s);
+                let back = sp.b * (sp.f_start - arc_function(rho));
+                assert!((back - s).abs() < 1e-14, "s = {s}: {back}");
+            }
+        }
     }
 
     #[test]

@@ -78,7 +78,7 @@ impl ToolReference {
 }
 
 /// The spiral travelled with a speed ramp. Sampling is allocation-free and costs one
-/// Newton inversion of the arc length (a few square roots and `asinh`s).
+/// Newton inversion of the arc length (two square roots and two logarithms).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ToolTrajectory {
     pub curve: Spiral,
