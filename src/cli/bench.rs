@@ -2,7 +2,8 @@
 //! `mj_step` and a plain-Python IDPD loop on the same MJCF, with the per-call cost of our
 //! dynamics and the peak memory of a short and a ten times longer run.
 //!
-//! Rows (µs per plant step, the median of `--repeats` timed runs of `--steps` steps):
+//! Rows (µs per plant step, the median of `--repeats` timed runs of `--steps` steps; each
+//! lockstep run also over a bare (a) run just before it, those ratios' median printed):
 //! - (a) `mj_step` alone through the C entry point, in one loop, zero ctrl: the floor; with
 //!   the profiling timer off (as the direct bridge runs) and on (as `import mujoco` leaves it);
 //! - (b) the lockstep loop (`lockstep::run`) with IDPD-HC, the cutting model on the plant,
@@ -199,8 +200,11 @@ enum Row {
     },
 }
 
+/// (a): the floor every ratio is taken against.
+const BARE: Row = Row::Bare { timer: false };
+
 const ROWS: [Row; 7] = [
-    Row::Bare { timer: false },
+    BARE,
     Row::Bare { timer: true },
     Row::Lockstep {
         bridge: Bridge::Direct,
@@ -381,7 +385,11 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     }
 
     // (a), (b), (c): every row once per round, `repeats` rounds, so that whatever else the
-    // machine does falls on all rows alike; each row warmed up first.
+    // machine does falls on all rows alike; each row warmed up first. The host's speed
+    // drifts by up to 2x over seconds (the same 2 s lockstep run took 3.7 to 6.0 µs per step
+    // in twelve runs in a row), so each lockstep row is also paired with a bare (a) run just
+    // before it: the ratio of the two adjacent runs, taken round by round, cancels a drift
+    // slower than one pair, which the ratio of the rows' medians does not.
     let (q0, _) = start_state(&prepared);
     let mut plants = Plants {
         bare: load_plant(&prepared, Bridge::Direct)?,
@@ -395,13 +403,27 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         plants.run(&prepared, row, WARM_UP_STEPS.min(steps), &log)?;
     }
     let mut samples: Vec<Vec<RowTiming>> = vec![Vec::new(); ROWS.len()];
+    // Per row, the ratio to its adjacent bare run, one per round (empty for the bare rows).
+    let mut paired: Vec<Vec<f64>> = vec![Vec::new(); ROWS.len()];
     for round in 0..repeats {
         progress(&format!("round {} of {repeats}", round + 1));
-        for (row, samples) in ROWS.iter().zip(samples.iter_mut()) {
-            samples.push(plants.run(&prepared, *row, steps, &log)?);
+        for ((row, samples), paired) in ROWS.iter().zip(samples.iter_mut()).zip(&mut paired) {
+            let partner = match row {
+                Row::Lockstep { .. } => Some(plants.run(&prepared, BARE, steps, &log)?),
+                Row::Bare { .. } => None,
+            };
+            let timing = plants.run(&prepared, *row, steps, &log)?;
+            if let Some(partner) = partner {
+                paired.push(timing.wall / partner.wall);
+            }
+            samples.push(timing);
         }
     }
     drop(plants);
+    let paired: Vec<Option<bench::Timing>> = paired
+        .iter()
+        .map(|ratios| bench::Timing::from_samples(ratios))
+        .collect();
     let timed: Vec<Timings> = samples
         .iter()
         .map(|s| Timings::from_pairs(&s.iter().map(|t| (t.wall, t.cpu)).collect::<Vec<_>>()))
@@ -461,33 +483,51 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
             .map(|i| timed[i])
             .expect("every row is timed")
     };
-    let bare = row_timing(Row::Bare { timer: false });
-    let direct_all = row_timing(Row::Lockstep {
+    let bare = row_timing(BARE);
+    let direct_all_row = Row::Lockstep {
         bridge: Bridge::Direct,
         log: Some(LogCompression::Lz4),
-    });
+    };
+    let direct_all = row_timing(direct_all_row);
+    let direct_all_paired = ROWS
+        .iter()
+        .position(|r| *r == direct_all_row)
+        .and_then(|i| paired[i]);
     println!(
-        "{:<70} {:>8} {:>8} {:>7} {:>7}",
+        "{:<70} {:>8} {:>8} {:>7} {:>7}  {}",
         "per plant step (wall clock; cpu: the stepping thread)",
         "µs/step",
         "cpu µs",
         "/ (a)",
-        "(d) /"
+        "(d) /",
+        "/ adjacent (a): median [min, max]"
     );
-    let print_row = |label: &str, wall: f64, cpu: f64| {
+    let print_row = |label: &str, wall: f64, cpu: f64, paired: Option<bench::Timing>| {
+        let paired = paired.map_or_else(String::new, |p| {
+            format!("  {:>5.2} [{:.2}, {:.2}]", p.median_us, p.min_us, p.max_us)
+        });
         println!(
-            "{label:<70} {wall:>8.3} {cpu:>8.3} {:>7.2} {:>7.2}",
+            "{label:<70} {wall:>8.3} {cpu:>8.3} {:>7.2} {:>7.2}{paired}",
             wall / bare.wall.median_us,
             python_wall / wall
         );
     };
-    for (row, timing) in ROWS.iter().zip(&timed) {
-        print_row(&row.label(), timing.wall.median_us, timing.cpu.median_us);
+    for ((row, timing), paired) in ROWS.iter().zip(&timed).zip(&paired) {
+        print_row(
+            &row.label(),
+            timing.wall.median_us,
+            timing.cpu.median_us,
+            *paired,
+        );
     }
     print_row(
         "(d)  plain-Python IDPD loop (mj_fullM, qfrc_bias, PD), its own process",
         python_wall,
         python_cpu,
+        None,
+    );
+    println!(
+        "  / (a): the ratio of the rows' medians; / adjacent (a): each lockstep run over the bare run just before it, per round"
     );
     println!(
         "  timer: the profiling callback (mjcb_time) `import mujoco` installs; direct steps clear it, the python bridge and (d) run with it"
@@ -534,12 +574,23 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let verdict = |ok: bool| if ok { "yes" } else { "NO" };
     let over_bare = direct_all.wall.median_us / bare.wall.median_us;
     let over_bare_cpu = direct_all.cpu.median_us / bare.cpu.median_us;
+    let over_adjacent = direct_all_paired.map_or(f64::NAN, |p| p.median_us);
+    // Host noise only ever adds time: the fastest run of each row is its least disturbed.
+    let over_bare_fastest = direct_all.wall.min_us / bare.wall.min_us;
     let speedup = python_wall / direct_all.wall.median_us;
     let speedup_cpu = python_cpu / direct_all.cpu.median_us;
     println!("targets (figures of this run; CPU-time ratios in brackets):");
     println!(
         "  direct lockstep, everything on / mj_step alone (timer off): {over_bare:.2} [{over_bare_cpu:.2}] (at most 1.5: {})",
         verdict(over_bare <= 1.5)
+    );
+    println!(
+        "    the same, median of the ratios to the adjacent bare run:  {over_adjacent:.2} (at most 1.5: {})",
+        verdict(over_adjacent <= 1.5)
+    );
+    println!(
+        "    the same, fastest run over fastest run:                   {over_bare_fastest:.2} (at most 1.5: {})",
+        verdict(over_bare_fastest <= 1.5)
     );
     println!(
         "  plain-Python IDPD / direct lockstep, everything on:         {speedup:.2} [{speedup_cpu:.2}] (at least 3: {})",
