@@ -494,13 +494,12 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         .position(|r| *r == direct_all_row)
         .and_then(|i| paired[i]);
     println!(
-        "{:<70} {:>8} {:>8} {:>7} {:>7}  {}",
+        "{:<70} {:>8} {:>8} {:>7} {:>7}  / adjacent (a): median [min, max]",
         "per plant step (wall clock; cpu: the stepping thread)",
         "µs/step",
         "cpu µs",
         "/ (a)",
         "(d) /",
-        "/ adjacent (a): median [min, max]"
     );
     let print_row = |label: &str, wall: f64, cpu: f64, paired: Option<bench::Timing>| {
         let paired = paired.map_or_else(String::new, |p| {
