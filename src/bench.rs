@@ -218,20 +218,21 @@ pub fn kernels(
     let mut controller = IdpdHc::new(model.clone(), gains.clone(), controller_cutting.clone())?;
     // Two states a step apart, alternated: each update's previous step is the state of the
     // update before, as in the loop (so its kinematics at q_{k-1} are the ones the previous
-    // update left, see `control::split_law`).
-    let states: [(Vec<f64>, LastStep); 2] = [0.0, 1e-5].map(|shift| {
-        let q_now: Vec<f64> = q.iter().map(|x| x + shift).collect();
-        let q_before: Vec<f64> = q.iter().map(|x| x + 1e-5 - shift).collect();
-        (
-            q_now,
-            LastStep {
-                q: q_before,
-                qd: qd.clone(),
-                qdd: qdd.clone(),
-                torque: vec![100.0; n],
-            },
-        )
-    });
+    // update left, see `control::split_law`). The same two vectors alternate, so q_{k-1} is
+    // bit for bit the previous update's q, whatever the rounding of a shift and back.
+    let q_shifted: Vec<f64> = q.iter().map(|x| x + 1e-5).collect();
+    let states: [(Vec<f64>, LastStep); 2] =
+        [(&q, &q_shifted), (&q_shifted, &q)].map(|(q_now, q_before)| {
+            (
+                q_now.clone(),
+                LastStep {
+                    q: q_before.clone(),
+                    qd: qd.clone(),
+                    qdd: qdd.clone(),
+                    torque: vec![100.0; n],
+                },
+            )
+        });
     let (q_d, qd_d, qdd_d): (Vec<f64>, Vec<f64>, Vec<f64>) = (
         (0..n).map(|i| start.q[i]).collect(),
         (0..n).map(|i| start.qd[i]).collect(),
