@@ -420,6 +420,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         }
     }
     drop(plants);
+    // `Timing` summarises any samples: here its `_us` fields hold ratios.
     let paired: Vec<Option<bench::Timing>> = paired
         .iter()
         .map(|ratios| bench::Timing::from_samples(ratios))
