@@ -215,8 +215,9 @@ impl Spiral {
     /// The start uses `F(rho) = rho^2 / 2 + ln(2 rho) / 2 + 1/4 + O(1 / rho^2)`: matched at
     /// rho_start, `rho^2 = rho_start^2 - 2 s / b + ln(rho_start / rho)`. The first guess
     /// drops the logarithm (off by ~ln(rho_start / rho) / (2 rho)); putting it back with the
-    /// first guess inside leaves ~1e-8 relative for Table 1's spiral (rho 43 to 71), so one
-    /// Newton step reaches rounding (quadratic convergence) and a second confirms it.
+    /// first guess inside leaves at most 5e-8 relative for Table 1's spiral (rho 43 to 71;
+    /// measured), so one Newton step reaches rounding (quadratic convergence) and a second
+    /// confirms it.
     fn rho_at(&self, s: f64) -> f64 {
         let s = s.clamp(0.0, self.length);
         let target = self.f_start - s / self.b;
@@ -311,7 +312,7 @@ mod tests {
     #[test]
     fn the_shared_root_form_of_asinh_is_the_librarys() {
         // ln(rho + sqrt(1 + rho^2)) against the library's asinh over the range the spirals
-        // use (and the switch at 1): a few roundings of values of order 1 to 10, so 4 ulp.
+        // use (and the switch at 1): F differs by a few roundings, so 4 ulp relative.
         for i in 0..=4000 {
             let rho = 1.0 + 0.05 * i as f64;
             let (value, slope) = arc_function_and_slope(rho);
@@ -327,9 +328,9 @@ mod tests {
     #[test]
     fn the_inverse_arc_length_is_exact_inside() {
         // b (F(rho_start) - F(rho(s))) = s: F' = sqrt(1 + rho^2) ~ 70 turns a rounding of rho
-        // (~1e-14) into ~1e-12 of F, times b = 3.5e-4 m: ~4e-16 m; bound 1e-14 m. The two
-        // turns cover rho from the start to the end; the start alone (no Newton step,
-        // ~1e-8 relative in rho) misses by ~1e-8 m.
+        // (~1e-14) into ~1e-12 of F, times b = 3.5e-4 m: ~4e-16 m; bound 1e-14 m. Both
+        // senses of travel, from the start radius to the end; the start alone (no Newton
+        // step, up to 5e-8 relative in rho) misses by up to 3.2e-8 m (measured).
         for turn in [Turn::Clockwise, Turn::Counterclockwise] {
             let sp = spiral(turn);
             for i in 0..=997 {
