@@ -150,18 +150,23 @@ fn bad_scenario_values_are_refused_by_name() {
         assert!(!run.status.success(), "{to}: {message}");
         assert!(message.contains(key), "{to}: {message}");
     }
-    // A flag is validated like the file.
-    let run = millsim(&[
-        "run",
-        "--duration",
-        "0",
-        "--out",
-        dir.join("out").to_str().unwrap(),
-    ]);
-    assert!(
-        !run.status.success() && text(&run).contains("timing.duration_s"),
-        "{}",
-        text(&run)
-    );
+    // A flag is validated like the file; a negative one reaches that check too (it is a
+    // value, not an unknown option).
+    for (flag, value, key) in [
+        ("--duration", "0", "timing.duration_s"),
+        ("--plant-dt", "-1e-4", "timing.plant_dt_s"),
+        ("--transient", "-0.5", "timing.transient_s"),
+    ] {
+        let run = millsim(&[
+            "run",
+            flag,
+            value,
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ]);
+        let message = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{flag} {value}: {message}");
+        assert!(message.contains(key), "{flag} {value}: {message}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

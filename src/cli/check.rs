@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     baseline: PathBuf,
     /// Relative drift allowed per metric
-    #[arg(long, default_value_t = DEFAULT_DRIFT, value_name = "REL")]
+    #[arg(long, default_value_t = DEFAULT_DRIFT, value_name = "REL", allow_hyphen_values = true)]
     tolerance: f64,
     /// Directory the stored scenario's model path is relative to [default: models/]
     #[arg(long, value_name = "DIR")]

@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1, value_name = "S")]
     seed: u64,
     /// Relative tolerance of every row
-    #[arg(long, default_value_t = DEFAULT_TOLERANCE, value_name = "REL")]
+    #[arg(long, default_value_t = DEFAULT_TOLERANCE, value_name = "REL", allow_hyphen_values = true)]
     tolerance: f64,
     /// Also write the report as JSON (robot, samples, pass, rows)
     #[arg(long, value_name = "OUT")]

@@ -22,7 +22,7 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     pub out_dir: Option<PathBuf>,
     /// MJCF simulation time step `<option timestep>`, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = EmitOptions::default().timestep_s)]
+    #[arg(long, value_name = "SECONDS", default_value_t = EmitOptions::default().timestep_s, allow_hyphen_values = true)]
     pub timestep: f64,
     /// Write nothing; fail if the files in the output directory differ from what would be
     /// written.

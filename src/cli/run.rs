@@ -35,16 +35,16 @@ pub struct ScenarioArgs {
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
     /// Simulated time, s (overrides timing.duration_s)
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     duration: Option<f64>,
     /// Plant step, s (overrides timing.plant_dt_s)
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     plant_dt: Option<f64>,
     /// Controller period in plant steps (overrides timing.control_period_steps)
     #[arg(long, value_name = "N")]
     control_period_steps: Option<u32>,
     /// Start of the metrics "after the transient", s (overrides timing.transient_s)
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     transient: Option<f64>,
     /// Table 2 case the plant cuts with (overrides plant.cutting_case)
     #[arg(long, value_name = "CASE")]
