@@ -280,6 +280,15 @@ def test_metrics_recomputed_from_the_file_equal_millsims(decoded, metrics):
                 assert close(value, theirs), f"{controller} {key}: {value!r} vs {theirs!r}"
 
 
+def wait_for_log(process, log: Path, ready, what: str) -> None:
+    """Polls the running `process` every 20 ms until `ready(size of log)`, 120 s at most."""
+    deadline = time.monotonic() + 120
+    while not (log.exists() and ready(log.stat().st_size)):
+        assert process.poll() is None, f"the run ended before it was {what}"
+        assert time.monotonic() < deadline, "the log never grew"
+        time.sleep(0.02)
+
+
 def test_an_interrupted_run_finishes_its_file(tmp_path):
     out = tmp_path / "interrupted"
     log = out / "idpd-hc.mcap"
@@ -292,15 +301,13 @@ def test_an_interrupted_run_finishes_its_file(tmp_path):
     try:
         # Midway: once the file exists and has grown twice (whole chunks are on disk).
         sizes = []
-        deadline = time.monotonic() + 120
-        while len(sizes) < 3 or not sizes[-1] > sizes[-2] > sizes[-3]:
-            assert process.poll() is None, "the run ended before it was interrupted"
-            assert time.monotonic() < deadline, "the log never grew"
-            if log.exists():
-                size = log.stat().st_size
-                if not sizes or size > sizes[-1]:
-                    sizes.append(size)
-            time.sleep(0.02)
+
+        def grown_twice(size: int) -> bool:
+            if not sizes or size > sizes[-1]:
+                sizes.append(size)
+            return len(sizes) >= 3
+
+        wait_for_log(process, log, grown_twice, "interrupted")
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=120)
     finally:
@@ -336,12 +343,8 @@ def test_a_hard_kill_loses_at_most_the_open_chunk(tmp_path):
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 120
         # Several chunks (1 MiB uncompressed each, ~0.1 s of simulated time) on disk.
-        while not (log.exists() and log.stat().st_size > 4 << 20):
-            assert process.poll() is None, "the run ended before it was killed"
-            assert time.monotonic() < deadline, "the log never grew"
-            time.sleep(0.02)
+        wait_for_log(process, log, lambda size: size > 4 << 20, "killed")
         process.kill()
         process.wait(timeout=60)
     finally:
