@@ -8,6 +8,8 @@
 //! - [`cutting`]: the mechanistic milling force model (Table 2) and process timing.
 //! - [`emit`]: MJCF and URDF emission of a model.
 //! - [`path`]: the tool path (inward spiral on the workpiece) and its inverse kinematics.
+//! - [`sensing`]: the joint sensors between the plant and the controller (ideal, encoder).
+//! - [`mismatch`]: the plant's robot as the nominal model plus the scenario's mismatch.
 //! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
@@ -26,11 +28,13 @@ pub mod kinematics;
 pub mod lockstep;
 pub mod log;
 pub mod metrics;
+pub mod mismatch;
 pub mod model;
 pub mod path;
 pub mod plant;
 pub mod report;
 pub mod scenario;
+pub mod sensing;
 pub mod sinks;
 pub mod spatial;
 

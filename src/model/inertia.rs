@@ -71,6 +71,27 @@ impl RigidInertia {
         }
     }
 
+    /// Two rigid bodies welded together, in the same frame: masses add, the centre of mass
+    /// is the mass-weighted mean, and each rotational inertia moves to the common centre of
+    /// mass by the parallel-axis theorem, `I + m (|d|^2 1 - d d^T)`.
+    pub fn combined_with(&self, other: &RigidInertia) -> Self {
+        let mass = self.mass + other.mass;
+        if mass == 0.0 {
+            return Self::zero();
+        }
+        let com = (self.com * self.mass + other.com * other.mass) / mass;
+        let shifted = |body: &RigidInertia| {
+            let d = body.com - com;
+            body.inertia_about_com
+                + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * body.mass
+        };
+        Self {
+            mass,
+            com,
+            inertia_about_com: shifted(self) + shifted(other),
+        }
+    }
+
     /// Checks mass > 0 (or a massless body when `allow_massless`), symmetry, positive
     /// definiteness and the triangle inequality of the principal moments.
     ///

@@ -1,11 +1,45 @@
 //! The closed-loop scenario as data (`models/paper_scenario.toml`): durations, steps, the
-//! Table 2 cases of plant and controller, initial offset, gains. Loaded, overridden from the
-//! command line, then validated as a whole; every refusal names the key and the value.
+//! Table 2 cases of plant and controller, initial offset, gains; and, when present, the joint
+//! sensors (`[sensing]`), how the plant differs from the controllers' model (the mismatch
+//! keys of `[plant]`) and the tuning of the estimators beyond the paper (`[controller]`).
+//! Loaded, overridden from the command line ([`overrides`]: `--set KEY=VALUE`), then
+//! validated as a whole; every refusal names the key and the value.
+//!
+//! Every key added after the paper's scenario is optional and left out of the serialised
+//! scenario when absent, so a scenario without them writes the same `metrics.json` and log
+//! attachments as before they existed.
+
+pub mod overrides;
 
 use crate::control::Gains;
 use crate::model::ModelError;
+use crate::sensing::SensingSection;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+/// A per-joint (or per-link) value written once for all joints or once per joint.
+#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
+#[serde(untagged)]
+pub enum PerJoint {
+    One(f64),
+    Each(Vec<f64>),
+}
+
+impl PerJoint {
+    /// The `n` values; `key` and `origin` name them in the error of a wrong count.
+    pub fn values(&self, key: &str, n: usize, origin: &str) -> Result<Vec<f64>, ModelError> {
+        match self {
+            PerJoint::One(v) => Ok(vec![*v; n]),
+            PerJoint::Each(values) if values.len() == n => Ok(values.clone()),
+            PerJoint::Each(values) => Err(ModelError::BadValue {
+                path: origin.to_string(),
+                key: key.to_string(),
+                value: format!("{} values", values.len()),
+                reason: format!("needs one value for all joints or one per joint ({n})"),
+            }),
+        }
+    }
+}
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -15,6 +49,9 @@ pub struct Scenario {
     pub start: StartSection,
     pub plant: PlantSection,
     pub controller: ControllerSection,
+    /// The joint sensors; absent: ideal.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensing: Option<SensingSection>,
     /// Directory `scenario.model` is relative to (the scenario file's; not serialised, so a
     /// metrics file stays valid on another checkout).
     #[serde(skip)]
@@ -48,6 +85,34 @@ pub struct StartSection {
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
     pub cutting_case: u32,
+    /// How the plant differs from the nominal model the controllers use (all absent: it is
+    /// the nominal model). Link scale factors are one value or one per moving link.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_scale: Option<PerJoint>,
+    /// Scales each link's centre of mass (its position in the link frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com_scale: Option<PerJoint>,
+    /// Scales each link's rotational inertia about its centre of mass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia_scale: Option<PerJoint>,
+    /// A rigid payload fixed to the tool (spindle, holder): mass, kg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_mass_kg: Option<f64>,
+    /// Its centre of mass in the tool frame E, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_com_m: Option<Vec<f64>>,
+    /// Its inertia about its centre of mass in tool axes, kg*m^2: xx, yy, zz, xy, xz, yz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload_inertia_kg_m2: Option<Vec<f64>>,
+    /// Viscous joint friction, N*m*s/rad (MuJoCo joint damping).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viscous_friction_nms_per_rad: Option<PerJoint>,
+    /// Coulomb joint friction, N*m (MuJoCo frictionloss).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coulomb_friction_nm: Option<PerJoint>,
+    /// Rotor inertia reflected to the joint, kg*m^2 (MuJoCo armature).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub armature_kg_m2: Option<PerJoint>,
 }
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
@@ -56,6 +121,16 @@ pub struct ControllerSection {
     pub cutting_case: u32,
     pub kp_per_s2: Vec<f64>,
     pub kd_per_s: Vec<f64>,
+    /// `idpd-dob`: the observer gain K_O, 1/s (its time constant is 1 / K_O).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dob_gain_per_s: Option<f64>,
+    /// `idpd-rls`: the forgetting factor lambda in (0, 1] (1: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rls_forgetting: Option<f64>,
+    /// `idpd-rls`: the initial covariance of the relative coefficients (their prior spread,
+    /// squared: 1 trusts the controller's case to about 100%).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rls_initial_covariance: Option<f64>,
 }
 
 /// The built-in scenario: the paper's.
@@ -171,6 +246,49 @@ impl Scenario {
                     self.start.initial_offset_rad.len()
                 ),
             ));
+        }
+        let n = self.start.initial_offset_rad.len();
+        crate::sensing::JointSensing::new(self.sensing.as_ref(), n, t.plant_dt_s, origin)?;
+        if let Some(sensing) = self.sensing.as_ref() {
+            let ignored = sensing.encoder_keys_set();
+            if sensing.mode == crate::sensing::SensingMode::Ideal && !ignored.is_empty() {
+                return Err(bad(
+                    &format!("sensing.{}", ignored[0]),
+                    "set".into(),
+                    "applies to sensing.mode = \"encoder\" only (ideal sensing reads the exact state): set the mode or remove the key",
+                ));
+            }
+        }
+        crate::mismatch::validate(&self.plant, n, origin)?;
+        if let Some(gain) = c.dob_gain_per_s {
+            if !(gain.is_finite() && gain > 0.0 && gain * t.plant_dt_s < 1.0) {
+                return Err(bad(
+                    "controller.dob_gain_per_s",
+                    gain.to_string(),
+                    &format!(
+                        "must be positive and below 1 / plant_dt_s = {} 1/s (the discrete observer is stable for K_O h < 1)",
+                        1.0 / t.plant_dt_s
+                    ),
+                ));
+            }
+        }
+        if let Some(lambda) = c.rls_forgetting {
+            if !(lambda > 0.0 && lambda <= 1.0) {
+                return Err(bad(
+                    "controller.rls_forgetting",
+                    lambda.to_string(),
+                    "must be in (0, 1] (1: no forgetting)",
+                ));
+            }
+        }
+        if let Some(p0) = c.rls_initial_covariance {
+            if !(p0.is_finite() && p0 > 0.0) {
+                return Err(bad(
+                    "controller.rls_initial_covariance",
+                    p0.to_string(),
+                    "must be a positive finite number",
+                ));
+            }
         }
         Ok(())
     }
