@@ -331,7 +331,7 @@ def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -
     body_xipos (3, the centre of mass) and body_xfrc_applied (6: force, torque) of the
     site's body; warning_number and warning_lastinfo (int32, one per mjtWarning);
     joint_xaxis and joint_xanchor (njnt x 3: each joint's axis and anchor in the world after
-    the position stage). Also the step functions (mujoco.mj_step1, mujoco.mj_step2), the
+    the position stage). Also the step functions, whether the Euler step damps implicitly (mujoco.mj_step1, mujoco.mj_step2), the
     indices of the divergence warnings by name, the site's body name, the actuator names,
     and the joint id and type of every dof.
     """
@@ -361,6 +361,14 @@ def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -
         "njnt": int(model.njnt),
         "joint_xaxis": data.xaxis,
         "joint_xanchor": data.xanchor,
+        # Euler integrates joint damping implicitly unless eulerdamp is disabled: qacc after a
+        # step is then not the acceleration that moved the state (computation chapter,
+        # "Integrators").
+        "implicit_damping": bool(
+            int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
+            and bool((model.dof_damping > 0).any())
+            and not (int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
+        ),
         "dof_joint_ids": [int(model.dof_jntid[i]) for i in range(model.nv)],
         "dof_joint_types": [
             _JOINT_TYPE_NAMES.get(int(model.jnt_type[model.dof_jntid[i]]), "unknown")

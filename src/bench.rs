@@ -226,6 +226,8 @@ pub fn kernels(
             (
                 q_now.clone(),
                 LastStep {
+                    time: 0.0,
+                    feed_in_tool: tool_reference.feed_frame_in_tool(),
                     q: q_before.clone(),
                     qd: qd.clone(),
                     qdd: qdd.clone(),

@@ -1,14 +1,17 @@
 //! The closed loop: our controller and the MuJoCo plant stepping together, one plant step at
 //! a time (MuJoCo's `mj_step1` / `mj_step2` split is the seam):
 //!
-//! 1. sensors from the plant: q, q' now, and the q'' the previous step produced;
+//! 1. sensors from the plant: q, q' now, and the q'' the previous step produced; then the
+//!    joint sensing stage ([`JointSensing`]: ideal, or encoder and estimators) turns them into
+//!    what the controller measures;
 //! 2. the reference from the path: q_d, q'_d, q''_d and the desired tool pose;
 //! 3. the controller's U (every `control_period_steps` plant steps; held in between);
 //! 4. the plant's inputs: U through the motors, and the true cutting wrench at the tool tip
 //!    (the process's coefficients, the plant's actual tool pose, the spindle angle);
 //! 5. the step; then every sink (metrics, plots, logs) sees the step's record.
 //!
-//! The controller only ever sees [`Measurement`]s. The loop also runs the self-check of the
+//! The controller only ever sees [`Measurement`]s; the metrics and the tool pose use the
+//! plant's truth. The loop also runs the self-check of the
 //! chain: a controller that reconstructs the previous step's load (IDPD-HC) must find the
 //! generalized force the plant applied, `Q_{k-1} = -J_E(q_{k-1})^T W_{k-1}`, which the plant
 //! computes from its own joint axes ([`MujocoPlant::tool_wrench_generalized_force`]).
@@ -18,6 +21,7 @@ use crate::cutting::CuttingModel;
 use crate::model::RobotModel;
 use crate::path::{JointReference, PlannedPath};
 use crate::plant::{MujocoPlant, PlantError};
+use crate::sensing::{JointSensing, MeasuredJoints};
 use crate::spatial::Wrench;
 use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,10 +42,14 @@ pub struct RunSetup<'a> {
 pub struct StepRecord<'a> {
     pub step: usize,
     pub time: f64,
+    /// The plant's true q, q' and q'' of the previous step (zeros on the first).
     pub q: &'a [f64],
     pub qd: &'a [f64],
-    /// q'' of the previous step (zeros on the first).
     pub qdd_last: &'a [f64],
+    /// What the controller measured, when sensing is not ideal (`None`: the truth above).
+    pub measured: Option<&'a MeasuredJoints>,
+    /// The cutting coefficients a controller identifies (`idpd-rls`), when it does.
+    pub identified_coefficients: Option<&'a [f64]>,
     pub desired: &'a JointReference,
     pub torque: &'a [f64],
     pub estimate: &'a LoadEstimate,
@@ -97,6 +105,7 @@ pub const RECONSTRUCTION_SCALE_FLOOR: f64 = 1.0;
 pub fn run(
     setup: &RunSetup,
     plant: &mut MujocoPlant,
+    sensing: &mut JointSensing,
     controller: &mut dyn Controller,
     sinks: &mut [&mut dyn StepSink],
     interrupt: &AtomicBool,
@@ -110,6 +119,7 @@ pub fn run(
         .collect();
     let qd0: Vec<f64> = (0..n).map(|i| start.qd[i]).collect();
     plant.reset(&q0, &qd0)?;
+    sensing.reset(&q0, &qd0);
 
     let mut torque = vec![0.0; n];
     let mut true_load = vec![0.0; n];
@@ -135,8 +145,10 @@ pub fn run(
         qd.copy_from_slice(&sensors.qd);
         qdd_last.copy_from_slice(&sensors.qdd_last);
         let tool_actual = sensors.world_from_tool;
+        sensing.measure(&q, &qd, &qdd_last);
+        let measured = sensing.measured();
         if let Some(last) = last_step.as_mut() {
-            last.qdd.copy_from_slice(&qdd_last);
+            last.qdd.copy_from_slice(&measured.qdd_last);
         }
         // 2. Reference, and the feed direction it prescribes relative to the tool.
         let (tool_reference, desired) = setup.path.reference(time);
@@ -146,8 +158,8 @@ pub fn run(
         if step % period == 0 {
             let measurement = Measurement {
                 time,
-                q: &q,
-                qd: &qd,
+                q: &measured.q,
+                qd: &measured.qd,
                 last_step: last_step.as_ref(),
             };
             let reference = Desired {
@@ -192,6 +204,8 @@ pub fn run(
             q: &q,
             qd: &qd,
             qdd_last: &qdd_last,
+            measured: (!sensing.is_ideal()).then_some(measured),
+            identified_coefficients: controller.identified_coefficients(),
             desired: &desired,
             torque: &torque,
             estimate: controller.load_estimate(),
@@ -212,16 +226,21 @@ pub fn run(
             }
             Err(e) => return Err(e.into()),
         }
+        // What the controller will know of this step at the next: its measurements and U.
         match last_step.as_mut() {
             Some(last) => {
-                last.q.copy_from_slice(&q);
-                last.qd.copy_from_slice(&qd);
+                last.time = time;
+                last.feed_in_tool = feed_in_tool;
+                last.q.copy_from_slice(&measured.q);
+                last.qd.copy_from_slice(&measured.qd);
                 last.torque.copy_from_slice(&torque);
             }
             None => {
                 last_step = Some(LastStep {
-                    q: q.clone(),
-                    qd: qd.clone(),
+                    time,
+                    feed_in_tool,
+                    q: measured.q.clone(),
+                    qd: measured.qd.clone(),
                     qdd: vec![0.0; n],
                     torque: torque.clone(),
                 })

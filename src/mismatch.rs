@@ -325,7 +325,10 @@ mod tests {
     fn bad_values_are_refused_by_key() {
         let model = nominal();
         let cases: [(fn(&mut PlantSection), &str); 5] = [
-            (|p| p.mass_scale = Some(PerJoint::One(0.0)), "plant.mass_scale"),
+            (
+                |p| p.mass_scale = Some(PerJoint::One(0.0)),
+                "plant.mass_scale",
+            ),
             (
                 |p| p.viscous_friction_nms_per_rad = Some(PerJoint::One(-1.0)),
                 "plant.viscous_friction_nms_per_rad",
@@ -334,13 +337,21 @@ mod tests {
                 |p| p.armature_kg_m2 = Some(PerJoint::Each(vec![1.0; 5])),
                 "plant.armature_kg_m2",
             ),
-            (|p| p.payload_mass_kg = Some(f64::NAN), "plant.payload_mass_kg"),
-            (|p| p.payload_com_m = Some(vec![0.0; 3]), "plant.payload_com_m"),
+            (
+                |p| p.payload_mass_kg = Some(f64::NAN),
+                "plant.payload_mass_kg",
+            ),
+            (
+                |p| p.payload_com_m = Some(vec![0.0; 3]),
+                "plant.payload_com_m",
+            ),
         ];
         for (change, key) in cases {
             let mut plant = section();
             change(&mut plant);
-            let error = plant_model(&model, &plant, "s.toml").unwrap_err().to_string();
+            let error = plant_model(&model, &plant, "s.toml")
+                .unwrap_err()
+                .to_string();
             assert!(error.contains(key), "{key}: {error}");
         }
     }

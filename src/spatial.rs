@@ -63,6 +63,27 @@ pub struct Wrench {
     pub moment: Vector3<f64>,
 }
 
+/// Wrenches about the same point in the same axes add component by component.
+impl std::ops::Add for Wrench {
+    type Output = Wrench;
+    fn add(self, other: Wrench) -> Wrench {
+        Wrench {
+            force: self.force + other.force,
+            moment: self.moment + other.moment,
+        }
+    }
+}
+
+impl std::ops::Sub for Wrench {
+    type Output = Wrench;
+    fn sub(self, other: Wrench) -> Wrench {
+        Wrench {
+            force: self.force - other.force,
+            moment: self.moment - other.moment,
+        }
+    }
+}
+
 impl Wrench {
     /// The same wrench about `new_point`, where it was about `point` (both in the same
     /// axes): `m_new = m + (point - new_point) x f`.

@@ -135,6 +135,8 @@ fn run(
         }
         let (qdd, true_load) = plant.step(time, &torque);
         last = Some(LastStep {
+            time,
+            feed_in_tool: nalgebra::UnitQuaternion::identity(),
             q,
             qd,
             qdd,

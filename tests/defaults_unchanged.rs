@@ -62,8 +62,7 @@ fn the_default_run_is_bitwise_what_it_was() {
     let (idpd, idpd_count) = messages_digest(&dir.join("idpd.mcap"));
     let (hc, hc_count) = messages_digest(&dir.join("idpd-hc.mcap"));
     let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
     // serde_json's map is ordered by key, and floats print shortest-round-trip: the text is
     // a function of the values' bits.
     let runs_text = serde_json::to_string(&metrics["runs"]).unwrap();

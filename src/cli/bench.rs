@@ -80,7 +80,7 @@ fn prepare(scenario: Option<&Path>, steps: usize, out: &Path) -> Result<Prepared
 
 /// One plant per bridge, loaded from the prepared MJCF.
 fn load_plant(prepared: &Prepared, bridge: Bridge) -> Result<MujocoPlant, Error> {
-    let mut plant = MujocoPlant::load_mjcf(&prepared.mjcf)?;
+    let mut plant = MujocoPlant::load_mjcf(&prepared.plant_mjcf)?;
     plant.set_timestep(prepared.scenario.timing.plant_dt_s)?;
     plant.set_bridge(bridge)?;
     Ok(plant)
@@ -111,6 +111,7 @@ fn lockstep_run(
     let RunParts {
         plant_cutting,
         mut controller,
+        mut sensing,
     } = prepared.run_parts(CONTROLLER)?;
     let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
@@ -129,7 +130,14 @@ fn lockstep_run(
         if let Some(logger) = logger.as_mut() {
             sinks.push(logger);
         }
-        lockstep::run(&setup, plant, controller.as_mut(), &mut sinks, &never)?
+        lockstep::run(
+            &setup,
+            plant,
+            &mut sensing,
+            controller.as_mut(),
+            &mut sinks,
+            &never,
+        )?
     };
     let written = match logger {
         Some(logger) => Some(logger.finish(RunEnd {

@@ -41,7 +41,8 @@ enum Command {
     Forces(forces::Args),
     /// Run one controller in lockstep with the MuJoCo plant on a scenario.
     Run(run::RunArgs),
-    /// Run IDPD and IDPD-HC on the scenario, compare them, draw the paper's Fig. 7.
+    /// Run several controllers (default IDPD and IDPD-HC) on the scenario, compare them, draw
+    /// the paper's Fig. 7.
     Compare(run::CompareArgs),
     /// Rerun the scenario of a metrics file and fail when a metric drifts (a CI gate).
     Check(check::Args),

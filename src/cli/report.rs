@@ -44,12 +44,8 @@ pub fn run(args: Args) -> Result<(), Error> {
         logs.push(log);
     }
     match metrics.as_slice() {
-        [a, b] => print_comparison(&logs[0].scenario()?, a, b),
-        all => {
-            for m in all {
-                print_run(m);
-            }
-        }
+        [single] => print_run(single),
+        all => print_comparison(&logs[0].scenario()?, &all.iter().collect::<Vec<_>>()),
     }
     if let Some(json) = &args.json {
         let runs: BTreeMap<&str, &RunMetrics> =

@@ -1,5 +1,6 @@
 //! `millsim run` and `millsim compare`: the closed loop on the MuJoCo plant.
 
+use crate::control::factory::DEFAULT_COMPARISON;
 use crate::control::{controller_by_name, Controller, CONTROLLER_NAMES};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
@@ -13,7 +14,9 @@ use crate::model::robot_file::{self, RobotFile};
 use crate::path::{plan, PathSpec, PlannedPath};
 use crate::plant::{Bridge, MujocoPlant};
 use crate::report::joint_errors_plot::{plot_joint_errors, ErrorSeries, JointErrorsFigure};
+use crate::scenario::overrides::{self, Setting};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::sensing::JointSensing;
 use crate::sinks::{MetricsSink, ProgressSink};
 use crate::Error;
 use serde::Serialize;
@@ -52,6 +55,11 @@ pub struct ScenarioArgs {
     /// Table 2 case of the controllers' empirical estimate (overrides controller.cutting_case)
     #[arg(long, value_name = "CASE")]
     controller_case: Option<u32>,
+    /// Set a scenario key, repeatable: a dotted key and a TOML value, e.g.
+    /// `--set sensing.mode=encoder --set sensing.gear_ratio=100` (validated like the file;
+    /// the named flags above win over it)
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<Setting>,
     /// Output directory [default: logs/<scenario name>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -66,7 +74,7 @@ pub struct ScenarioArgs {
 pub struct RunArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// The controller: idpd or idpd-hc
+    /// The controller
     #[arg(long, default_value = "idpd-hc", value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
     controller: String,
     /// The MCAP log of every step [default: DIR/<controller>.mcap]
@@ -97,6 +105,9 @@ impl LogOptions {
 pub struct CompareArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    /// The controllers to run, comma separated (the first is the reference of the ratios)
+    #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = DEFAULT_COMPARISON.map(String::from), value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
+    controllers: Vec<String>,
     /// The Fig. 7 plot (PNG or SVG) [default: DIR/fig7_joint_errors.png]
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
@@ -111,8 +122,12 @@ pub(super) struct Prepared {
     pub process: MillingProcess,
     pub path: PlannedPath,
     scene: emit::Scene,
+    /// The nominal model's MJCF (what the controllers assume).
     pub mjcf: PathBuf,
     urdf: PathBuf,
+    /// The MJCF the plant loads: `mjcf` itself, or the nominal model with the scenario's
+    /// plant mismatch (`DIR/<robot>_plant.xml`).
+    pub plant_mjcf: PathBuf,
     pub out: PathBuf,
     /// Who steps the plant (`--bridge`; [`Bridge::Direct`] unless told).
     pub bridge: Bridge,
@@ -124,6 +139,8 @@ pub(super) struct RunParts {
     pub plant_cutting: CuttingModel,
     /// The controller, with its own empirical cutting model (the controller case).
     pub controller: Box<dyn Controller>,
+    /// The joint sensors between the plant and the controller.
+    pub sensing: JointSensing,
 }
 
 impl Prepared {
@@ -132,11 +149,23 @@ impl Prepared {
         let s = &self.scenario;
         let plant_cutting = CuttingModel::new(&self.process, s.plant.cutting_case)?;
         let controller_cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
-        let controller =
-            controller_by_name(name, self.file.robot.clone(), s.gains(), controller_cutting)?;
+        let controller = controller_by_name(
+            name,
+            self.file.robot.clone(),
+            s.gains(),
+            controller_cutting,
+            &s.controller,
+        )?;
+        let sensing = JointSensing::new(
+            s.sensing.as_ref(),
+            self.file.robot.dof_count(),
+            s.timing.plant_dt_s,
+            "the scenario",
+        )?;
         Ok(RunParts {
             plant_cutting,
             controller,
+            sensing,
         })
     }
 
@@ -163,7 +192,9 @@ pub(super) fn prepare(args: &ScenarioArgs) -> Result<Prepared, Error> {
         .scenario
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENARIO));
-    let mut scenario = Scenario::load(&scenario_path)?;
+    let scenario = Scenario::load(&scenario_path)?;
+    let mut scenario =
+        overrides::apply(&scenario, &args.set, &scenario_path.display().to_string())?;
     let t = &mut scenario.timing;
     if let Some(v) = args.duration {
         t.duration_s = v;
@@ -226,6 +257,22 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
     let scene = emit::scene_from_file(&file, &model_text)?;
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
     let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, &out)?;
+    let plant_mjcf = if crate::mismatch::is_nominal(&scenario.plant) {
+        mjcf.clone()
+    } else {
+        let plant_robot =
+            crate::mismatch::plant_model(&file.robot, &scenario.plant, "the scenario")?;
+        let text = emit::mjcf::to_string(
+            &plant_robot,
+            &scene,
+            &EmitOptions::default(),
+            &format!("{model_text} with the scenario's plant mismatch"),
+        )?;
+        let path = out.join(format!("{}_plant.xml", file.robot.name));
+        std::fs::write(&path, text)
+            .map_err(|e| Error::io(format!("cannot write {}", path.display()), e))?;
+        path
+    };
     Ok(Prepared {
         scenario,
         file,
@@ -234,6 +281,7 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
         scene,
         mjcf,
         urdf,
+        plant_mjcf,
         out,
         bridge: Bridge::Direct,
     })
@@ -272,8 +320,9 @@ pub(super) fn run_controller_logged(
     let RunParts {
         plant_cutting,
         mut controller,
+        mut sensing,
     } = prepared.run_parts(name)?;
-    let mut plant = MujocoPlant::load_mjcf(&prepared.mjcf)?;
+    let mut plant = MujocoPlant::load_mjcf(&prepared.plant_mjcf)?;
     plant.set_timestep(s.timing.plant_dt_s)?;
     plant.set_bridge(prepared.bridge)?;
     let steps = s.steps();
@@ -297,6 +346,7 @@ pub(super) fn run_controller_logged(
         lockstep::run(
             &setup,
             &mut plant,
+            &mut sensing,
             controller.as_mut(),
             &mut sinks,
             interrupt,
@@ -410,6 +460,9 @@ pub(super) fn log_settings(
     };
     attach_file(&prepared.mjcf, "application/xml");
     attach_file(&prepared.urdf, "application/xml");
+    if prepared.plant_mjcf != prepared.mjcf {
+        attach_file(&prepared.plant_mjcf, "application/xml");
+    }
     attach_file(&s.model_path(), "application/toml");
     attachments.push(LogAttachment {
         name: crate::log::read::SCENARIO_ATTACHMENT.into(),
@@ -478,8 +531,12 @@ pub(super) fn print_run(m: &RunMetrics) {
     print_common(&[m]);
 }
 
-/// The table of `compare` (and of `report` on the two logs it writes).
-pub(super) fn print_comparison(s: &Scenario, a: &RunMetrics, b: &RunMetrics) {
+/// The table of `compare` (and of `report` on the logs it writes): per joint the RMS error
+/// of every run and the ratio of the first run's to each other's.
+pub(super) fn print_comparison(s: &Scenario, runs: &[&RunMetrics]) {
+    let Some(first) = runs.first() else {
+        return;
+    };
     println!(
         "scenario '{}': plant cuts with Table 2 case {}, controllers estimate with case {}; {} s at {} s per step",
         s.scenario.name,
@@ -488,20 +545,30 @@ pub(super) fn print_comparison(s: &Scenario, a: &RunMetrics, b: &RunMetrics) {
         s.timing.duration_s,
         s.timing.plant_dt_s
     );
-    println!(
-        "  joint   rms e {:<8} [rad]   rms e {:<8} [rad]   ratio {}/{}",
-        a.controller, b.controller, a.controller, b.controller
-    );
-    for i in 0..a.rms_error_rad.len() {
-        let (x, y) = (a.rms_error_rad[i], b.rms_error_rad[i]);
-        println!("  {:>5}   {x:>20.4e}   {y:>20.4e}   {:>8.2}", i + 1, x / y);
+    let mut header = String::from("  joint");
+    for m in runs {
+        header += &format!("   rms e {:<8} [rad]", m.controller);
+    }
+    for m in &runs[1..] {
+        header += &format!("   ratio {}/{}", first.controller, m.controller);
+    }
+    println!("{header}");
+    for i in 0..first.rms_error_rad.len() {
+        let mut row = format!("  {:>5}", i + 1);
+        for m in runs {
+            row += &format!("   {:>20.4e}", m.rms_error_rad[i]);
+        }
+        for m in &runs[1..] {
+            row += &format!("   {:>8.2}", first.rms_error_rad[i] / m.rms_error_rad[i]);
+        }
+        println!("{row}");
     }
     print!("  {:<38}", "");
-    for m in [a, b] {
+    for m in runs {
         print!(" {:>14}", m.controller);
     }
     println!();
-    print_common(&[a, b]);
+    print_common(runs);
 }
 
 fn print_common(runs: &[&RunMetrics]) {
@@ -654,9 +721,18 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
 pub fn compare(args: CompareArgs) -> Result<(), Error> {
     single_threaded_blas();
     install_interrupt_handler();
+    let mut names: Vec<&str> = Vec::new();
+    for name in &args.controllers {
+        if names.contains(&name.as_str()) {
+            return Err(Error::Usage(format!(
+                "--controllers names '{name}' twice: each controller runs once"
+            )));
+        }
+        names.push(name);
+    }
     let prepared = prepare(&args.scenario)?;
     let mut runs: Vec<Finished> = Vec::new();
-    for name in CONTROLLER_NAMES {
+    for name in names {
         let log = default_log(&prepared, name);
         let finished = run_controller_logged(
             &prepared,
@@ -673,9 +749,9 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
             return Err(interrupted(&runs[runs.len() - 1], &path));
         }
     }
-    let (a, b) = (&runs[0].metrics, &runs[1].metrics);
-    print_comparison(&prepared.scenario, a, b);
-    let metrics = write_metrics(&prepared, &[&runs[0], &runs[1]])?;
+    let all: Vec<&RunMetrics> = runs.iter().map(|r| &r.metrics).collect();
+    print_comparison(&prepared.scenario, &all);
+    let metrics = write_metrics(&prepared, &runs.iter().collect::<Vec<_>>())?;
     println!("wrote {}", metrics.display());
     // The figure is drawn from the logs, after checking that they reproduce the metrics of
     // the runs: the logs are complete.
@@ -713,6 +789,15 @@ fn check_log_reproduces(logged: &LoggedRun, metrics: &RunMetrics) -> Result<(), 
     Ok(())
 }
 
+/// "A", "A and B", "A, B and C".
+fn names_in_words(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => one.to_string(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
+}
+
 /// The paper's Fig. 7 from logs: every log's joint errors, the scenario of the first.
 pub(super) fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
     let Some(first) = logs.first() else {
@@ -725,7 +810,10 @@ pub(super) fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
         series_data.push((log.controller()?.to_uppercase(), time_s, errors));
     }
     let figure = JointErrorsFigure {
-        title: "Joint errors e = q_d - q of IDPD and IDPD-HC on the MuJoCo plant".into(),
+        title: format!(
+            "Joint errors e = q_d - q of {} on the MuJoCo plant",
+            names_in_words(&series_data.iter().map(|(l, _, _)| l.as_str()).collect::<Vec<_>>())
+        ),
         subtitle: format!(
             "plant: Table 2 case {}, controllers' estimate: case {}; plant step {} s, control every {} step(s); K_P = diag{:?}, K_D = diag{:?}",
             s.plant.cutting_case,

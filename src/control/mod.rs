@@ -1,6 +1,6 @@
 //! Joint-space controllers of the paper, behind one interface the lockstep loop calls.
 //!
-//! Both compute the split control law of eqs. (2)-(3):
+//! All compute the split control law of eqs. (2)-(3):
 //!
 //! `U = M(q) u + psi(q, q') + G(q) + Q_hat`,  `u = q''_d + K_D e' + K_P e`,  `e = q_d - q`
 //!
@@ -10,19 +10,29 @@
 //! - [`IdpdHc`]: eqs. (10)-(11): the load reconstructed from the previous step's measured
 //!   q, q', q'' and applied U, `Q = U - (M q'' + psi + G)`, turned into a wrench
 //!   `R_c = J_E^{-T} Q` and applied through the current Jacobian; the first step falls back to
-//!   the empirical estimate.
+//!   the empirical estimate;
+//! - beyond the paper: [`IdpdHcPlus`] (the empirical change over the step plus the measured
+//!   bias), [`IdpdDob`] (a generalized-momentum disturbance observer), [`IdpdRls`] (the
+//!   empirical model with its coefficients identified online by recursive least squares).
 //!
 //! A controller sees [`Measurement`]s only, never the plant's truth. With the exact model and
 //! load, eq. (9) holds per joint: `e'' + k_D e' + k_P e = 0`.
 
 pub mod factory;
 pub mod idpd;
+pub mod idpd_dob;
 pub mod idpd_hc;
+pub mod idpd_hc_plus;
+pub mod idpd_rls;
+pub mod reconstruct;
 pub mod split_law;
 
 pub use factory::{controller_by_name, CONTROLLER_NAMES};
 pub use idpd::Idpd;
+pub use idpd_dob::IdpdDob;
 pub use idpd_hc::IdpdHc;
+pub use idpd_hc_plus::IdpdHcPlus;
+pub use idpd_rls::IdpdRls;
 
 use crate::spatial::Wrench;
 use nalgebra::UnitQuaternion;
@@ -50,6 +60,10 @@ impl Gains {
 /// The joint sensors' reading of the previous plant step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LastStep {
+    /// Time at the start of the previous step, s.
+    pub time: f64,
+    /// The feed frame in the tool frame the path prescribed for the previous step.
+    pub feed_in_tool: UnitQuaternion<f64>,
     /// q at the start of the previous step, rad.
     pub q: Vec<f64>,
     /// q' at the start of the previous step, rad/s.
@@ -135,6 +149,11 @@ pub trait Controller {
     /// generalized load `Q_{k-1}` of eq. (10) found in the last update, for the loop's
     /// self-check against what the plant applied. `None` otherwise or on the first step.
     fn reconstructed_load(&self) -> Option<&[f64]> {
+        None
+    }
+    /// For a controller that identifies the cutting coefficients (`idpd-rls`): its current
+    /// estimate, Ktc, Krc, Kac (N/m^2), Kte, Kre, Kae (N/m). `None` otherwise.
+    fn identified_coefficients(&self) -> Option<&[f64]> {
         None
     }
 }

@@ -11,6 +11,7 @@ use crate::cutting::CuttingModel;
 use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::dynamics::Dynamics;
 use crate::kinematics::frame_jacobian_from_transforms;
+use crate::model::process::CuttingCoefficients;
 use crate::model::RobotModel;
 use crate::spatial::Wrench;
 use nalgebra::{DMatrix, Rotation3, UnitQuaternion};
@@ -81,6 +82,12 @@ impl SplitLaw {
     /// The empirical wrench on the tool at the configuration set, its feed frame turned
     /// from the tool frame as the path prescribes.
     pub fn empirical_wrench(&self, time: f64, desired: &Desired) -> Wrench {
+        self.cutting
+            .wrench_on_tool(time, &(self.world_from_tool() * desired.feed_in_tool))
+    }
+
+    /// R_WE, the tool frame's orientation at the configuration set.
+    pub fn world_from_tool(&self) -> UnitQuaternion<f64> {
         let tool = self.model.tool();
         let world_from_tool = self.dynamics.joint_transforms.world_rotation[tool.body]
             * tool
@@ -88,11 +95,12 @@ impl SplitLaw {
                 .rotation
                 .to_rotation_matrix()
                 .into_inner();
-        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
-            world_from_tool,
-        ));
-        self.cutting
-            .wrench_on_tool(time, &(rotation * desired.feed_in_tool))
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(world_from_tool))
+    }
+
+    /// Replaces the coefficients of the empirical model (an identifying controller).
+    pub fn set_cutting(&mut self, coefficients: CuttingCoefficients) {
+        self.cutting.set_coefficients(coefficients);
     }
 
     /// eq. (2) at the measured state, compensating `wrench` (the configuration set must be
@@ -119,6 +127,37 @@ impl SplitLaw {
         );
         torque.copy_from_slice(self.dynamics.tau.as_slice());
         generalized_load(&self.jacobian, &wrench, &mut self.estimate.generalized);
+        self.estimate.wrench = wrench;
+        self.estimate.reconstructed = reconstructed;
+    }
+
+    /// eq. (2) compensating a load given in joint space, `U = M u + psi + G + load` (the
+    /// paper's Q); `wrench` is the wrench on the tool that load stands for, for the record.
+    pub fn torque_with_generalized_load(
+        &mut self,
+        measurement: &Measurement,
+        desired: &Desired,
+        load: &[f64],
+        wrench: Wrench,
+        reconstructed: bool,
+        torque: &mut [f64],
+    ) {
+        pd_acceleration(&self.gains, measurement, desired, &mut self.u);
+        let terms = RneaTerms {
+            gravity: self.model.gravity,
+            tool_wrench: None,
+        };
+        rnea_at_transforms(
+            &self.model,
+            &mut self.dynamics,
+            measurement.qd,
+            &self.u,
+            &terms,
+        );
+        for ((u, tau), q) in torque.iter_mut().zip(self.dynamics.tau.iter()).zip(load) {
+            *u = tau + q;
+        }
+        self.estimate.generalized.copy_from_slice(load);
         self.estimate.wrench = wrench;
         self.estimate.reconstructed = reconstructed;
     }

@@ -46,6 +46,43 @@ impl CuttingModel {
         &self.spindle
     }
 
+    pub fn coefficients(&self) -> &CuttingCoefficients {
+        &self.coefficients
+    }
+
+    /// Replaces the coefficients (no allocation).
+    pub fn set_coefficients(&mut self, coefficients: CuttingCoefficients) {
+        self.coefficients = coefficients;
+    }
+
+    /// The cutter's diameter D, m.
+    pub fn diameter(&self) -> f64 {
+        self.cutter.spec().diameter
+    }
+
+    /// The same cutter and spindle with other coefficients.
+    pub fn with_coefficients(&self, coefficients: CuttingCoefficients) -> Self {
+        Self {
+            coefficients,
+            ..self.clone()
+        }
+    }
+
+    /// The load at `time` of each coefficient alone, at the value `unit` gives it (Ktc, Krc,
+    /// Kac, Kte, Kre, Kae): the model is linear in its coefficients (every element force is
+    /// `K_c h + K_e` times dz), so the load of coefficients `unit[j] s_j` is
+    /// `sum_j s_j regressor[j]`. What recursive least squares identifies the coefficients
+    /// with.
+    pub fn regressor(&self, time: f64, unit: &CuttingCoefficients) -> [CuttingLoad; 6] {
+        let angle = self.spindle.angle_at(time);
+        let values = unit.as_array();
+        std::array::from_fn(|j| {
+            let mut k = [0.0; 6];
+            k[j] = values[j];
+            cutting_load(&self.cutter, &CuttingCoefficients::from_array(k), angle)
+        })
+    }
+
     /// The load on the tool in the feed frame at time `time` (s).
     pub fn load_at(&self, time: f64) -> CuttingLoad {
         cutting_load(
@@ -67,6 +104,32 @@ mod tests {
     use super::*;
     use crate::model::process::load_process;
     use nalgebra::Vector3;
+
+    #[test]
+    fn the_regressor_sums_to_the_load() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let process = load_process(std::path::Path::new(path)).unwrap();
+        let model = CuttingModel::new(&process, 1).unwrap();
+        let unit = *CuttingModel::new(&process, 2).unwrap().coefficients();
+        let scale = [0.5, 1.5, 0.9, 1.1, 2.0, 0.7];
+        let mut k = unit.as_array();
+        for (kj, sj) in k.iter_mut().zip(scale) {
+            *kj *= sj;
+        }
+        let scaled = model.with_coefficients(CuttingCoefficients::from_array(k));
+        for t in [0.0, 1.3e-3, 2.9e-3, 5.5e-3] {
+            let regressor = model.regressor(t, &unit);
+            let direct = scaled.load_at(t).as_array();
+            for (c, value) in direct.iter().enumerate() {
+                let sum: f64 = (0..6).map(|j| scale[j] * regressor[j].as_array()[c]).sum();
+                // Loads ~1e2 N summed over ~40 slices: rounding ~1e-13 N.
+                assert!(
+                    (sum - value).abs() < 1e-10 * (1.0 + value.abs()),
+                    "{sum} vs {value}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn wrench_rotates_with_the_tool_and_cases_differ() {

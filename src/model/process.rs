@@ -160,6 +160,25 @@ pub struct CuttingCoefficients {
     pub kae: f64,
 }
 
+impl CuttingCoefficients {
+    /// Ktc, Krc, Kac, Kte, Kre, Kae: the order of the struct (and of the logs).
+    pub fn as_array(&self) -> [f64; 6] {
+        [self.ktc, self.krc, self.kac, self.kte, self.kre, self.kae]
+    }
+
+    pub fn from_array(k: [f64; 6]) -> Self {
+        let [ktc, krc, kac, kte, kre, kae] = k;
+        Self {
+            ktc,
+            krc,
+            kac,
+            kte,
+            kre,
+            kae,
+        }
+    }
+}
+
 /// A numbered set of coefficients.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CuttingCase {

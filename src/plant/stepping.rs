@@ -18,7 +18,8 @@
 //! and MuJoCo leaves `q''_k` in `qacc` after the step: [`PlantSensors::qdd_last`] is exactly
 //! the acceleration that produced the last step (what IDPD-HC's eq. 10 needs). With joint
 //! damping the Euler integrator integrates `(M + h D)^{-1} ...` instead and `qacc` keeps the
-//! explicit value; the implicit integrators differ likewise.
+//! explicit value; the plant then reports `(q'_{k+1} - q'_k) / h`, the acceleration the step
+//! applied (friction loss acts through the constraint solver, whose force `qacc` includes).
 //!
 //! The wrench is applied through `xfrc_applied` of the site's body, which MuJoCo applies at
 //! that body's centre of mass `xipos`: the moment is moved there,
@@ -74,8 +75,8 @@ pub struct PlantSensors {
     pub q: Vec<f64>,
     /// `q'` (`qvel`, rad/s).
     pub qd: Vec<f64>,
-    /// `q''` of the previous step (`qacc` after it, rad/s^2): with Euler and no joint
-    /// damping, exactly the acceleration that produced it. Zeros when `step == 0`.
+    /// `q''` of the previous step, rad/s^2: the acceleration that produced it (`qacc` after
+    /// it with Euler and no joint damping; `(q'_{k+1} - q'_k) / h` with implicit damping). Zeros when `step == 0`.
     pub qdd_last: Vec<f64>,
     /// `world_T_tool`: the tool site's pose (`site_xpos`, `site_xmat`) at `q`.
     pub world_from_tool: Isometry3<f64>,
@@ -221,6 +222,11 @@ pub(super) struct Stepper {
     /// `(joint id, is a hinge)` of every dof when every dof is a hinge or slide joint's
     /// own (what [`MujocoPlant::tool_wrench_generalized_force`] handles); `None` otherwise.
     dof_joints: Option<Vec<(usize, bool)>>,
+    /// True when MuJoCo's Euler step integrates joint damping implicitly: `qacc` is then not
+    /// the acceleration that moved the state, and `qdd_last` is `(q'_{k+1} - q'_k) / h`.
+    qacc_from_velocity_change: bool,
+    /// q' at the start of the step begun (for that difference).
+    qd_before: Vec<f64>,
     /// `(mjtWarning index, name)` of the warnings that mean divergence.
     divergence_warnings: Vec<(usize, String)>,
     /// Joint of each dof, when every joint has exactly one (hinges and slides).
@@ -303,6 +309,7 @@ impl Stepper {
                 })?
                 .unbind())
         };
+        let qacc_from_velocity_change: bool = field(&views, "implicit_damping")?;
         let dof_names =
             (nq == nv && info.joint_names.len() == nv).then(|| info.joint_names.clone());
         let njnt: usize = field(&views, "njnt")?;
@@ -349,6 +356,8 @@ impl Stepper {
             joint_xaxis: View::new(&views, "joint_xaxis", 3 * njnt)?,
             joint_xanchor: View::new(&views, "joint_xanchor", 3 * njnt)?,
             dof_joints,
+            qacc_from_velocity_change,
+            qd_before: vec![0.0; nv],
             divergence_warnings,
             dof_names,
             actuator_names,
@@ -551,7 +560,12 @@ impl Stepper {
         Ok(())
     }
 
-    fn finish(&mut self, ctrl: &[f64], tip_wrench: &Wrench) -> Result<(), PlantError> {
+    fn finish(
+        &mut self,
+        ctrl: &[f64],
+        tip_wrench: &Wrench,
+        timestep: f64,
+    ) -> Result<(), PlantError> {
         match &self.phase {
             Phase::Failed(error) => return Err(error.clone()),
             Phase::Ready => {
@@ -591,9 +605,26 @@ impl Stepper {
         if let Some(detail) = self.raised_warnings(Some(ctrl)) {
             return Err(self.diverged(detail));
         }
+        if self.qacc_from_velocity_change {
+            self.qd_before.copy_from_slice(&self.sensors.qd);
+        }
         self.qpos.read(&mut self.sensors.q);
         self.qvel.read(&mut self.sensors.qd);
-        self.qacc.read(&mut self.sensors.qdd_last);
+        if self.qacc_from_velocity_change {
+            // q'_{k+1} = q'_k + h a_k: the acceleration the step applied, to the rounding of
+            // the difference (eps |q'| / h).
+            for ((a, v1), v0) in self
+                .sensors
+                .qdd_last
+                .iter_mut()
+                .zip(&self.sensors.qd)
+                .zip(&self.qd_before)
+            {
+                *a = (v1 - v0) / timestep;
+            }
+        } else {
+            self.qacc.read(&mut self.sensors.qdd_last);
+        }
         if let Some(detail) = self.bad_state() {
             return Err(self.diverged(detail));
         }
@@ -818,7 +849,8 @@ impl MujocoPlant {
     /// MuJoCo, or a new state with a NaN or a magnitude above [`MUJOCO_MAX_VALUE`];
     /// [`PlantError::MujocoFatal`] when MuJoCo failed.
     pub fn finish_step(&mut self, ctrl: &[f64], tip_wrench: &Wrench) -> Result<(), PlantError> {
-        self.stepper()?.finish(ctrl, tip_wrench)
+        let timestep = self.info.timestep;
+        self.stepper()?.finish(ctrl, tip_wrench, timestep)
     }
 
     /// `J_E^T W` for a wrench `W` on the robot at the tool site (force, and moment about the

@@ -82,10 +82,7 @@ pub fn apply(
                 _ => {
                     return Err(bad(
                         setting,
-                        format!(
-                            "`{}` is a value, not a section",
-                            parts[..=depth].join(".")
-                        ),
+                        format!("`{}` is a value, not a section", parts[..=depth].join(".")),
                     ))
                 }
             };
@@ -136,7 +133,10 @@ mod tests {
         assert_eq!(s.timing.duration_s, 1.5);
         let sensing = s.sensing.unwrap();
         assert_eq!(sensing.mode, crate::sensing::SensingMode::Encoder);
-        assert_eq!(sensing.gear_ratio, Some(crate::scenario::PerJoint::One(100.0)));
+        assert_eq!(
+            sensing.gear_ratio,
+            Some(crate::scenario::PerJoint::One(100.0))
+        );
         assert!(matches!(
             s.plant.armature_kg_m2,
             Some(crate::scenario::PerJoint::Each(ref v)) if v.len() == 6
@@ -152,8 +152,14 @@ mod tests {
             (vec!["nosuch.key=1"], "nosuch.key"),
             (vec!["timing.duration_s=fast"], "timing.duration_s"),
             (vec!["timing.duration_s.x=1"], "timing.duration_s"),
-            (vec!["sensing.mode=encoder", "sensing.noise_rad=nan"], "sensing.noise_rad"),
-            (vec!["sensing.mode=encoder", "sensing.counts_per_rev=0"], "sensing.counts_per_rev"),
+            (
+                vec!["sensing.mode=encoder", "sensing.noise_rad=nan"],
+                "sensing.noise_rad",
+            ),
+            (
+                vec!["sensing.mode=encoder", "sensing.counts_per_rev=0"],
+                "sensing.counts_per_rev",
+            ),
             (vec!["sensing.gear_ratio=100"], "sensing.gear_ratio"),
         ] {
             let error = set(&texts).unwrap_err();

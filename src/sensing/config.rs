@@ -90,7 +90,10 @@ impl SensingSection {
             ("seed", self.seed.is_some()),
             ("delay_steps", self.delay_steps.is_some()),
             ("velocity_estimate", self.velocity_estimate.is_some()),
-            ("acceleration_estimate", self.acceleration_estimate.is_some()),
+            (
+                "acceleration_estimate",
+                self.acceleration_estimate.is_some(),
+            ),
             ("lowpass_cutoff_hz", self.lowpass_cutoff_hz.is_some()),
             ("kalman_jerk_psd", self.kalman_jerk_psd.is_some()),
         ];

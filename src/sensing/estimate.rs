@@ -156,7 +156,10 @@ mod tests {
         let delay = (steps - 1) as f64 * h - out;
         let expected = std::f64::consts::SQRT_2 / (std::f64::consts::TAU * fc);
         // The bilinear transform shifts the delay by O((pi f_c h)^2) = 2.5% at f_c h = 0.05.
-        assert!((delay / expected - 1.0).abs() < 0.03, "{delay} vs {expected}");
+        assert!(
+            (delay / expected - 1.0).abs() < 0.03,
+            "{delay} vs {expected}"
+        );
         filter.reset(3.0);
         assert!((filter.filter(3.0) - 3.0).abs() < 1e-14);
     }

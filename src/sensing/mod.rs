@@ -174,8 +174,7 @@ impl JointSensing {
             } else {
                 Vec::new()
             },
-            acceleration_lowpass: if section.acceleration_estimate == Some(EstimatorKind::Lowpass)
-            {
+            acceleration_lowpass: if section.acceleration_estimate == Some(EstimatorKind::Lowpass) {
                 vec![Lowpass::new(cutoff, h); dof]
             } else {
                 Vec::new()
@@ -231,20 +230,29 @@ impl JointSensing {
         }
     }
 
+    /// The last measurement made.
+    pub fn measured(&self) -> &MeasuredJoints {
+        &self.measured
+    }
+
     /// The measurement of the step from the plant's true q, q' and previous q''.
-    pub fn measure(&mut self, q: &[f64], qd: &[f64], qdd_last: &[f64]) -> &MeasuredJoints {
+    /// ([`JointSensing::measured`] then holds it).
+    pub fn measure(&mut self, q: &[f64], qd: &[f64], qdd_last: &[f64]) {
         let m = &mut self.measured;
         let chain = match &mut self.stage {
             Stage::Ideal => {
                 m.q.copy_from_slice(q);
                 m.qd.copy_from_slice(qd);
                 m.qdd_last.copy_from_slice(qdd_last);
-                return &self.measured;
+                return;
             }
             Stage::Encoder(chain) => chain,
         };
         // The reading of this step joins the delay line; the controller gets the oldest.
-        let mut slot = chain.delay.pop_front().unwrap_or_else(|| vec![0.0; q.len()]);
+        let mut slot = chain
+            .delay
+            .pop_front()
+            .unwrap_or_else(|| vec![0.0; q.len()]);
         chain.encoder.read(q, &mut chain.reading);
         slot.copy_from_slice(&chain.reading);
         chain.delay.push_back(slot);
@@ -277,7 +285,6 @@ impl JointSensing {
             chain.previous_sample[i] = y;
             chain.previous_velocity[i] = velocity;
         }
-        &self.measured
     }
 }
 
@@ -303,7 +310,8 @@ mod tests {
         sensing.reset(&[q], &[v]);
         let mut previous_acceleration = 0.0;
         for k in 0..5000 {
-            let m = sensing.measure(&[q], &[v], &[previous_acceleration]).clone();
+            sensing.measure(&[q], &[v], &[previous_acceleration]);
+            let m = sensing.measured().clone();
             // y ~ 1 rad: rounding 1.1e-16 becomes 2.2e-12 rad/s in v and 4.4e-8 rad/s^2 in a.
             assert!((m.qd[0] - v).abs() < 1e-11, "step {k}: {} vs {v}", m.qd[0]);
             assert!((m.qdd_last[0] - previous_acceleration).abs() < 1e-7);
@@ -321,7 +329,8 @@ mod tests {
         let mut sensing = JointSensing::new(Some(&section), 1, 1e-3, "test").unwrap();
         sensing.reset(&[0.0], &[0.0]);
         for k in 0..10 {
-            let m = sensing.measure(&[k as f64], &[0.0], &[0.0]);
+            sensing.measure(&[k as f64], &[0.0], &[0.0]);
+            let m = sensing.measured();
             let expected = if k >= 3 { (k - 3) as f64 } else { 0.0 };
             assert_eq!(m.q[0], expected);
         }

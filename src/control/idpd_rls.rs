@@ -1,0 +1,194 @@
+//! IDPD-RLS: IDPD whose empirical model learns its six Table 2 coefficients online, by
+//! recursive least squares on the wrench IDPD-HC reconstructs (eqs. 10-11).
+//!
+//! The mechanistic model is linear in its coefficients ([`CuttingModel::regressor`]): with the
+//! controller's case `k0` as the unit, the load in the feed frame at time t is
+//! `y(t) = Phi(t) s`, `Phi` the 4 x 6 regressor (Fx, Fy, Fz, Mz of each coefficient alone) and
+//! `s` the coefficients relative to `k0` (1 = the controller's case). Each update:
+//!
+//! 1. reconstruct the previous step's wrench on the tool and turn it into that step's feed
+//!    frame, `y = (F_x, F_y, F_z, (2 / D) M_z)` (the torque over the tool radius, so the
+//!    four rows have the unit and size of a force and weigh alike);
+//! 2. one RLS update per row with the regressor of the previous step's spindle angle:
+//!    `K = P phi / (lambda + phi^T P phi)`, `s += K (y_i - phi^T s)`, `P = (P - K phi^T P) / lambda`
+//!    (lambda, the forgetting factor, applied once per step);
+//! 3. compensate the empirical load of the identified coefficients `k0 * s` at the current
+//!    time and measured pose, as IDPD does.
+//!
+//! The moments Mx, My of the reconstruction are not used: the model has none. The first
+//! update is IDPD's with `k0`. The identified coefficients are logged every step
+//! (`Control.identified_coefficients`).
+
+use super::reconstruct::reconstruct_previous_load;
+use super::split_law::SplitLaw;
+use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
+use crate::cutting::CuttingModel;
+use crate::model::process::CuttingCoefficients;
+use crate::model::RobotModel;
+
+/// Default forgetting factor: none (the coefficients of a cut are constant).
+pub const DEFAULT_RLS_FORGETTING: f64 = 1.0;
+/// Default initial covariance of the relative coefficients: about 100% prior spread.
+pub const DEFAULT_RLS_COVARIANCE: f64 = 1.0;
+
+pub struct IdpdRls {
+    law: SplitLaw,
+    /// The controller's case: the unit of the relative coefficients.
+    unit: CuttingCoefficients,
+    /// The controller's cutting model, for the regressor.
+    cutting: CuttingModel,
+    forgetting: f64,
+    /// s, relative to `unit`.
+    relative: [f64; 6],
+    covariance: [[f64; 6]; 6],
+    /// `unit * s` (Ktc, Krc, Kac in N/m^2, Kte, Kre, Kae in N/m).
+    identified: [f64; 6],
+    reconstructed_load: Vec<f64>,
+    /// 2 / D, 1/m.
+    moment_weight: f64,
+}
+
+impl IdpdRls {
+    /// `cutting`: the controller's empirical model, whose coefficients are the start and the
+    /// unit. The robot must have six degrees of freedom.
+    pub fn new(
+        model: RobotModel,
+        gains: Gains,
+        cutting: CuttingModel,
+        forgetting: f64,
+        initial_covariance: f64,
+    ) -> Result<Self, ControlError> {
+        let n = model.dof_count();
+        if n != 6 {
+            return Err(ControlError::Dimension {
+                controller: "idpd-rls",
+                expected: 6,
+                got: n,
+            });
+        }
+        for (name, value, ok) in [
+            ("lambda", forgetting, forgetting > 0.0 && forgetting <= 1.0),
+            (
+                "P_0",
+                initial_covariance,
+                initial_covariance.is_finite() && initial_covariance > 0.0,
+            ),
+        ] {
+            if !ok {
+                return Err(ControlError::BadGain {
+                    name,
+                    index: 0,
+                    value,
+                });
+            }
+        }
+        let unit = *cutting.coefficients();
+        let mut covariance = [[0.0; 6]; 6];
+        for (i, row) in covariance.iter_mut().enumerate() {
+            row[i] = initial_covariance;
+        }
+        let moment_weight = 2.0 / cutting.diameter();
+        Ok(Self {
+            law: SplitLaw::new(model, gains, cutting.clone())?,
+            identified: unit.as_array(),
+            unit,
+            cutting,
+            forgetting,
+            relative: [1.0; 6],
+            covariance,
+            reconstructed_load: vec![0.0; n],
+            moment_weight,
+        })
+    }
+
+    /// One scalar RLS update with regressor row `phi` and measurement `y`, forgetting
+    /// `lambda`.
+    fn learn(&mut self, phi: &[f64; 6], y: f64, lambda: f64) {
+        let p = &self.covariance;
+        let p_phi: [f64; 6] = std::array::from_fn(|i| (0..6).map(|j| p[i][j] * phi[j]).sum());
+        let denominator = lambda + (0..6).map(|i| phi[i] * p_phi[i]).sum::<f64>();
+        if !(denominator.is_finite() && denominator > 0.0) {
+            return;
+        }
+        let gain: [f64; 6] = std::array::from_fn(|i| p_phi[i] / denominator);
+        let prediction: f64 = (0..6).map(|i| phi[i] * self.relative[i]).sum();
+        for i in 0..6 {
+            self.relative[i] += gain[i] * (y - prediction);
+        }
+        // P = (P - K (P phi)^T) / lambda: P is symmetric, so phi^T P = (P phi)^T.
+        for i in 0..6 {
+            for j in 0..6 {
+                self.covariance[i][j] = (self.covariance[i][j] - gain[i] * p_phi[j]) / lambda;
+            }
+        }
+    }
+}
+
+impl Controller for IdpdRls {
+    fn name(&self) -> &'static str {
+        "idpd-rls"
+    }
+
+    fn update(
+        &mut self,
+        measurement: &Measurement,
+        desired: &Desired,
+        torque: &mut [f64],
+    ) -> Result<(), ControlError> {
+        let learned = match measurement.last_step {
+            Some(last) => {
+                let wrench = reconstruct_previous_load(
+                    &mut self.law,
+                    last,
+                    measurement.time,
+                    "idpd-rls",
+                    &mut self.reconstructed_load,
+                )?;
+                // The previous step's feed frame, at the configuration just set (q_{k-1}).
+                let world_from_feed = self.law.world_from_tool() * last.feed_in_tool;
+                let force = world_from_feed.inverse_transform_vector(&wrench.force);
+                let moment = world_from_feed.inverse_transform_vector(&wrench.moment);
+                let measured = [force.x, force.y, force.z, self.moment_weight * moment.z];
+                let regressor = self.cutting.regressor(last.time, &self.unit);
+                for (row, y) in measured.iter().enumerate() {
+                    let phi: [f64; 6] = std::array::from_fn(|j| {
+                        let load = regressor[j].as_array();
+                        if row == 3 {
+                            self.moment_weight * load[3]
+                        } else {
+                            load[row]
+                        }
+                    });
+                    let lambda = if row == 0 { self.forgetting } else { 1.0 };
+                    self.learn(&phi, *y, lambda);
+                }
+                let unit = self.unit.as_array();
+                self.identified = std::array::from_fn(|j| unit[j] * self.relative[j]);
+                self.law
+                    .set_cutting(CuttingCoefficients::from_array(self.identified));
+                true
+            }
+            None => false,
+        };
+        self.law.set_configuration(measurement.q);
+        let wrench = self.law.empirical_wrench(measurement.time, desired);
+        self.law
+            .torque(measurement, desired, wrench, learned, torque);
+        Ok(())
+    }
+
+    fn load_estimate(&self) -> &LoadEstimate {
+        self.law.estimate()
+    }
+
+    fn reconstructed_load(&self) -> Option<&[f64]> {
+        self.law
+            .estimate()
+            .reconstructed
+            .then_some(self.reconstructed_load.as_slice())
+    }
+
+    fn identified_coefficients(&self) -> Option<&[f64]> {
+        Some(&self.identified)
+    }
+}
