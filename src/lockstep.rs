@@ -125,6 +125,13 @@ pub fn run(
     let mut true_load = vec![0.0; n];
     let mut previous_true_load: Option<Vec<f64>> = None;
     let mut last_step: Option<LastStep> = None;
+    // A measurement delayed by d steps describes step k - d: the controller pairs it with the
+    // U it applied then (sensor data are time-stamped), so eq. (10) stays consistent and the
+    // delay costs only the age of the estimate. `applied` holds the last d + 1 steps' time,
+    // feed frame, U and true load, oldest first, in reused buffers.
+    let delay = sensing.delay_steps();
+    let mut applied: std::collections::VecDeque<Applied> =
+        std::collections::VecDeque::with_capacity(delay + 1);
     let (mut q, mut qd, mut qdd_last) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let period = setup.control_period_steps.max(1) as usize;
 
@@ -226,32 +233,61 @@ pub fn run(
             }
             Err(e) => return Err(e.into()),
         }
-        // What the controller will know of this step at the next: its measurements and U.
+        // What the controller will know at the next step: this measurement (which describes
+        // step `step - delay`) and what was applied at the step it describes.
+        let mut entry = if applied.len() > delay {
+            applied.pop_front()
+        } else {
+            None
+        }
+        .unwrap_or_else(|| Applied {
+            time,
+            feed_in_tool,
+            torque: vec![0.0; n],
+            true_load: vec![0.0; n],
+        });
+        entry.time = time;
+        entry.feed_in_tool = feed_in_tool;
+        entry.torque.copy_from_slice(&torque);
+        entry.true_load.copy_from_slice(&true_load);
+        applied.push_back(entry);
+        if applied.len() <= delay {
+            continue;
+        }
+        let described = &applied[0];
         match last_step.as_mut() {
             Some(last) => {
-                last.time = time;
-                last.feed_in_tool = feed_in_tool;
+                last.time = described.time;
+                last.feed_in_tool = described.feed_in_tool;
                 last.q.copy_from_slice(&measured.q);
                 last.qd.copy_from_slice(&measured.qd);
-                last.torque.copy_from_slice(&torque);
+                last.torque.copy_from_slice(&described.torque);
             }
             None => {
                 last_step = Some(LastStep {
-                    time,
-                    feed_in_tool,
+                    time: described.time,
+                    feed_in_tool: described.feed_in_tool,
                     q: measured.q.clone(),
                     qd: measured.qd.clone(),
                     qdd: vec![0.0; n],
-                    torque: torque.clone(),
+                    torque: described.torque.clone(),
                 })
             }
         }
         match previous_true_load.as_mut() {
-            Some(previous) => previous.copy_from_slice(&true_load),
-            None => previous_true_load = Some(true_load.clone()),
+            Some(previous) => previous.copy_from_slice(&described.true_load),
+            None => previous_true_load = Some(described.true_load.clone()),
         }
     }
     Ok(Outcome::Completed)
+}
+
+/// What the loop applied at one step, kept while a delayed measurement may refer to it.
+struct Applied {
+    time: f64,
+    feed_in_tool: nalgebra::UnitQuaternion<f64>,
+    torque: Vec<f64>,
+    true_load: Vec<f64>,
 }
 
 /// `|a - b|_inf / max(|b|_inf, RECONSTRUCTION_SCALE_FLOOR)`.

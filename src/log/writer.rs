@@ -150,6 +150,11 @@ struct StepSample {
     spindle_angle: f64,
     tool_actual: Isometry3<f64>,
     tool_desired: Isometry3<f64>,
+    /// The measured q, q', q'' (three blocks of dof values) when sensing is not ideal.
+    measured: Vec<f64>,
+    has_measured: bool,
+    identified: [f64; 6],
+    has_identified: bool,
 }
 
 /// The joint blocks of a [`StepSample`].
@@ -191,6 +196,10 @@ impl StepSample {
             spindle_angle: 0.0,
             tool_actual: Isometry3::identity(),
             tool_desired: Isometry3::identity(),
+            measured: vec![0.0; 3 * dof],
+            has_measured: false,
+            identified: [0.0; 6],
+            has_identified: false,
         }
     }
 
@@ -235,6 +244,19 @@ impl StepSample {
         self.spindle_angle = r.spindle_angle;
         self.tool_actual = *r.tool_actual;
         self.tool_desired = *r.tool_desired;
+        self.has_measured = r.measured.is_some();
+        if let Some(m) = r.measured {
+            for (k, source) in [&m.q, &m.qd, &m.qdd_last].into_iter().enumerate() {
+                self.measured[k * n..(k + 1) * n].copy_from_slice(source);
+            }
+        }
+        self.has_identified = false;
+        if let Some(k) = r.identified_coefficients {
+            if k.len() == 6 {
+                self.identified.copy_from_slice(k);
+                self.has_identified = true;
+            }
+        }
         self.check_finite(r.step)
     }
 
@@ -244,6 +266,22 @@ impl StepSample {
                 step,
                 field: BLOCKS[k / self.dof()].1,
                 value: self.joints[k],
+            });
+        }
+        if self.has_measured {
+            if let Some(v) = self.measured.iter().find(|v| !v.is_finite()) {
+                return Err(LogError::NonFinite {
+                    step,
+                    field: "the measured joint state",
+                    value: *v,
+                });
+            }
+        }
+        if let Some(v) = self.identified.iter().find(|v| !v.is_finite()) {
+            return Err(LogError::NonFinite {
+                step,
+                field: "the identified coefficients",
+                value: *v,
             });
         }
         let scalars = [
@@ -736,6 +774,16 @@ impl Encoder {
                     .zip(s.block(Block::Qd))
                     .map(|(d, v)| d - v),
             );
+            if s.has_measured {
+                let n = s.dof();
+                fill(&mut j.measured_position, &s.measured[..n]);
+                fill(&mut j.measured_velocity, &s.measured[n..2 * n]);
+                fill(&mut j.measured_acceleration, &s.measured[2 * n..]);
+            } else {
+                j.measured_position.clear();
+                j.measured_velocity.clear();
+                j.measured_acceleration.clear();
+            }
         }
         if let Some(r) = m.reference.as_mut() {
             fill(&mut r.position, s.block(Block::QDesired));
@@ -748,6 +796,11 @@ impl Encoder {
             c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
             c.reconstructed = s.reconstructed;
             c.reconstruction_rel_error = s.reconstruction_rel_error;
+            if s.has_identified {
+                fill(&mut c.identified_coefficients, &s.identified);
+            } else {
+                c.identified_coefficients.clear();
+            }
         }
         if let Some(k) = m.cutting.as_mut() {
             k.spindle_angle = s.spindle_angle;

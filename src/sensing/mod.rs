@@ -190,6 +190,14 @@ impl JointSensing {
         })
     }
 
+    /// How many steps old a measurement is (0 in ideal mode).
+    pub fn delay_steps(&self) -> usize {
+        match &self.stage {
+            Stage::Ideal => 0,
+            Stage::Encoder(chain) => chain.delay.len() - 1,
+        }
+    }
+
     pub fn is_ideal(&self) -> bool {
         matches!(self.stage, Stage::Ideal)
     }
