@@ -315,6 +315,40 @@ pub(super) fn run_controller_logged(
     log: Option<&Path>,
     compression: LogCompression,
 ) -> Result<Finished, Error> {
+    let finished = run_controller_to_end(prepared, name, interrupt, log, compression)?;
+    match diverged(&finished) {
+        Some(message) => Err(Error::CheckFailed(message)),
+        None => Ok(finished),
+    }
+}
+
+/// The message of a diverged run (`None` for any other outcome).
+fn diverged(finished: &Finished) -> Option<String> {
+    let Outcome::Diverged { step, time, detail } = &finished.outcome else {
+        return None;
+    };
+    let name = &finished.metrics.controller;
+    let kept = finished.log.as_ref().map_or(String::new(), |w| {
+        format!(
+            "; the log {} holds the run up to that step",
+            w.path.display()
+        )
+    });
+    Some(format!(
+        "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written{kept}. \
+         Check the gains and the scenario's plant_dt_s"
+    ))
+}
+
+/// As [`run_controller_logged`], but a diverged run is returned (its metrics up to the
+/// divergence, `Outcome::Diverged`) for the caller to report.
+pub(super) fn run_controller_to_end(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+    log: Option<&Path>,
+    compression: LogCompression,
+) -> Result<Finished, Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
     let RunParts {
@@ -376,18 +410,6 @@ pub(super) fn run_controller_logged(
     let loop_wall_s = started.elapsed().as_secs_f64();
     let outcome = result?;
     let written = written?;
-    if let Outcome::Diverged { step, time, detail } = &outcome {
-        let kept = written.as_ref().map_or(String::new(), |w| {
-            format!(
-                "; the log {} holds the run up to that step",
-                w.path.display()
-            )
-        });
-        return Err(Error::CheckFailed(format!(
-            "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written{kept}. \
-             Check the gains and the scenario's plant_dt_s"
-        )));
-    }
     Ok(Finished {
         metrics: metrics.accumulator.finish(RunHeader {
             controller: name.to_string(),
@@ -501,15 +523,23 @@ pub(super) fn log_settings(
 pub(super) struct MetricsFile {
     pub scenario: Scenario,
     pub runs: BTreeMap<String, RunMetrics>,
+    /// Controllers of a `compare` that diverged, with the message (absent when none did).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub diverged: BTreeMap<String, String>,
 }
 
-fn write_metrics(prepared: &Prepared, runs: &[&Finished]) -> Result<PathBuf, Error> {
+fn write_metrics(
+    prepared: &Prepared,
+    runs: &[&Finished],
+    diverged: &BTreeMap<String, String>,
+) -> Result<PathBuf, Error> {
     let file = MetricsFile {
         scenario: prepared.scenario.clone(),
         runs: runs
             .iter()
             .map(|r| (r.metrics.controller.clone(), r.metrics.clone()))
             .collect(),
+        diverged: diverged.clone(),
     };
     let path = prepared.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&file)
@@ -706,7 +736,7 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
         args.log_options.compression(),
     )?;
     print_run(&finished.metrics);
-    let path = write_metrics(&prepared, &[&finished])?;
+    let path = write_metrics(&prepared, &[&finished], &BTreeMap::new())?;
     println!("wrote {}", path.display());
     if let Some(log) = &finished.log {
         print_log(log);
@@ -732,26 +762,34 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
     }
     let prepared = prepare(&args.scenario)?;
     let mut runs: Vec<Finished> = Vec::new();
+    // A controller that diverges does not stop the others: the comparison is of those that
+    // completed, and the command fails at the end naming the diverged ones.
+    let mut divergences: BTreeMap<String, String> = BTreeMap::new();
     for name in names {
         let log = default_log(&prepared, name);
-        let finished = run_controller_logged(
+        let finished = run_controller_to_end(
             &prepared,
             name,
             interrupt_flag(),
             Some(&log),
             args.log_options.compression(),
         )?;
+        if let Some(message) = diverged(&finished) {
+            eprintln!("millsim: {message}");
+            divergences.insert(name.to_string(), message);
+            continue;
+        }
         let stop = matches!(finished.outcome, Outcome::Interrupted { .. });
         runs.push(finished);
         if stop {
             let all: Vec<&Finished> = runs.iter().collect();
-            let path = write_metrics(&prepared, &all)?;
+            let path = write_metrics(&prepared, &all, &divergences)?;
             return Err(interrupted(&runs[runs.len() - 1], &path));
         }
     }
     let all: Vec<&RunMetrics> = runs.iter().map(|r| &r.metrics).collect();
     print_comparison(&prepared.scenario, &all);
-    let metrics = write_metrics(&prepared, &runs.iter().collect::<Vec<_>>())?;
+    let metrics = write_metrics(&prepared, &runs.iter().collect::<Vec<_>>(), &divergences)?;
     println!("wrote {}", metrics.display());
     // The figure is drawn from the logs, after checking that they reproduce the metrics of
     // the runs: the logs are complete.
@@ -768,8 +806,18 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
     let plot = args
         .plot
         .unwrap_or_else(|| prepared.out.join("fig7_joint_errors.png"));
-    draw_fig7(&logs, &plot)?;
-    println!("wrote {}", plot.display());
+    if !logs.is_empty() {
+        draw_fig7(&logs, &plot)?;
+        println!("wrote {}", plot.display());
+    }
+    if !divergences.is_empty() {
+        return Err(Error::CheckFailed(format!(
+            "{} of the controllers diverged ({}); {} holds the metrics of the others",
+            divergences.len(),
+            divergences.keys().cloned().collect::<Vec<_>>().join(", "),
+            metrics.display()
+        )));
+    }
     Ok(())
 }
 

@@ -1,0 +1,235 @@
+//! Plant mismatch on the real MuJoCo plant: each effect acts on the plant (its MJCF) and not
+//! on the controllers' nominal model, and ideal sensing stays exact under it.
+//!
+//! The plant is the MJCF emitted from `mismatch::plant_model` (nominal Table 1 robot plus the
+//! mismatch), stepped in closed loop by IDPD-HC with the nominal model and no cutting load.
+//! Eq. (10) on the nominal model then reconstructs, as the "load" of the previous step,
+//! exactly the force the nominal model lacks:
+//! - viscous friction D: `-D q'_{k+1}` (MuJoCo's Euler step integrates damping implicitly,
+//!   `(M + h D) q'' = f - D q'_k`, i.e. the damping force at the new velocity);
+//! - rotor inertia (armature) A: `-A q''_k`;
+//! - Coulomb friction F_c: MuJoCo's frictionloss constraint force, within `[-F_c, F_c]`.
+//!
+//! Tolerance `LOAD_TOL` = 1e-6 N*m on loads of 1..100 N*m: eq. (10) subtracts RNEA terms of
+//! up to ~3e3 N*m (rounding ~1e-12 N*m), and with damping q'' is the velocity difference over
+//! h, whose rounding eps |q'| / h ~ 2e-12 rad/s^2 times M (~1e3 kg*m^2) is ~2e-9 N*m. A
+//! friction that the plant did not apply, or applied at the old velocity (h D q'' ~ 1e-3 N*m
+//! here), fails it.
+
+use millsim::control::{Controller, Desired, Gains, IdpdHc, LastStep, Measurement};
+use millsim::cutting::CuttingModel;
+use millsim::dynamics::{mass_matrix, Dynamics};
+use millsim::emit::{self, EmitOptions};
+use millsim::kinematics::{forward_kinematics, frame_jacobian, Kinematics};
+use millsim::mismatch::plant_model;
+use millsim::model::process::load_process;
+use millsim::model::robot_file::{self, RobotFile};
+use millsim::plant::{MujocoPlant, ToolPoint};
+use millsim::scenario::{PerJoint, PlantSection};
+use millsim::spatial::Wrench;
+use std::path::{Path, PathBuf};
+
+const LOAD_TOL: f64 = 1e-6;
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+const Q0: [f64; 6] = [-0.377, -1.405, 0.544, 1.823, -1.853, -0.824];
+const DT: f64 = 1e-4;
+
+fn nominal_section() -> PlantSection {
+    PlantSection {
+        cutting_case: 1,
+        mass_scale: None,
+        com_scale: None,
+        inertia_scale: None,
+        payload_mass_kg: None,
+        payload_com_m: None,
+        payload_inertia_kg_m2: None,
+        viscous_friction_nms_per_rad: None,
+        coulomb_friction_nm: None,
+        armature_kg_m2: None,
+    }
+}
+
+fn file() -> RobotFile {
+    robot_file::load(Path::new(MODEL)).unwrap()
+}
+
+/// The plant MJCF of `section`, written to a scratch file, loaded at `DT`.
+fn mismatched_plant(section: &PlantSection, name: &str) -> MujocoPlant {
+    let file = file();
+    let scene = emit::scene_from_file(&file, MODEL).unwrap();
+    let robot = plant_model(&file.robot, section, "test").unwrap();
+    let text = emit::mjcf::to_string(&robot, &scene, &EmitOptions::default(), "test").unwrap();
+    let dir = std::env::temp_dir().join(format!("millsim-mismatch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path: PathBuf = dir.join(format!("{name}.xml"));
+    std::fs::write(&path, text).unwrap();
+    let mut plant = MujocoPlant::load_mjcf(&path).unwrap();
+    plant.set_timestep(DT).unwrap();
+    plant
+}
+
+/// What one closed-loop step saw: the reconstruction of the previous step's load, and the
+/// plant's q' and q'' of that step's end.
+struct Step {
+    reconstructed: Vec<f64>,
+    qd_after: Vec<f64>,
+    qdd: Vec<f64>,
+}
+
+/// IDPD-HC (nominal model) tracking a slow sinusoid about Q0 on `plant`, no cutting load.
+fn closed_loop(plant: &mut MujocoPlant, steps: usize) -> Vec<Step> {
+    let process = load_process(Path::new(MODEL)).unwrap();
+    let cutting = CuttingModel::new(&process, 1).unwrap();
+    let mut hc = IdpdHc::new(file().robot, Gains::paper(), cutting).unwrap();
+    let reference = |t: f64| {
+        let w = 3.0;
+        let q: Vec<f64> = Q0.iter().map(|q| q + 0.05 * (w * t).sin()).collect();
+        let qd: Vec<f64> = Q0.iter().map(|_| 0.05 * w * (w * t).cos()).collect();
+        let qdd: Vec<f64> = Q0.iter().map(|_| -0.05 * w * w * (w * t).sin()).collect();
+        (q, qd, qdd)
+    };
+    let (q0, qd0, _) = reference(0.0);
+    plant.reset(&q0, &qd0).unwrap();
+    let mut last: Option<LastStep> = None;
+    let mut torque = vec![0.0; 6];
+    let mut out = Vec::new();
+    for k in 0..steps {
+        let sensors = plant.begin_step().unwrap().clone();
+        if let Some(l) = last.as_mut() {
+            l.qdd.copy_from_slice(&sensors.qdd_last);
+        }
+        let time = k as f64 * DT;
+        let (q_d, qd_d, qdd_d) = reference(time);
+        let desired = Desired {
+            q: &q_d,
+            qd: &qd_d,
+            qdd: &qdd_d,
+            feed_in_tool: nalgebra::UnitQuaternion::identity(),
+        };
+        let measurement = Measurement {
+            time,
+            q: &sensors.q,
+            qd: &sensors.qd,
+            last_step: last.as_ref(),
+        };
+        hc.update(&measurement, &desired, &mut torque).unwrap();
+        if let Some(reconstructed) = hc.reconstructed_load() {
+            out.push(Step {
+                reconstructed: reconstructed.to_vec(),
+                qd_after: sensors.qd.clone(),
+                qdd: sensors.qdd_last.clone(),
+            });
+        }
+        plant.finish_step(&torque, &Wrench::default()).unwrap();
+        last = Some(LastStep {
+            time,
+            feed_in_tool: nalgebra::UnitQuaternion::identity(),
+            q: sensors.q.clone(),
+            qd: sensors.qd.clone(),
+            qdd: vec![0.0; 6],
+            torque: torque.clone(),
+        });
+    }
+    out
+}
+
+#[test]
+fn viscous_friction_is_the_load_idpd_hc_reconstructs() {
+    let damping = [80.0, 80.0, 60.0, 20.0, 20.0, 10.0];
+    let mut section = nominal_section();
+    section.viscous_friction_nms_per_rad = Some(PerJoint::Each(damping.to_vec()));
+    let mut plant = mismatched_plant(&section, "viscous");
+    let steps = closed_loop(&mut plant, 2000);
+    let mut largest: f64 = 0.0;
+    for step in &steps {
+        for i in 0..6 {
+            // Q = -(friction torque on the joint) = +D q' (the paper's sign: a load the motors
+            // must overcome), at the velocity after the step.
+            let expected = damping[i] * step.qd_after[i];
+            let error = (step.reconstructed[i] - expected).abs();
+            assert!(error < LOAD_TOL, "joint {i}: {} vs {expected}", step.reconstructed[i]);
+            largest = largest.max(expected.abs());
+        }
+    }
+    assert!(largest > 1.0, "the friction must be felt: {largest}");
+}
+
+#[test]
+fn rotor_inertia_is_the_load_idpd_hc_reconstructs() {
+    let armature = [5.0, 5.0, 3.0, 1.0, 1.0, 0.5];
+    let mut section = nominal_section();
+    section.armature_kg_m2 = Some(PerJoint::Each(armature.to_vec()));
+    let mut plant = mismatched_plant(&section, "armature");
+    let steps = closed_loop(&mut plant, 2000);
+    let mut largest: f64 = 0.0;
+    for step in &steps {
+        for i in 0..6 {
+            let expected = armature[i] * step.qdd[i];
+            let error = (step.reconstructed[i] - expected).abs();
+            assert!(error < LOAD_TOL, "joint {i}: {} vs {expected}", step.reconstructed[i]);
+            largest = largest.max(expected.abs());
+        }
+    }
+    assert!(largest > 0.1, "the rotor inertia must be felt: {largest}");
+}
+
+#[test]
+fn coulomb_friction_is_bounded_by_its_level_and_reached_while_sliding() {
+    let level = [40.0, 40.0, 30.0, 10.0, 10.0, 5.0];
+    let mut section = nominal_section();
+    section.coulomb_friction_nm = Some(PerJoint::Each(level.to_vec()));
+    let mut plant = mismatched_plant(&section, "coulomb");
+    let steps = closed_loop(&mut plant, 3000);
+    for i in 0..6 {
+        let peak = steps
+            .iter()
+            .map(|s| s.reconstructed[i].abs())
+            .fold(0.0, f64::max);
+        // MuJoCo's frictionloss is a soft constraint: at most the level, and near it while
+        // the joint slides (the sinusoid moves every joint at up to 0.15 rad/s).
+        assert!(peak <= level[i] + LOAD_TOL, "joint {i}: {peak} > {}", level[i]);
+        assert!(peak > 0.5 * level[i], "joint {i}: {peak} never near {}", level[i]);
+    }
+}
+
+/// A 5 kg point payload at the tool tip: MuJoCo's mass matrix of the plant MJCF is our CRBA
+/// of the plant model, and differs from the nominal one by `m J_v^T J_v` (J_v the tool
+/// tip's linear Jacobian), while the controllers' model is untouched.
+#[test]
+fn the_payload_changes_the_plants_mass_matrix_by_its_jacobian_term() {
+    let mut section = nominal_section();
+    section.payload_mass_kg = Some(5.0);
+    let nominal = file().robot;
+    let mut plant = mismatched_plant(&section, "payload");
+    let heavy = plant_model(&nominal, &section, "test").unwrap();
+    let q = [0.3, -0.4, 0.5, 0.2, -0.6, 0.1];
+    let tool = ToolPoint {
+        body_name: nominal.bodies[nominal.tool().body].name.clone(),
+        point_in_body: [0.0; 3],
+    };
+    let evaluation = plant
+        .evaluate(&q, &[0.0; 6], &[0.0; 6], &tool, [0.0; 3], [0.0; 3])
+        .unwrap();
+    let ours = mass_matrix(&heavy, &mut Dynamics::new(&heavy), &q).clone();
+    let before = mass_matrix(&nominal, &mut Dynamics::new(&nominal), &q).clone();
+    let scale = ours.amax();
+    // Two double-precision CRBAs of a 6-DOF arm: ~1e-13 relative; 1e-11 leaves room.
+    assert!(
+        (&evaluation.mass_matrix - &ours).amax() < 1e-11 * scale,
+        "MuJoCo {} vs ours {}",
+        evaluation.mass_matrix,
+        ours
+    );
+    let mut fk = Kinematics::new(&nominal);
+    forward_kinematics(&nominal, &q, &mut fk);
+    let jacobian = frame_jacobian(&nominal, &fk, nominal.tool());
+    let linear = jacobian.rows(0, 3);
+    let expected = linear.transpose() * linear * 5.0;
+    assert!(
+        (&evaluation.mass_matrix - &before - &expected).amax() < 1e-11 * scale,
+        "the change is not m J_v^T J_v"
+    );
+    assert!(expected.amax() > 1.0);
+    // The controllers keep the nominal model: the file's robot is unchanged.
+    assert_eq!(file().robot, nominal);
+}
