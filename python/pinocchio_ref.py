@@ -80,6 +80,24 @@ def joint_layout(model, joint_names: Sequence[str]) -> list[tuple[int, int, int]
     return layout
 
 
+def _tool_jacobian(model, data, tool_id: int, q_pin: np.ndarray) -> np.ndarray:
+    """getFrameJacobian(..., LOCAL_WORLD_ALIGNED) of the tool frame: 6 x model.nv.
+
+    A frame on the universe joint (joint 0: the link is the root or welded to it by fixed
+    joints) moves with no dof, so its Jacobian is zero, exactly; it is returned as such
+    without asking Pinocchio. Pinocchio 4.1.0 cannot be asked when the model has no dof:
+    translateJointJacobian (pinocchio/src/algorithm/jacobian.hxx) takes joint 0 for a mimic
+    joint (mimic_joint_supports[0] is [0]) and reads data.non_mimic_parents_fromRow[0], a
+    vector with one entry per dof, here none; the process dies of a segmentation fault at
+    address 0 (measured with gdb on hector's quadrotor_base.urdf and iris_simple.urdf of
+    example-robot-data). With dofs Pinocchio returns the same zeros.
+    """
+    if model.frames[tool_id].parentJoint == 0:
+        return np.zeros((6, model.nv))
+    pin.computeJointJacobians(model, data, q_pin)
+    return pin.getFrameJacobian(model, data, tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+
+
 def evaluate_urdf(
     path: str,
     joint_names: Sequence[str],
@@ -125,9 +143,7 @@ def evaluate_urdf(
 
     pin.forwardKinematics(model, data, q_pin)
     pin.updateFramePlacements(model, data)
-    pin.computeJointJacobians(model, data, q_pin)
-    jacobian = pin.getFrameJacobian(model, data, tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-    jacobian = jacobian[:, order]
+    jacobian = _tool_jacobian(model, data, tool_id, q_pin)[:, order]
     wrench = np.concatenate([np.asarray(force_world, float), np.asarray(torque_world, float)])
 
     body_pos, body_quat = [], []

@@ -72,6 +72,9 @@ pub struct Report {
     pub robot: String,
     pub samples: usize,
     pub seed: u64,
+    /// Of our model. With none (only fixed joints: a single link, a drone body) the
+    /// joint-space rows compare empty arrays and pass vacuously; the table says so.
+    pub degrees_of_freedom: usize,
     pub pass: bool,
     /// Bodies compared by name (the others exist on one side only: fused or frame links).
     pub bodies_compared: Vec<String>,
@@ -206,6 +209,7 @@ pub fn run(
         robot: model.name.clone(),
         samples: samples.len(),
         seed,
+        degrees_of_freedom: model.dof_count(),
         pass: rows.iter().all(|r| r.pass),
         bodies_compared: bodies_compared
             .iter()
@@ -259,5 +263,13 @@ pub fn format_table(report: &Report) -> String {
         report.bodies_compared.len(),
         report.bodies_compared.join(", ")
     );
+    if report.degrees_of_freedom == 0 {
+        let _ = writeln!(
+            out,
+            "note: the model has no movable joints (0 degrees of freedom): only the body and \
+             tool poses were compared; the Jacobian, mass matrix, bias, gravity, Coriolis and \
+             inverse dynamics rows compare empty arrays"
+        );
+    }
     out
 }
