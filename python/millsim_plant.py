@@ -21,11 +21,14 @@ Checked against the documentation shipped with mujoco 4.0.1 (mujoco/doc/ in the 
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from typing import Any, Sequence
 
 import mujoco
 import numpy as np
+
+from millsim_refusal import ModelRefused
 
 _OBJ_BODY = mujoco.mjtObj.mjOBJ_BODY
 _OBJ_JOINT = mujoco.mjtObj.mjOBJ_JOINT
@@ -55,8 +58,14 @@ _URDF_COMPILER = {"fusestatic": "false", "discardvisual": "true"}
 
 
 def load_mjcf(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """Compile an MJCF file as it is; returns (model, data)."""
-    model = mujoco.MjModel.from_xml_path(str(path))
+    """Compile an MJCF file as it is; returns (model, data). ModelRefused (one line naming
+    the element) when MuJoCo refuses it."""
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as error:
+        # `from None`: the refusal is the model's fault; MuJoCo's own exception and this
+        # frame add nothing for the user.
+        raise ModelRefused(mujoco_refusal(str(error))) from None
     return model, mujoco.MjData(model)
 
 
@@ -93,8 +102,82 @@ def load_urdf(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
     urdf_for_dynamics); returns (model, data). Every URDF link is a body of the same name."""
     with open(path, encoding="utf-8") as f:
         text = f.read()
-    model = mujoco.MjModel.from_xml_string(urdf_for_dynamics(text))
+    rewritten = urdf_for_dynamics(text)
+    try:
+        model = mujoco.MjModel.from_xml_string(rewritten)
+    except ValueError as error:
+        raise ModelRefused(mujoco_refusal(str(error), urdf_text=text)) from None
     return model, mujoco.MjData(model)
+
+
+# MuJoCo's compiler names the object at fault on a line of its own (mjCError in MuJoCo's
+# user_objects.cc): "Element name '<name>', id <id>" with ", <info>" (e.g. "line 12") when
+# the object came from an XML file. Its XML reader says "Element '<tag>', line <n>".
+_COMPILER_ELEMENT = re.compile(
+    r"^Element name '(?P<name>.*)', id (?P<id>-?\d+)(?:, (?P<info>.*))?$"
+)
+_XML_ELEMENT = re.compile(r"^Element '(?P<tag>[^']*)', line (?P<line>\d+)$")
+_MESSAGE_PREFIXES = ("XML Error: ", "Error: ")
+
+
+def mujoco_refusal(message: str, urdf_text: str | None = None) -> str:
+    """MuJoCo's refusal (the text of the ValueError its compiler raises) as one line:
+    "<what MuJoCo says> (<the element>)", further lines of MuJoCo's appended after "; ".
+
+    For a URDF (`urdf_text`: the file as the user wrote it) a compiler element is named as
+    the URDF's link or joint of that name, and line numbers are dropped: MuJoCo read the
+    rewritten text of urdf_for_dynamics, whose lines are not the file's. For an MJCF file
+    MuJoCo's element and line are kept as they are.
+    """
+    lines = [line.strip() for line in message.strip().splitlines() if line.strip()]
+    if not lines:
+        return "MuJoCo gave no reason"
+    what = lines[0]
+    for prefix in _MESSAGE_PREFIXES:
+        if what.startswith(prefix):
+            what = what[len(prefix) :]
+            break
+    where, rest = None, []
+    for line in lines[1:]:
+        compiler = _COMPILER_ELEMENT.match(line)
+        xml = _XML_ELEMENT.match(line)
+        if where is None and compiler is not None:
+            where = _compiler_element(compiler, urdf_text)
+        elif where is None and xml is not None:
+            where = f"<{xml['tag']}> element"
+            if urdf_text is None:
+                where += f", line {xml['line']}"
+        else:
+            rest.append(line)
+    text = what if where is None else f"{what} ({where})"
+    return "; ".join([text, *rest])
+
+
+def _compiler_element(match: re.Match, urdf_text: str | None) -> str:
+    name, info = match["name"], match["info"]
+    if not name:
+        where = f"element id {match['id']}"
+    elif urdf_text is None:
+        where = f"element '{name}'"
+    else:
+        links, joints = _urdf_names(urdf_text)
+        kinds = [kind for kind, names in (("link", links), ("joint", joints)) if name in names]
+        where = f"{' or '.join(kinds) or 'element'} '{name}'"
+    if info and urdf_text is None:
+        where += f", {info}"
+    return where
+
+
+def _urdf_names(urdf_text: str) -> tuple[set[str], set[str]]:
+    """Names of the URDF's links and joints (empty when the text does not parse)."""
+    try:
+        root = ET.fromstring(urdf_text)
+    except ET.ParseError:
+        return set(), set()
+    return (
+        {e.get("name", "") for e in root.findall("link")},
+        {e.get("name", "") for e in root.findall("joint")},
+    )
 
 
 def make_rigid_body(model: mujoco.MjModel) -> None:

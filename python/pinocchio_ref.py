@@ -16,16 +16,24 @@ orders joints its own way and represents a continuous (unbounded revolute) joint
 configuration numbers (cos, sin) where MuJoCo has one angle. Only 1-dof joints are mapped
 (revolute, continuous, prismatic; axis-aligned or not).
 
+When Pinocchio cannot build the model, or its model does not line up with MuJoCo's (a link
+or joint missing, a joint of more than one dof), ModelRefused says so in one line naming the
+element.
+
 Requires the test requirements (`python/setup.sh --test`).
 """
 
 from __future__ import annotations
 
 import os
+import sys
+import tempfile
 from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
+
+from millsim_refusal import ModelRefused
 
 _TOOL_FRAME = "millsim_tool_point"
 
@@ -38,7 +46,7 @@ def _model_with_tool_frame(path: str, link: str, point_in_body: Sequence[float])
     cached = _CACHE.get(key)
     if cached is not None:
         return cached
-    model = pin.buildModelFromUrdf(path)
+    model = _build_model(path)
     link_id = _body_frame_id(model, link)
     link_frame = model.frames[link_id]
     placement = link_frame.placement * pin.SE3(np.eye(3), np.asarray(point_in_body, dtype=float))
@@ -50,32 +58,74 @@ def _model_with_tool_frame(path: str, link: str, point_in_body: Sequence[float])
     return entry
 
 
+def _build_model(path: str):
+    """pin.buildModelFromUrdf(path); ModelRefused with urdfdom's reason when it fails.
+
+    Pinocchio's exception then only says the file "does not contain a valid URDF model"; the
+    reason (e.g. "No name given for the robot.") is what urdfdom wrote to the C stderr (fd 2)
+    just before, with its own source file and line. So fd 2 is sent to a temporary file for
+    the call: on failure its "Error:" lines become the message, on success whatever urdfdom
+    wrote (warnings) goes on to stderr as before.
+    """
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as sink:
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            model, failure = pin.buildModelFromUrdf(path), None
+        except (RuntimeError, ValueError) as error:
+            model, failure = None, error
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        sink.seek(0)
+        console = sink.read().decode("utf-8", errors="replace")
+    if failure is None:
+        if console:
+            os.write(2, console.encode("utf-8"))
+        return model
+    raise ModelRefused(_urdfdom_reason(console) or str(failure).strip()) from None
+
+
+def _urdfdom_reason(console: str) -> str:
+    """urdfdom's "Error:" messages as one line, without their "at line N in <file>" (a place
+    in urdfdom's sources, not in the URDF)."""
+    reasons = []
+    for line in console.splitlines():
+        line = line.strip()
+        if line.startswith("Error:"):
+            reasons.append(line[len("Error:") :].strip())
+    return "; ".join(r for r in reasons if r)
+
+
 def _body_frame_id(model, name: str) -> int:
     if not model.existFrame(name, pin.FrameType.BODY):
         bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
-        raise KeyError(f"Pinocchio has no link (BODY frame) named {name!r}; links: {bodies}")
+        raise ModelRefused(
+            f"no link (BODY frame) named '{name}' (its links: {', '.join(bodies)})"
+        )
     return model.getFrameId(name, pin.FrameType.BODY)
 
 
 def joint_layout(model, joint_names: Sequence[str]) -> list[tuple[int, int, int]]:
     """For each MuJoCo joint (1 dof, in MuJoCo dof order): (Pinocchio idx_q, nq, idx_v).
-    Every Pinocchio joint must be among them."""
+    Every Pinocchio joint must be among them; ModelRefused otherwise."""
+    known = ", ".join(list(model.names)[1:]) or "none"
     layout = []
     for name in joint_names:
         if not model.existJointName(name):
-            known = list(model.names)[1:]
-            raise KeyError(f"Pinocchio has no joint named {name!r}; joints: {known}")
+            raise ModelRefused(f"no joint named '{name}' (its joints: {known})")
         joint = model.joints[model.getJointId(name)]
         if joint.nv != 1 or joint.nq not in (1, 2):
-            raise ValueError(
-                f"joint {name!r} is {joint.shortname()} (nq={joint.nq}, nv={joint.nv}); "
+            raise ModelRefused(
+                f"joint '{name}' is {joint.shortname()} (nq={joint.nq}, nv={joint.nv}); "
                 "only 1-dof joints are mapped"
             )
         layout.append((joint.idx_q, joint.nq, joint.idx_v))
     if len(layout) != model.nv or len({v for _, _, v in layout}) != model.nv:
-        raise ValueError(
+        raise ModelRefused(
             f"MuJoCo lists {len(layout)} joints, Pinocchio has {model.nv} dofs "
-            f"(joints {list(model.names)[1:]})"
+            f"(its joints: {known})"
         )
     return layout
 

@@ -1,5 +1,7 @@
-//! `millsim crosscheck --urdf` on models at the edges: robots with no movable joint. The
-//! binary must end with an exit code (never a signal) and a clear report.
+//! `millsim crosscheck --urdf` on models at the edges: robots with no movable joint, and
+//! files that MuJoCo or Pinocchio refuse. The binary must end with an exit code (never a
+//! signal), and a refusal must be one `error:` line naming the file and the element, with
+//! no Python traceback.
 //!
 //! The two zero-dof URDFs of example-robot-data (hector's quadrotor body, one link; iris,
 //! a body with five fixed links) used to end the binary with SIGSEGV once Pinocchio was
@@ -13,6 +15,12 @@ use millsim::plant::{pinocchio_available, venv_path};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::Output;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
 
 fn robot_data(relative: &str) -> PathBuf {
     let path = venv_path()
@@ -52,6 +60,17 @@ fn assert_no_traceback(output: &Output) {
             "output contains {marker:?}:\n{text}"
         );
     }
+}
+
+/// stderr as exactly one line starting with `error: `.
+#[track_caller]
+fn one_error_line(output: &Output) -> String {
+    assert_eq!(output.status.code(), Some(1), "{}", common::text(output));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "stderr is not one line:\n{stderr}");
+    assert!(lines[0].starts_with("error: "), "{stderr}");
+    lines[0].to_string()
 }
 
 fn skip_without_pinocchio(test: &str) -> bool {
@@ -101,4 +120,46 @@ fn iris_with_only_fixed_joints_ends_with_a_report() {
     }
     // The base and five links welded to it; the tool link (the deepest) is one of them.
     assert_zero_dof_model_passes("iris_description/robots/iris_simple.urdf", 6);
+}
+
+#[test]
+fn mujoco_refusal_is_one_line_naming_the_file_and_the_link() {
+    // MuJoCo loads the URDF before Pinocchio is asked, so this holds with and without it.
+    let urdf = fixture("massless_link.urdf");
+    for extra in [&[][..], &["--no-pinocchio"][..]] {
+        let output = crosscheck(&urdf, extra);
+        let line = one_error_line(&output);
+        assert_eq!(
+            line,
+            format!(
+                "error: {}: MuJoCo refused the model: mass and inertia of moving bodies must \
+                 be larger than mjMINVAL (link 'arm')",
+                urdf.display()
+            )
+        );
+        assert_no_traceback(&output);
+    }
+}
+
+#[test]
+fn pinocchio_refusal_is_one_line_with_urdfdom_reason() {
+    if skip_without_pinocchio("pinocchio_refusal_is_one_line_with_urdfdom_reason") {
+        return;
+    }
+    let urdf = fixture("unnamed_robot.urdf");
+    let output = crosscheck(&urdf, &[]);
+    let line = one_error_line(&output);
+    assert_eq!(
+        line,
+        format!(
+            "error: {}: Pinocchio refused the model: No name given for the robot.",
+            urdf.display()
+        )
+    );
+    // urdfdom's own console line ("at line N in .../model.cpp") is kept out as well.
+    assert!(!common::text(&output).contains("model.cpp"));
+    assert_no_traceback(&output);
+    // Without Pinocchio the same file passes against MuJoCo.
+    let output = crosscheck(&urdf, &["--no-pinocchio"]);
+    assert_eq!(output.status.code(), Some(0), "{}", common::text(&output));
 }

@@ -411,7 +411,8 @@ fn errors_name_the_value_and_the_choices() {
     let err = MujocoPlant::load_mjcf(&missing).unwrap_err();
     assert!(matches!(err, PlantError::ModelFileMissing { .. }), "{err}");
 
-    // A file MuJoCo rejects: the error names the file and carries MuJoCo's message.
+    // A file MuJoCo refuses (a moving body without mass): one line naming the file, MuJoCo's
+    // reason and the element (an MJCF file keeps MuJoCo's line number).
     let broken = std::env::temp_dir().join(format!("millsim_broken_{}.xml", std::process::id()));
     std::fs::write(
         &broken,
@@ -420,10 +421,14 @@ fn errors_name_the_value_and_the_choices() {
     .unwrap();
     let err = MujocoPlant::load_mjcf(&broken).unwrap_err();
     let _ = std::fs::remove_file(&broken);
-    assert!(matches!(err, PlantError::Load { .. }), "{err}");
-    assert!(
-        err.to_string().contains(&broken.display().to_string()),
-        "{err}"
+    assert!(matches!(err, PlantError::MujocoRefused { .. }), "{err}");
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: MuJoCo refused the model: mass and inertia of moving bodies must be larger \
+             than mjMINVAL (element id 1, line 1)",
+            broken.display()
+        )
     );
 }
 

@@ -153,12 +153,28 @@ pub enum PlantError {
     #[error("{format} model file {} not found", path.display())]
     ModelFileMissing { path: PathBuf, format: ModelFormat },
 
+    /// The adapter could not read the file (not UTF-8, not a URDF, ...); a model that MuJoCo's
+    /// compiler refuses is [`PlantError::MujocoRefused`].
     #[error("MuJoCo could not load the {format} file {}: {message}", path.display())]
     Load {
         path: PathBuf,
         format: ModelFormat,
         message: String,
     },
+
+    /// MuJoCo's compiler refused the model; `message` is one line naming the element
+    /// (`millsim_plant.mujoco_refusal`).
+    #[error("{}: MuJoCo refused the model: {message}", path.display())]
+    MujocoRefused {
+        path: PathBuf,
+        format: ModelFormat,
+        message: String,
+    },
+
+    /// Pinocchio could not build the URDF, or its model does not line up with MuJoCo's
+    /// (a link or joint missing, a joint of more than one dof); one line naming the element.
+    #[error("{}: Pinocchio refused the model: {message}", urdf.display())]
+    PinocchioRefused { urdf: PathBuf, message: String },
 
     #[error("{what} has {got} entries, the plant model needs {expected}")]
     Dimension {
@@ -226,7 +242,32 @@ pub enum PlantError {
     DirectBridge { detail: String },
 }
 
+/// The Python exception class (module, name) whose message is one line naming the element
+/// of a model that MuJoCo or Pinocchio refused (`python/millsim_refusal.py`).
+const REFUSAL_CLASS: (&str, &str) = ("millsim_refusal", "ModelRefused");
+
+/// The text's non-empty lines, trimmed, joined by "; ": an error message is one line.
+fn one_line(text: &str) -> String {
+    text.lines()
+        .map(str::trim)
+        .filter(|line| !line.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 impl PlantError {
+    /// The message of a `ModelRefused` exception, or `None` for any other exception.
+    fn refusal(py: Python<'_>, err: &PyErr) -> Option<String> {
+        use pyo3::types::{PyAnyMethods, PyStringMethods, PyTypeMethods};
+        let class = err.get_type(py);
+        let (module, name) = (class.module().ok()?, class.name().ok()?);
+        if (module.to_string().as_str(), name.to_string().as_str()) != REFUSAL_CLASS {
+            return None;
+        }
+        let text = err.value(py).str().ok()?;
+        Some(one_line(&text.to_string_lossy()))
+    }
+
     /// A Python exception as text: `Type: message`, with the traceback when there is one.
     fn python_message(py: Python<'_>, err: &PyErr) -> String {
         use pyo3::types::{PyAnyMethods, PyStringMethods, PyTypeMethods};
@@ -352,4 +393,19 @@ pub struct Evaluation {
     /// `J^T [f; t]`: the generalized force of the wrench (force at the tool point, torque
     /// about it), both in the world frame (`mj_applyFT`).
     pub wrench_qfrc: DVector<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::one_line;
+
+    #[test]
+    fn one_line_joins_the_non_empty_lines() {
+        assert_eq!(
+            one_line("Error: no mass\nElement name 'arm', id 2\n\n"),
+            "Error: no mass; Element name 'arm', id 2"
+        );
+        assert_eq!(one_line("  single  "), "single");
+        assert_eq!(one_line(""), "");
+    }
 }

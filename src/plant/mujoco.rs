@@ -83,10 +83,17 @@ impl MujocoPlant {
             let loaded = adapter
                 .getattr(loader)
                 .and_then(|f| f.call1((path_text,)))
-                .map_err(|e| PlantError::Load {
-                    path: path.to_path_buf(),
-                    format,
-                    message: PlantError::python_message(py, &e),
+                .map_err(|e| match PlantError::refusal(py, &e) {
+                    Some(message) => PlantError::MujocoRefused {
+                        path: path.to_path_buf(),
+                        format,
+                        message,
+                    },
+                    None => PlantError::Load {
+                        path: path.to_path_buf(),
+                        format,
+                        message: PlantError::python_message(py, &e),
+                    },
                 })?;
             let loaded = loaded
                 .cast_into::<PyTuple>()

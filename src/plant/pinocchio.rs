@@ -73,12 +73,16 @@ pub fn pinocchio_reference(
         let result = reference
             .getattr("evaluate_urdf")
             .and_then(|f| f.call1(args))
-            .map_err(|e| {
-                PlantError::python(
+            .map_err(|e| match PlantError::refusal(py, &e) {
+                Some(message) => PlantError::PinocchioRefused {
+                    urdf: urdf.to_path_buf(),
+                    message,
+                },
+                None => PlantError::python(
                     py,
                     format!("evaluating {} with Pinocchio", urdf.display()),
                     e,
-                )
+                ),
             })?;
         convert::evaluation(&result, layout.nv, layout.body_names.len())
     })
