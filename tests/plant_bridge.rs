@@ -16,7 +16,7 @@ use std::process::Command;
 
 use millsim::plant::{
     pinocchio_available, pinocchio_reference, python_env, Evaluation, JointType, MujocoPlant,
-    PlantError, ToolPoint,
+    PlantError, ToolPoint, PYTHON_TRACEBACK_VAR,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, UnitQuaternion, Vector3};
 
@@ -430,6 +430,26 @@ fn errors_name_the_value_and_the_choices() {
             broken.display()
         )
     );
+
+    // Not a model MuJoCo refused but one the adapter cannot read as a URDF: the Python
+    // exception as one line; the adapter's traceback follows only when asked for.
+    let scene = std::env::temp_dir().join(format!("millsim_scene_{}.urdf", std::process::id()));
+    std::fs::write(&scene, "<mujoco/>").unwrap();
+    let err = MujocoPlant::load_urdf(&scene).unwrap_err();
+    let _ = std::fs::remove_file(&scene);
+    assert!(matches!(err, PlantError::Load { .. }), "{err}");
+    let text = err.to_string();
+    let (first, traceback) = text.split_once('\n').unwrap_or((&text, ""));
+    assert_eq!(
+        first,
+        format!(
+            "MuJoCo could not load the URDF file {}: ValueError: not a URDF: the root element \
+             is <mujoco>, not <robot>",
+            scene.display()
+        )
+    );
+    let asked = std::env::var_os(PYTHON_TRACEBACK_VAR).is_some_and(|v| !v.is_empty());
+    assert_eq!(!traceback.is_empty(), asked, "{text}");
 }
 
 #[test]

@@ -242,6 +242,10 @@ pub enum PlantError {
     DirectBridge { detail: String },
 }
 
+/// Set (to anything but empty) to append the Python traceback to the message of a Python
+/// exception; without it messages are one line, with no file and line of the adapters.
+pub const PYTHON_TRACEBACK_VAR: &str = "MILLSIM_PYTHON_TRACEBACK";
+
 /// The Python exception class (module, name) whose message is one line naming the element
 /// of a model that MuJoCo or Pinocchio refused (`python/millsim_refusal.py`).
 const REFUSAL_CLASS: (&str, &str) = ("millsim_refusal", "ModelRefused");
@@ -268,10 +272,13 @@ impl PlantError {
         Some(one_line(&text.to_string_lossy()))
     }
 
-    /// A Python exception as text: `Type: message`, with the traceback when there is one.
+    /// A Python exception as one line, `Type: message`; the traceback follows on further
+    /// lines only when [`PYTHON_TRACEBACK_VAR`] is set (file and line numbers of the adapters
+    /// help whoever debugs them, not the user of a model).
     fn python_message(py: Python<'_>, err: &PyErr) -> String {
         use pyo3::types::{PyAnyMethods, PyStringMethods, PyTypeMethods};
-        let traceback = err.traceback(py).and_then(|tb| {
+        let wanted = std::env::var_os(PYTHON_TRACEBACK_VAR).is_some_and(|v| !v.is_empty());
+        let traceback = err.traceback(py).filter(|_| wanted).and_then(|tb| {
             let module = py.import("traceback").ok()?;
             let lines = module
                 .getattr("format_tb")
@@ -292,6 +299,7 @@ impl PlantError {
             .name()
             .map(|n| n.to_string())
             .unwrap_or_else(|_| "Exception".into());
+        let head = one_line(&head);
         match traceback {
             Some(tb) if !tb.is_empty() => format!("{kind}: {head}\n{tb}"),
             _ => format!("{kind}: {head}"),
