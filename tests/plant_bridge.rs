@@ -16,7 +16,7 @@ use std::process::Command;
 
 use millsim::plant::{
     pinocchio_available, pinocchio_reference, python_env, Evaluation, JointType, MujocoPlant,
-    PlantError, ToolPoint,
+    PlantError, ToolPoint, PYTHON_TRACEBACK_VAR,
 };
 use nalgebra::{DMatrix, DVector, Matrix2, UnitQuaternion, Vector3};
 
@@ -411,7 +411,8 @@ fn errors_name_the_value_and_the_choices() {
     let err = MujocoPlant::load_mjcf(&missing).unwrap_err();
     assert!(matches!(err, PlantError::ModelFileMissing { .. }), "{err}");
 
-    // A file MuJoCo rejects: the error names the file and carries MuJoCo's message.
+    // A file MuJoCo refuses (a moving body without mass): one line naming the file, MuJoCo's
+    // reason and the element (an MJCF file keeps MuJoCo's line number).
     let broken = std::env::temp_dir().join(format!("millsim_broken_{}.xml", std::process::id()));
     std::fs::write(
         &broken,
@@ -420,11 +421,35 @@ fn errors_name_the_value_and_the_choices() {
     .unwrap();
     let err = MujocoPlant::load_mjcf(&broken).unwrap_err();
     let _ = std::fs::remove_file(&broken);
-    assert!(matches!(err, PlantError::Load { .. }), "{err}");
-    assert!(
-        err.to_string().contains(&broken.display().to_string()),
-        "{err}"
+    assert!(matches!(err, PlantError::MujocoRefused { .. }), "{err}");
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "{}: MuJoCo refused the model: mass and inertia of moving bodies must be larger \
+             than mjMINVAL (element id 1, line 1)",
+            broken.display()
+        )
     );
+
+    // Not a model MuJoCo refused but one the adapter cannot read as a URDF: the Python
+    // exception as one line; the adapter's traceback follows only when asked for.
+    let scene = std::env::temp_dir().join(format!("millsim_scene_{}.urdf", std::process::id()));
+    std::fs::write(&scene, "<mujoco/>").unwrap();
+    let err = MujocoPlant::load_urdf(&scene).unwrap_err();
+    let _ = std::fs::remove_file(&scene);
+    assert!(matches!(err, PlantError::Load { .. }), "{err}");
+    let text = err.to_string();
+    let (first, traceback) = text.split_once('\n').unwrap_or((&text, ""));
+    assert_eq!(
+        first,
+        format!(
+            "MuJoCo could not load the URDF file {}: ValueError: not a URDF: the root element \
+             is <mujoco>, not <robot>",
+            scene.display()
+        )
+    );
+    let asked = std::env::var_os(PYTHON_TRACEBACK_VAR).is_some_and(|v| !v.is_empty());
+    assert_eq!(!traceback.is_empty(), asked, "{text}");
 }
 
 #[test]
