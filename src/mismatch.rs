@@ -324,7 +324,8 @@ mod tests {
     #[test]
     fn bad_values_are_refused_by_key() {
         let model = nominal();
-        let cases: [(fn(&mut PlantSection), &str); 5] = [
+        type Change = fn(&mut PlantSection);
+        let cases: [(Change, &str); 5] = [
             (
                 |p| p.mass_scale = Some(PerJoint::One(0.0)),
                 "plant.mass_scale",

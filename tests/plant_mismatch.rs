@@ -16,6 +16,9 @@
 //! friction that the plant did not apply, or applied at the old velocity (h D q'' ~ 1e-3 N*m
 //! here), fails it.
 
+// Joint loops index several per-joint arrays at once: `i` reads as the joint number.
+#![allow(clippy::needless_range_loop)]
+
 use millsim::control::{Controller, Desired, Gains, IdpdHc, LastStep, Measurement};
 use millsim::cutting::CuttingModel;
 use millsim::dynamics::{mass_matrix, Dynamics};
@@ -147,7 +150,11 @@ fn viscous_friction_is_the_load_idpd_hc_reconstructs() {
             // must overcome), at the velocity after the step.
             let expected = damping[i] * step.qd_after[i];
             let error = (step.reconstructed[i] - expected).abs();
-            assert!(error < LOAD_TOL, "joint {i}: {} vs {expected}", step.reconstructed[i]);
+            assert!(
+                error < LOAD_TOL,
+                "joint {i}: {} vs {expected}",
+                step.reconstructed[i]
+            );
             largest = largest.max(expected.abs());
         }
     }
@@ -166,7 +173,11 @@ fn rotor_inertia_is_the_load_idpd_hc_reconstructs() {
         for i in 0..6 {
             let expected = armature[i] * step.qdd[i];
             let error = (step.reconstructed[i] - expected).abs();
-            assert!(error < LOAD_TOL, "joint {i}: {} vs {expected}", step.reconstructed[i]);
+            assert!(
+                error < LOAD_TOL,
+                "joint {i}: {} vs {expected}",
+                step.reconstructed[i]
+            );
             largest = largest.max(expected.abs());
         }
     }
@@ -187,8 +198,16 @@ fn coulomb_friction_is_bounded_by_its_level_and_reached_while_sliding() {
             .fold(0.0, f64::max);
         // MuJoCo's frictionloss is a soft constraint: at most the level, and near it while
         // the joint slides (the sinusoid moves every joint at up to 0.15 rad/s).
-        assert!(peak <= level[i] + LOAD_TOL, "joint {i}: {peak} > {}", level[i]);
-        assert!(peak > 0.5 * level[i], "joint {i}: {peak} never near {}", level[i]);
+        assert!(
+            peak <= level[i] + LOAD_TOL,
+            "joint {i}: {peak} > {}",
+            level[i]
+        );
+        assert!(
+            peak > 0.5 * level[i],
+            "joint {i}: {peak} never near {}",
+            level[i]
+        );
     }
 }
 

@@ -457,10 +457,7 @@ pub(super) fn log_settings(
             "controller_cutting_case",
             s.controller.cutting_case.to_string(),
         ),
-        (
-            "seed",
-            "none: the scenario draws no random numbers, a rerun is bitwise identical".into(),
-        ),
+        ("seed", seed_note(s)),
         (
             "log_time",
             "simulated time since the start of the run, ns".into(),
@@ -514,6 +511,22 @@ pub(super) fn log_settings(
         metadata,
         attachments,
         compression: LogCompression::default(),
+    }
+}
+
+/// What the log says of the run's random numbers.
+fn seed_note(s: &Scenario) -> String {
+    match s.sensing.as_ref() {
+        Some(sensing)
+            if sensing.mode == crate::sensing::SensingMode::Encoder
+                && sensing.noise_rad.unwrap_or(0.0) > 0.0 =>
+        {
+            format!(
+                "{}: the seed of the sensing noise (ChaCha8), a rerun with it is bitwise identical",
+                sensing.seed.unwrap_or(0)
+            )
+        }
+        _ => "none: the scenario draws no random numbers, a rerun is bitwise identical".into(),
     }
 }
 

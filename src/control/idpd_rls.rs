@@ -28,6 +28,15 @@ use crate::model::RobotModel;
 
 /// Default forgetting factor: none (the coefficients of a cut are constant).
 pub const DEFAULT_RLS_FORGETTING: f64 = 1.0;
+/// The largest magnitude of a coefficient relative to the controller's case that the
+/// identification accepts. Table 2's two cases differ by up to a factor 10 (Kac: 1118.9 vs
+/// 112 N/mm^2), so 20 keeps every real case reachable while stopping the estimate from
+/// running away when the reconstructed wrench holds what the model cannot explain
+/// (friction, model error). The sign is left free: a bound at zero stalls the fit (the
+/// axial pair Kac, Kae is barely excited over the first steps, and a clamped estimate
+/// keeps the covariance it shrank).
+pub const RLS_MAX_RELATIVE: f64 = 20.0;
+
 /// Default initial covariance of the relative coefficients: about 100% prior spread.
 pub const DEFAULT_RLS_COVARIANCE: f64 = 1.0;
 
@@ -112,13 +121,14 @@ impl IdpdRls {
         }
         let gain: [f64; 6] = std::array::from_fn(|i| p_phi[i] / denominator);
         let prediction: f64 = (0..6).map(|i| phi[i] * self.relative[i]).sum();
-        for i in 0..6 {
-            self.relative[i] += gain[i] * (y - prediction);
+        for (s, k) in self.relative.iter_mut().zip(&gain) {
+            // A guard, not a constraint of the fit: |s| stays within RLS_MAX_RELATIVE.
+            *s = (*s + k * (y - prediction)).clamp(-RLS_MAX_RELATIVE, RLS_MAX_RELATIVE);
         }
         // P = (P - K (P phi)^T) / lambda: P is symmetric, so phi^T P = (P phi)^T.
-        for i in 0..6 {
-            for j in 0..6 {
-                self.covariance[i][j] = (self.covariance[i][j] - gain[i] * p_phi[j]) / lambda;
+        for (row, k) in self.covariance.iter_mut().zip(&gain) {
+            for (p, p_phi_j) in row.iter_mut().zip(&p_phi) {
+                *p = (*p - k * p_phi_j) / lambda;
             }
         }
     }

@@ -129,9 +129,10 @@ impl Kalman {
             self.state[i] = x[i] + gain[i] * innovation;
         }
         // P = (I - K H) P.
-        for i in 0..3 {
-            for j in 0..3 {
-                self.covariance[i][j] = predicted[i][j] - gain[i] * predicted[0][j];
+        let first_row = predicted[0];
+        for ((row, predicted_row), k) in self.covariance.iter_mut().zip(&predicted).zip(gain) {
+            for ((p, predicted_ij), p0j) in row.iter_mut().zip(predicted_row).zip(first_row) {
+                *p = predicted_ij - k * p0j;
             }
         }
         (self.state[1], self.state[2])

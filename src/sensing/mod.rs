@@ -92,7 +92,7 @@ impl JointSensing {
             Some(v) => v.values("sensing.counts_per_rev", dof, origin)?,
             None => vec![config::DEFAULT_COUNTS_PER_REV; dof],
         };
-        if let Some(c) = counts.iter().find(|c| !(**c > 0.0)) {
+        if let Some(c) = counts.iter().find(|c| c.is_nan() || **c <= 0.0) {
             return Err(bad(
                 "counts_per_rev",
                 c.to_string(),
@@ -266,8 +266,7 @@ impl JointSensing {
         chain.delay.push_back(slot);
         let h = chain.h;
         let sample = &chain.delay[0];
-        for i in 0..q.len() {
-            let y = sample[i];
+        for (i, &y) in sample.iter().enumerate() {
             let difference = (y - chain.previous_sample[i]) / h;
             let needs_kalman = chain.velocity_kind == EstimatorKind::Kalman
                 || chain.acceleration_kind == EstimatorKind::Kalman;
@@ -346,7 +345,8 @@ mod tests {
 
     #[test]
     fn bad_values_are_refused_by_key() {
-        let cases: [(fn(&mut SensingSection), &str); 4] = [
+        type Change = fn(&mut SensingSection);
+        let cases: [(Change, &str); 4] = [
             (
                 |s| s.counts_per_rev = Some(crate::scenario::PerJoint::One(0.0)),
                 "sensing.counts_per_rev",
