@@ -18,6 +18,8 @@ pub enum Error {
     Control(#[from] crate::control::ControlError),
     #[error(transparent)]
     Log(#[from] crate::log::LogError),
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
     #[error("{context}: {source}")]
     Io {
         context: String,

@@ -10,6 +10,7 @@
 //! - [`path`]: the tool path (inward spiral on the workpiece) and its inverse kinematics.
 //! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
+//! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
 //! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
@@ -27,6 +28,7 @@ pub mod lockstep;
 pub mod log;
 pub mod metrics;
 pub mod model;
+pub mod output;
 pub mod path;
 pub mod plant;
 pub mod report;

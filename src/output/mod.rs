@@ -1,0 +1,79 @@
+//! Where a command's files land, and the two guarantees millsim gives about them.
+//!
+//! - [`lock`]: one command per output directory. A command claims every directory it writes
+//!   into ([`OutputDirs::claim`]) before writing anything there; a directory another running
+//!   millsim holds is refused with that process's PID and command line. The claim is an
+//!   exclusive `flock(2)` on `DIR/.millsim.lock`, which the kernel drops when its holder
+//!   exits however it exits, so a killed run never leaves a stale lock behind.
+//! - [`atomic`]: a file appears whole or not at all. It is written as `NAME.tmp-<pid>` in its
+//!   own directory, flushed to the disk and renamed over `NAME` ([`write_file`]); a reader
+//!   sees the old file or the new one, never a mix, and two writers never interleave. The run
+//!   log is written as `NAME.incomplete-<pid>` and renamed when finished (see
+//!   [`crate::log::writer`]): a name ending that way is a run that was cut off.
+//!
+//! Why both: the lock tells the user at once that two commands compete for a directory (an
+//! atomic rename alone would keep the files whole but silently keep the last run's); the
+//! atomic write keeps files whole where no lock reaches (two commands naming the same
+//! `--csv` file, a reader opening `metrics.json` while it is replaced).
+
+pub mod atomic;
+pub mod lock;
+
+pub use atomic::{incomplete_path, publish, temp_path, write_file};
+pub use lock::{DirLock, OutputDirs, LOCK_FILE};
+
+use std::path::PathBuf;
+
+/// Errors at the output boundary: claiming a directory, writing a file into it.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error(
+        "the output directory {} is in use by {owner}: two commands writing into one directory \
+         would overwrite each other's files. Wait for it to end, or give this command another \
+         directory ({flag})",
+        dir.display()
+    )]
+    Busy {
+        dir: PathBuf,
+        /// Who holds it, as the lock file records it ("millsim PID 4242: `millsim run ...`").
+        owner: String,
+        /// The option that chooses the directory (`--out`, `--log`, ...).
+        flag: &'static str,
+    },
+    #[error("{}: cannot {context}: {source}{}", path.display(), atomic::disk_hint(source))]
+    Io {
+        path: PathBuf,
+        context: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(
+        "cannot write {} (through {}): {context}: {source}{}; the previous {} (if any) is unchanged",
+        path.display(),
+        temp.display(),
+        atomic::disk_hint(source),
+        path.display()
+    )]
+    Write {
+        /// The file asked for.
+        path: PathBuf,
+        /// The temporary file it was being written as (removed again).
+        temp: PathBuf,
+        context: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Makes a write over the process's file size limit (`ulimit -f`) an error instead of death.
+///
+/// Past the limit the kernel sends SIGXFSZ, whose default action kills the process before it
+/// can say which file or finish its log; ignored, the write fails with EFBIG and the error
+/// names the file. Call once at start-up, before any thread is spawned.
+pub fn ignore_file_size_signal() {
+    // SAFETY: setting a signal's disposition to SIG_IGN installs no handler code; it is
+    // async-signal-safe and has no precondition.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+}
