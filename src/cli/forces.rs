@@ -361,9 +361,8 @@ fn summary(
 }
 
 fn write_csv(path: &Path, runs: &[CaseRun]) -> Result<(), Error> {
-    let context = || format!("writing {}", path.display());
-    let file = std::fs::File::create(path).map_err(|e| Error::io(context(), e))?;
-    let mut out = std::io::BufWriter::new(file);
+    // Built in memory and written whole: a reader never meets half a table.
+    let mut out = Vec::new();
     let mut write = || -> std::io::Result<()> {
         writeln!(out, "{CSV_HEADER}")?;
         for run in runs {
@@ -376,9 +375,11 @@ fn write_csv(path: &Path, runs: &[CaseRun]) -> Result<(), Error> {
                 )?;
             }
         }
-        out.flush()
+        Ok(())
     };
-    write().map_err(|e| Error::io(context(), e))
+    // Writing into a Vec cannot fail.
+    let _ = write();
+    Ok(crate::output::write_file(path, &out)?)
 }
 
 fn report_error(error: ReportError) -> Error {
@@ -387,6 +388,7 @@ fn report_error(error: ReportError) -> Error {
         ReportError::Draw { path, message } => {
             Error::io(format!("drawing {path}"), std::io::Error::other(message))
         }
+        ReportError::Output(error) => Error::Output(error),
     }
 }
 

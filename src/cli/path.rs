@@ -242,9 +242,8 @@ fn summary(args: &Args, planned: &PlannedPath, joint_names: &[&str]) -> String {
 }
 
 fn write_csv(path: &Path, planned: &PlannedPath) -> Result<(), Error> {
-    let context = || format!("writing {}", path.display());
-    let file = std::fs::File::create(path).map_err(|e| Error::io(context(), e))?;
-    let mut out = std::io::BufWriter::new(file);
+    // Built in memory and written whole: a reader never meets half a table.
+    let mut out = Vec::new();
     let mut write = || -> std::io::Result<()> {
         writeln!(out, "{CSV_HEADER}")?;
         for (node, sigma) in planned.joints.samples().iter().zip(&planned.sigma_min) {
@@ -261,9 +260,11 @@ fn write_csv(path: &Path, planned: &PlannedPath) -> Result<(), Error> {
             }
             writeln!(out, ",{sigma}")?;
         }
-        out.flush()
+        Ok(())
     };
-    write().map_err(|e| Error::io(context(), e))
+    // Writing into a Vec cannot fail.
+    let _ = write();
+    Ok(crate::output::write_file(path, &out)?)
 }
 
 fn draw(path: &Path, planned: &PlannedPath, joint_names: &[&str]) -> Result<(), Error> {
@@ -333,5 +334,6 @@ fn report_error(error: ReportError) -> Error {
         ReportError::Draw { path, message } => {
             Error::io(format!("drawing {path}"), std::io::Error::other(message))
         }
+        ReportError::Output(error) => Error::Output(error),
     }
 }

@@ -73,6 +73,8 @@ pub enum EmitError {
         #[source]
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
 }
 
 /// The end mill, drawn as two coaxial cylinders along the tool axis `z_E`, from the tip
@@ -200,7 +202,8 @@ pub fn file_names(model: &RobotModel) -> Result<(String, String), EmitError> {
 }
 
 /// Writes `<robot>.xml` and `<robot>.urdf` into `out_dir` (created if missing) and
-/// returns their paths.
+/// returns their paths. Each file is replaced whole ([`crate::output::write_file`]): a
+/// plant loading it never reads one half written.
 pub fn write_files(
     model: &RobotModel,
     emitted: &Emitted,
@@ -213,10 +216,7 @@ pub fn write_files(
     })?;
     let paths = [out_dir.join(mjcf_name), out_dir.join(urdf_name)];
     for (path, text) in paths.iter().zip([&emitted.mjcf, &emitted.urdf]) {
-        std::fs::write(path, text).map_err(|source| EmitError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        crate::output::write_file(path, text.as_bytes())?;
     }
     Ok(paths)
 }

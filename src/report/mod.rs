@@ -19,4 +19,6 @@ pub enum ReportError {
     UnsupportedFormat { path: String },
     #[error("cannot draw plot {path}: {message}")]
     Draw { path: String, message: String },
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
 }

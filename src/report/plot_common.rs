@@ -4,6 +4,8 @@
 //! under the family name "sans-serif", so no system font is needed.
 
 use super::ReportError;
+use image::codecs::png::PngEncoder;
+use image::{ColorType, ImageEncoder};
 use plotters::coord::Shift;
 use plotters::prelude::{
     BitMapBackend, DrawingArea, DrawingAreaErrorKind, DrawingBackend, IntoDrawingArea, IntoFont,
@@ -69,6 +71,10 @@ impl PlotFormat {
 }
 
 /// Writes `figure` to `path` (`.png` or `.svg`), `size` pixels.
+///
+/// Drawn in memory and written whole ([`crate::output::write_file`]): plotters' own file
+/// targets write the final name directly, so a reader (or a second run) could meet half an
+/// image.
 pub fn render(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(), ReportError> {
     let format = PlotFormat::from_path(path)?;
     register_fonts();
@@ -76,18 +82,33 @@ pub fn render(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(),
         path: path.display().to_string(),
         message,
     };
-    match format {
+    let bytes = match format {
         PlotFormat::Png => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
+            let (width, height) = size;
+            let mut rgb = vec![0u8; 3 * width as usize * height as usize];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+                figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
+                root.present().map_err(|e| draw_error(e.to_string()))?;
+            }
+            // The encoder and settings plotters uses when it saves a PNG file itself.
+            let mut png = Vec::new();
+            PngEncoder::new(&mut png)
+                .write_image(&rgb, width, height, ColorType::Rgb8)
+                .map_err(|e| draw_error(format!("cannot encode the PNG: {e}")))?;
+            png
         }
         PlotFormat::Svg => {
-            let root = SVGBackend::new(path, size).into_drawing_area();
-            figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
-            root.present().map_err(|e| draw_error(e.to_string()))
+            let mut svg = String::new();
+            {
+                let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+                figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
+                root.present().map_err(|e| draw_error(e.to_string()))?;
+            }
+            svg.into_bytes()
         }
-    }
+    };
+    Ok(crate::output::write_file(path, &bytes)?)
 }
 
 static FONTS: Once = Once::new();
