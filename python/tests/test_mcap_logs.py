@@ -11,10 +11,11 @@ here, independently of the Rust reader:
   from the logged poses, the load-estimate errors, the IDPD-HC self-check) equal those
   millsim wrote to metrics.json;
 - the metadata, attachments and 3D topics are there;
-- a run stopped with SIGINT midway exits non-zero without a panic, and its file still
-  opens, reads to its last message and says it was interrupted;
-- a run killed with SIGKILL leaves a file without summary whose closed chunks still read
-  back, /step from step 0 without a gap.
+- a run stopped with SIGINT midway exits non-zero without a panic, and its file (written as
+  `idpd-hc.mcap.incomplete-<pid>` while the run goes on) is renamed to `idpd-hc.mcap`, opens,
+  reads to its last message and says it was interrupted;
+- a run killed with SIGKILL leaves `idpd-hc.mcap.incomplete-<pid>` (and no `idpd-hc.mcap`), a
+  file without summary whose closed chunks still read back, /step from step 0 without a gap.
 
 The binary is `target/release/millsim` (built by `cargo test --release`, which the README's
 test command runs first); it is built here when missing.
@@ -280,6 +281,11 @@ def test_metrics_recomputed_from_the_file_equal_millsims(decoded, metrics):
                 assert close(value, theirs), f"{controller} {key}: {value!r} vs {theirs!r}"
 
 
+def incomplete(log: Path, process) -> Path:
+    """Where `process` writes `log` until the log is finished."""
+    return log.with_name(f"{log.name}.incomplete-{process.pid}")
+
+
 def wait_for_log(process, log: Path, ready, what: str) -> None:
     """Polls the running `process` every 20 ms until `ready(size of log)`, 120 s at most."""
     deadline = time.monotonic() + 120
@@ -307,13 +313,15 @@ def test_an_interrupted_run_finishes_its_file(tmp_path):
                 sizes.append(size)
             return len(sizes) >= 3
 
-        wait_for_log(process, log, grown_twice, "interrupted")
+        wait_for_log(process, incomplete(log, process), grown_twice, "interrupted")
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=120)
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode != 0, stdout + stderr
+    # Finished, so under its final name.
+    assert not incomplete(log, process).exists()
     assert "interrupted" in stderr, stderr
     assert "panicked" not in stdout + stderr
     result = read(log)
@@ -336,12 +344,13 @@ def test_a_hard_kill_loses_at_most_the_open_chunk(tmp_path):
     from mcap.stream_reader import StreamReader
 
     out = tmp_path / "killed"
-    log = out / "idpd-hc.mcap"
     process = subprocess.Popen(
         [str(millsim()), "run", "--duration", "30", "--out", str(out)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+    # Never finished: left under the name that says so.
+    log = incomplete(out / "idpd-hc.mcap", process)
     try:
         # Several chunks (1 MiB uncompressed each, ~0.1 s of simulated time) on disk.
         wait_for_log(process, log, lambda size: size > 4 << 20, "killed")
@@ -350,6 +359,7 @@ def test_a_hard_kill_loses_at_most_the_open_chunk(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
+    assert not (out / "idpd-hc.mcap").exists()
     steps = defaultdict(list)
     with log.open("rb") as f:
         try:

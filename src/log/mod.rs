@@ -1,8 +1,9 @@
 //! Every step of a closed-loop run to an MCAP file, and back.
 //!
-//! One file per controller run (`DIR/<controller>.mcap`). `/step` carries one message per
-//! plant step, protobuf-encoded with the schema of `proto/millsim/log.proto` embedded in the
-//! file; its groups:
+//! One file per controller run (`DIR/<controller>.mcap`, written as
+//! `DIR/<controller>.mcap.incomplete-<pid>` and renamed when finished: see [`writer`]).
+//! `/step` carries one message per plant step, protobuf-encoded with the schema of
+//! `proto/millsim/log.proto` embedded in the file; its groups:
 //!
 //! | topic | schema | what |
 //! |---|---|---|
@@ -32,7 +33,7 @@ pub mod writer;
 pub use read::{read_log, LoggedRun};
 pub use writer::{LogAttachment, LogCompression, LogSettings, McapLog, RunEnd, WrittenLog};
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Errors at the log boundary: writing, reading and decoding MCAP files.
 #[derive(Debug, thiserror::Error)]
@@ -69,4 +70,70 @@ pub enum LogError {
     },
     #[error("{}: the log writer stopped: {detail}", path.display())]
     WriterStopped { path: PathBuf, detail: String },
+    /// Writing the log failed part way (a full disk, the file size limit, an I/O error): the
+    /// file was cut back to its last complete chunk and ended there (see [`writer`]).
+    #[error("{}", cut_message(path, *steps_kept, cause, not_ended.as_ref()))]
+    Cut {
+        /// The file as left (its incomplete name).
+        path: PathBuf,
+        /// Steps in the complete chunks kept: steps 0 to `steps_kept - 1`.
+        steps_kept: u64,
+        #[source]
+        cause: Box<LogError>,
+        /// Why the cut file could not be ended, if it could not (then only a streaming
+        /// reader reads its complete chunks).
+        not_ended: Option<std::io::Error>,
+    },
+    /// The finished log could not be put in place (flushed to the disk, renamed).
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+}
+
+/// The first I/O error in `error`'s chain of causes (the mcap crate's own message for one
+/// does not say which).
+fn io_error_in<'a>(error: &'a (dyn std::error::Error + 'static)) -> Option<&'a std::io::Error> {
+    let mut next = Some(error);
+    while let Some(e) = next {
+        if let Some(io) = e.downcast_ref::<std::io::Error>() {
+            return Some(io);
+        }
+        next = e.source();
+    }
+    None
+}
+
+fn cut_message(
+    path: &Path,
+    steps_kept: u64,
+    cause: &LogError,
+    not_ended: Option<&std::io::Error>,
+) -> String {
+    let hint = |io| crate::output::atomic::disk_hint(io);
+    let why = match (cause, io_error_in(cause)) {
+        // The mcap crate's message for an I/O error leaves out the error itself: say it
+        // instead of that message.
+        (LogError::Mcap { path, context, .. }, Some(io)) => {
+            format!("{}: MCAP {context}: {io}{}", path.display(), hint(io))
+        }
+        (_, Some(io)) => format!("{cause}{}", hint(io)),
+        (_, None) => cause.to_string(),
+    };
+    let held = match steps_kept {
+        0 => "no step yet, only the run's metadata and attachments".to_string(),
+        n => format!("steps 0 to {}", n - 1),
+    };
+    let kept = match not_ended {
+        None => format!(
+            "the log is cut after its last complete chunk and ended there: {} holds {held}; \
+             any MCAP reader reads it, but it has no summary, which `millsim report` needs \
+             (`mcap recover` writes a copy with one)",
+            path.display()
+        ),
+        Some(e) => format!(
+            "the log {} could not be ended after its last complete chunk ({e}): its complete \
+             chunks ({held}) read with a streaming reader or `mcap recover`",
+            path.display()
+        ),
+    };
+    format!("{why}; {kept}")
 }

@@ -77,7 +77,11 @@ pub fn read_log(path: &Path) -> Result<LoggedRun, LogError> {
     let summary = mcap::Summary::read(&bytes)
         .map_err(mcap_error("cannot read the summary"))?
         .ok_or_else(|| {
-            content("no summary section: the log was not finished (the process was killed?)".into())
+            content(
+                "no summary section: the log was not finished (its run was killed, or its disk \
+                 filled up: a streaming reader or `mcap recover` reads its complete chunks)"
+                    .into(),
+            )
         })?;
     let mut run = LoggedRun {
         path: path.to_path_buf(),

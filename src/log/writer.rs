@@ -9,12 +9,25 @@
 //! a pool of [`POOL_BATCHES`]: the hot loop never allocates, and a writer that falls behind
 //! makes the loop wait rather than letting memory grow.
 //!
+//! Where the file is: the log of `DIR/NAME.mcap` is written as `DIR/NAME.mcap.incomplete-<pid>`
+//! ([`crate::output::incomplete_path`]) and renamed to `DIR/NAME.mcap` once finished (flushed
+//! to the disk first). So a file at the final name is always a finished log, with its summary,
+//! and two runs can never write into one file; a name ending in `.incomplete-<pid>` is a run
+//! that was cut off, by process `<pid>`.
+//!
 //! What a crash can lose: on Ctrl-C, SIGTERM, divergence or an error the loop ends, and
 //! [`McapLog::finish`] (or `Drop`) drains the batches, writes `/run/status` and the
-//! `outcome` metadata, and finishes the file (summary, indexes, footer). A hard kill loses
-//! the open chunk (at most [`CHUNK_MAX_BYTES`] uncompressed and at most [`CHUNK_MAX_SIM_S`]
-//! of simulated time) and the batches in flight (at most `POOL_BATCHES` batches); everything
-//! before is in complete chunks that `mcap recover` reads.
+//! `outcome` metadata, finishes the file (summary, indexes, footer) and renames it. A hard
+//! kill leaves the `.incomplete-<pid>` file: it loses the open chunk (at most
+//! [`CHUNK_MAX_BYTES`] uncompressed and at most [`CHUNK_MAX_SIM_S`] of simulated time) and the
+//! batches in flight (at most `POOL_BATCHES` batches); everything before is in complete
+//! chunks that a streaming reader or `mcap recover` reads.
+//!
+//! A write that fails (a full disk, the file size limit, an I/O error) stops the run with
+//! [`LogError::Cut`], naming the file: the file is cut back to the end of its last complete
+//! chunk (which frees the disk space of the torn one) and ended there with the MCAP data-end
+//! record and footer, so any MCAP reader reads all of it; it has no summary (`millsim report`
+//! wants one; `mcap recover` writes a copy with one) and keeps the `.incomplete-<pid>` name.
 
 use super::scene::{frame_transforms, scene_update, FrameNames};
 use super::schema::{self, log_time_ns, proto};
@@ -23,6 +36,7 @@ use crate::emit::Scene;
 use crate::kinematics::{forward_kinematics, Kinematics};
 use crate::lockstep::{StepRecord, StepSink};
 use crate::model::RobotModel;
+use crate::output;
 use crate::sinks::tool_pose_errors;
 use foxglove::Encode;
 use mcap::records::{MessageHeader, Metadata};
@@ -32,9 +46,11 @@ use prost::Message;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 /// Steps per batch handed to the writer thread, at most.
@@ -91,6 +107,7 @@ impl LogCompression {
 
 /// What a log file is made from besides the steps.
 pub struct LogSettings {
+    /// The finished log (written as [`output::incomplete_path`] of it until then).
     pub path: PathBuf,
     /// The robot (for the link frames on `/tf` and the geometry on `/scene`).
     pub model: RobotModel,
@@ -315,8 +332,12 @@ impl McapLog {
         let steps_per_second = 1.0 / settings.plant_dt_s;
         let batch_steps =
             ((BATCH_MAX_SIM_S * steps_per_second).floor() as usize).clamp(1, BATCH_MAX_STEPS);
-        let encoder = Encoder::create(settings)?;
-        let path = encoder.path.clone();
+        let incomplete = output::incomplete_path(&settings.path);
+        let encoder = Encoder::create(settings).inspect_err(|_| {
+            // A log that could not even start holds nothing of the run.
+            let _ = std::fs::remove_file(&incomplete);
+        })?;
+        let path = encoder.final_path.clone();
         let (to_writer, from_loop) = mpsc::channel();
         let (give_back, free) = mpsc::sync_channel(POOL_BATCHES);
         let new_batch = || Batch {
@@ -344,6 +365,7 @@ impl McapLog {
         })
     }
 
+    /// The finished log's path (not yet there while the run goes on).
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -426,8 +448,17 @@ impl StepSink for McapLog {
 
 /// The writer thread's state: the MCAP writer, its channels, reusable messages.
 struct Encoder {
+    /// Where the bytes go until the log is finished: [`output::incomplete_path`].
     path: PathBuf,
-    writer: Writer<BufWriter<File>>,
+    /// Where the finished log goes.
+    final_path: PathBuf,
+    writer: Writer<BufWriter<LogFile>>,
+    /// File offset where the last complete chunk (or, before the first, the records ahead of
+    /// it) ends; shared with the [`LogFile`] the writer owns.
+    complete_end: Arc<AtomicU64>,
+    /// `/step` messages written, and how many of them are in complete chunks.
+    step_messages: u64,
+    steps_in_complete_chunks: u64,
     channels: Channels,
     sequences: [u32; 4],
     buf: Vec<u8>,
@@ -512,9 +543,74 @@ fn wrench(force: &Vector3<f64>, moment: &Vector3<f64>) -> Option<proto::Wrench> 
     })
 }
 
+/// The log's file under the MCAP writer, noting where complete chunks end.
+///
+/// The mcap crate (pinned at 0.26.0) finishes a chunk by seeking back to overwrite its
+/// placeholder header, then seeking to the end (`SeekFrom::End(0)`) to append again; it seeks
+/// the file to its end nowhere else (its other such seeks are into in-memory record buffers).
+/// Everything before the offset that seek returns is complete records (the `BufWriter` above
+/// flushes before any seek), so that is where a failed log is cut back to ([`Encoder::cut`]).
+struct LogFile {
+    file: File,
+    complete_end: Arc<AtomicU64>,
+    /// Tests only: the bytes the "disk" takes; a write past them fails with ENOSPC after
+    /// writing what fits, as a full file system does.
+    #[cfg(test)]
+    capacity: u64,
+}
+
+impl Write for LogFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        #[cfg(test)]
+        let buf = {
+            let room = self.capacity.saturating_sub(self.file.stream_position()?);
+            if room == 0 && !buf.is_empty() {
+                return Err(std::io::Error::from_raw_os_error(libc::ENOSPC));
+            }
+            &buf[..buf.len().min(usize::try_from(room).unwrap_or(usize::MAX))]
+        };
+        self.file.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Seek for LogFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        let offset = self.file.seek(pos)?;
+        if pos == SeekFrom::End(0) {
+            self.complete_end.store(offset, Ordering::Relaxed);
+        }
+        Ok(offset)
+    }
+}
+
+/// The MCAP data-end record (no data-section CRC: 0 says "not computed", which readers
+/// accept) and a footer saying there is no summary, then the closing magic: what ends a
+/// file cut back to its last complete chunk (MCAP spec, "Data End", "Footer").
+fn summaryless_end() -> Vec<u8> {
+    const DATA_END: u8 = 0x0F;
+    const FOOTER: u8 = 0x02;
+    let mut end = Vec::with_capacity(50);
+    end.push(DATA_END);
+    end.extend_from_slice(&4u64.to_le_bytes());
+    end.extend_from_slice(&0u32.to_le_bytes()); // data_section_crc
+    end.push(FOOTER);
+    end.extend_from_slice(&20u64.to_le_bytes());
+    end.extend_from_slice(&0u64.to_le_bytes()); // summary_start: no summary
+    end.extend_from_slice(&0u64.to_le_bytes()); // summary_offset_start
+    end.extend_from_slice(&0u32.to_le_bytes()); // summary_crc
+    end.extend_from_slice(mcap::MAGIC);
+    end
+}
+
 impl Encoder {
     fn create(settings: LogSettings) -> Result<Self, LogError> {
-        let path = settings.path;
+        let final_path = settings.path;
+        // Never the final name while writing: see the module docs.
+        let path = output::incomplete_path(&final_path);
         let mcap_error = |context| {
             let path = path.clone();
             move |source| LogError::Mcap {
@@ -535,6 +631,13 @@ impl Encoder {
             context: "cannot create the log file",
             source,
         })?;
+        let complete_end = Arc::new(AtomicU64::new(0));
+        let file = LogFile {
+            file,
+            complete_end: Arc::clone(&complete_end),
+            #[cfg(test)]
+            capacity: tests::DISK_CAPACITY.with(std::cell::Cell::get),
+        };
         let dof = settings.model.dof_count();
         let steps_per_second = 1.0 / settings.plant_dt_s;
         let chunk = ((estimated_bytes_per_step(dof) as f64 * steps_per_second * CHUNK_MAX_SIM_S)
@@ -607,6 +710,19 @@ impl Encoder {
                 })
                 .map_err(mcap_error("cannot attach a file"))?;
         }
+        // Schemas, channels, metadata and attachments are on the disk: a failure from here on
+        // keeps them (cut back to here at worst). Writes no byte (no chunk is open).
+        writer
+            .flush()
+            .map_err(mcap_error("cannot write the log's header"))?;
+        let written = std::fs::metadata(&path)
+            .map_err(|source| LogError::Io {
+                path: path.clone(),
+                context: "cannot read the log file's size",
+                source,
+            })?
+            .len();
+        complete_end.store(written, Ordering::Relaxed);
 
         let names = FrameNames::new(&settings.model);
         let scene_message = scene_update(
@@ -618,7 +734,11 @@ impl Encoder {
         let display_every = ((1.0 / (DISPLAY_RATE_HZ * settings.plant_dt_s)).round() as u64).max(1);
         Ok(Self {
             path,
+            final_path,
             writer,
+            complete_end,
+            step_messages: 0,
+            steps_in_complete_chunks: 0,
             channels: Channels {
                 step,
                 status,
@@ -640,13 +760,25 @@ impl Encoder {
         })
     }
 
-    /// The thread's body: steps until the end, then the status and the file's end.
+    /// The thread's body: steps until the end, then the status, the file's end and its
+    /// final name; a write that fails cuts the file back instead ([`Self::cut`]).
     fn run(
         mut self,
         from_loop: Receiver<ToWriter>,
         give_back: SyncSender<Batch>,
     ) -> Result<WrittenLog, LogError> {
         let cpu_start = crate::bench::thread_cpu_seconds();
+        match self.write_all(from_loop, give_back) {
+            Ok(()) => self.publish(cpu_start),
+            Err(error) => Err(self.cut(error)),
+        }
+    }
+
+    fn write_all(
+        &mut self,
+        from_loop: Receiver<ToWriter>,
+        give_back: SyncSender<Batch>,
+    ) -> Result<(), LogError> {
         let end = loop {
             match from_loop.recv() {
                 Ok(ToWriter::Steps(mut batch)) => {
@@ -678,14 +810,59 @@ impl Encoder {
         self.writer
             .finish()
             .map_err(mcap_error("cannot finish the file"))?;
-        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
+        Ok(())
+    }
+
+    /// The finished file onto the disk and to its final name.
+    fn publish(self, cpu_start: f64) -> Result<WrittenLog, LogError> {
+        let Self {
+            path,
+            final_path,
+            writer,
+            steps,
+            messages_written,
+            ..
+        } = self;
+        // `finish` flushed its writer, so this writes nothing more.
+        let log_file = writer.into_inner().into_inner().map_err(|e| LogError::Io {
+            path: path.clone(),
+            context: "cannot write the end of the log",
+            source: e.into_error(),
+        })?;
+        output::publish(&log_file.file, &path, &final_path)?;
+        let bytes = std::fs::metadata(&final_path).map_or(0, |m| m.len());
         Ok(WrittenLog {
-            path: self.path.clone(),
-            steps: self.steps,
-            messages: self.messages_written,
+            path: final_path,
+            steps,
+            messages: messages_written,
             bytes,
             writer_cpu_s: crate::bench::thread_cpu_seconds() - cpu_start,
         })
+    }
+
+    /// Ends a log whose write failed: cuts the file back to the end of its last complete
+    /// chunk, which frees the torn chunk's space on a full disk, and ends it there with the
+    /// data-end record and a footer (see the module docs). The file keeps its incomplete
+    /// name. Returns the error to report, which says what the file holds.
+    fn cut(self, error: LogError) -> LogError {
+        let complete_end = self.complete_end.load(Ordering::Relaxed);
+        // After a failed write the MCAP writer's state is unknown, so it must write nothing
+        // more: `into_inner` marks it finished without writing (its `Drop` then writes
+        // nothing either), `into_parts` drops what the BufWriter holds unwritten. The lz4
+        // stream of an open chunk may still write its end on the way out: it is cut below.
+        let (log_file, _unwritten) = self.writer.into_inner().into_parts();
+        let mut file = log_file.file;
+        let ended = file
+            .set_len(complete_end)
+            .and_then(|()| file.seek(SeekFrom::Start(complete_end)))
+            .and_then(|_| file.write_all(&summaryless_end()))
+            .and_then(|()| file.sync_all());
+        LogError::Cut {
+            path: self.path,
+            steps_kept: self.steps_in_complete_chunks,
+            cause: Box::new(error),
+            not_ended: ended.err(),
+        }
     }
 
     fn put(&mut self, channel_id: u16, seq: usize, log_time: u64) -> Result<(), LogError> {
@@ -697,13 +874,25 @@ impl Encoder {
         };
         self.sequences[seq] = self.sequences[seq].wrapping_add(1);
         self.messages_written += 1;
+        let chunk_end = self.complete_end.load(Ordering::Relaxed);
         self.writer
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| LogError::Mcap {
                 path: self.path.clone(),
                 context: "cannot write a message",
                 source,
-            })
+            })?;
+        self.note_complete_chunks(chunk_end);
+        Ok(())
+    }
+
+    /// After a write that may have finished a chunk (the offset was `chunk_end` before it):
+    /// when it did, every `/step` message written before is in complete chunks (a message
+    /// that overflows a chunk goes into the next one).
+    fn note_complete_chunks(&mut self, chunk_end: u64) {
+        if self.complete_end.load(Ordering::Relaxed) != chunk_end {
+            self.steps_in_complete_chunks = self.step_messages;
+        }
     }
 
     fn encode(buf: &mut Vec<u8>, message: &impl Message) {
@@ -772,6 +961,7 @@ impl Encoder {
         }
         Self::encode(&mut self.buf, &self.messages.step);
         self.put(self.channels.step, SEQ_STEP, log_time)?;
+        self.step_messages += 1;
 
         if s.step % self.display_every == 0 {
             if let Some(mut scene) = self.scene.take() {
@@ -819,6 +1009,8 @@ impl Encoder {
             ("steps_logged".to_string(), self.steps.to_string()),
             ("last_time_s".to_string(), self.last_time.to_string()),
         ]);
+        // Finishes the open chunk, which holds the last steps and `/run/status`.
+        let chunk_end = self.complete_end.load(Ordering::Relaxed);
         self.writer
             .write_metadata(&Metadata {
                 name: schema::METADATA_OUTCOME.into(),
@@ -828,7 +1020,9 @@ impl Encoder {
                 path: self.path.clone(),
                 context: "cannot write the outcome",
                 source,
-            })
+            })?;
+        self.note_complete_chunks(chunk_end);
+        Ok(())
     }
 }
 
@@ -839,9 +1033,95 @@ fn estimated_bytes_per_step(dof: usize) -> usize {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::model::robot_file;
+
+    thread_local! {
+        /// The "disk" the logs this thread creates are written to takes this many bytes
+        /// (see [`LogFile`]).
+        pub(in crate::log) static DISK_CAPACITY: std::cell::Cell<u64> =
+            const { std::cell::Cell::new(u64::MAX) };
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("millsim-writer-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_finished_log_is_renamed_into_place() {
+        let dir = scratch("finished");
+        let mut encoder = Encoder::create(settings(dir.join("run.mcap"))).unwrap();
+        let incomplete = encoder.path.clone();
+        assert!(incomplete.exists() && !dir.join("run.mcap").exists());
+        for k in 0..100 {
+            encoder.write_step(&sample(k)).unwrap();
+        }
+        encoder.writer.finish().unwrap();
+        let written = encoder.publish(0.0).unwrap();
+        assert_eq!(written.path, dir.join("run.mcap"));
+        assert!(!incomplete.exists());
+        let log = crate::log::read_log(&written.path).unwrap();
+        assert_eq!(log.steps(), 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_cuts_the_log_back_to_its_complete_chunks_and_ends_it() {
+        let dir = scratch("full");
+        // About three 1 MiB chunks (lz4 keeps ~90% of these bytes) and a torn fourth.
+        let capacity = 3 << 20;
+        DISK_CAPACITY.with(|c| c.set(capacity));
+        let created = Encoder::create(settings(dir.join("full.mcap")));
+        DISK_CAPACITY.with(|c| c.set(u64::MAX));
+        let mut encoder = created.unwrap();
+        let path = encoder.path.clone();
+        let error = (0..20_000)
+            .find_map(|k| encoder.write_step(&sample(k)).err())
+            .expect("the disk fills up");
+        let error = encoder.cut(error);
+        let message = error.to_string();
+        for part in [
+            &path.display().to_string(),
+            "No space left on device",
+            "the disk is full",
+            "steps 0 to",
+        ] {
+            assert!(message.contains(part), "no '{part}' in: {message}");
+        }
+        let LogError::Cut {
+            steps_kept,
+            not_ended: None,
+            ..
+        } = error
+        else {
+            panic!("not a cut log that was ended: {error:?}");
+        };
+        assert!(steps_kept > 1000, "{steps_kept} steps kept");
+
+        // The file is a whole MCAP file without a summary: a linear read goes through every
+        // record to the footer without an error, and holds exactly the steps said.
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() as u64 <= capacity);
+        assert!(mcap::Summary::read(&bytes).unwrap().is_none());
+        let mut step_times = Vec::new();
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            if message.channel.topic == schema::STEP {
+                step_times.push(message.log_time);
+            }
+        }
+        assert_eq!(step_times.len() as u64, steps_kept);
+        for (k, t) in step_times.iter().enumerate() {
+            assert_eq!(*t, log_time_ns(k as f64 * 1e-4), "step {k}");
+        }
+        assert!(!dir.join("full.mcap").exists(), "never at the final name");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn settings(path: PathBuf) -> LogSettings {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -952,7 +1232,7 @@ mod tests {
         }
         encoder.writer.finish().unwrap();
         let elapsed = start.elapsed().as_secs_f64();
-        let bytes = std::fs::metadata(dir.join("bench.mcap")).unwrap().len();
+        let bytes = encoder.publish(0.0).unwrap().bytes;
         println!(
             "{} steps: {:.2} us/step, {:.0} bytes/step",
             samples.len(),
