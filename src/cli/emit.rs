@@ -73,6 +73,8 @@ pub fn run(args: Args) -> Result<(), crate::Error> {
         }
         return Ok(());
     }
+    let mut outputs = crate::output::OutputDirs::default();
+    outputs.claim(&out_dir, "--out-dir")?;
     for path in emit::write_files(&file.robot, &emitted, &out_dir)? {
         println!("wrote {}", path.display());
     }

@@ -54,6 +54,7 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
+    crate::output::ignore_file_size_signal();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Crosscheck(args) => crosscheck::run(args),

@@ -4,6 +4,7 @@
 use super::run::{draw_fig7, print_comparison, print_run};
 use crate::log::read_log;
 use crate::metrics::RunMetrics;
+use crate::output::OutputDirs;
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -25,6 +26,23 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
+    let plot = (!args.no_plot).then(|| {
+        args.plot.clone().unwrap_or_else(|| {
+            args.logs[0]
+                .parent()
+                .unwrap_or(std::path::Path::new("."))
+                .join("fig7_joint_errors.png")
+        })
+    });
+    // Its files land in a run's directory (beside the logs by default): not while another
+    // command writes there.
+    let mut outputs = OutputDirs::default();
+    if let Some(json) = &args.json {
+        outputs.claim_parent_of(json, "--json")?;
+    }
+    if let Some(plot) = &plot {
+        outputs.claim_parent_of(plot, "--plot")?;
+    }
     let mut logs = Vec::new();
     let mut metrics: Vec<RunMetrics> = Vec::new();
     for path in &args.logs {
@@ -56,18 +74,11 @@ pub fn run(args: Args) -> Result<(), Error> {
             metrics.iter().map(|m| (m.controller.as_str(), m)).collect();
         let text = serde_json::to_string_pretty(&serde_json::json!({ "runs": runs }))
             .map_err(|e| Error::Usage(format!("cannot encode the metrics: {e}")))?;
-        std::fs::write(json, text + "\n")
-            .map_err(|e| Error::io(format!("cannot write {}", json.display()), e))?;
+        crate::output::write_file(json, (text + "\n").as_bytes())?;
         println!("wrote {}", json.display());
     }
-    if !args.no_plot {
-        let plot = args.plot.clone().unwrap_or_else(|| {
-            args.logs[0]
-                .parent()
-                .unwrap_or(std::path::Path::new("."))
-                .join("fig7_joint_errors.png")
-        });
-        draw_fig7(&logs, &plot)?;
+    if let Some(plot) = &plot {
+        draw_fig7(&logs, plot)?;
         println!("wrote {}", plot.display());
     }
     Ok(())

@@ -10,6 +10,7 @@ use crate::log::{
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::model::process::{process_from_table, MillingProcess};
 use crate::model::robot_file::{self, RobotFile};
+use crate::output::OutputDirs;
 use crate::path::{plan, PathSpec, PlannedPath};
 use crate::plant::{Bridge, MujocoPlant};
 use crate::report::joint_errors_plot::{plot_joint_errors, ErrorSeries, JointErrorsFigure};
@@ -114,6 +115,8 @@ pub(super) struct Prepared {
     pub mjcf: PathBuf,
     urdf: PathBuf,
     pub out: PathBuf,
+    /// The directories the command writes into (`out` first), locked against other runs.
+    pub outputs: OutputDirs,
     /// Who steps the plant (`--bridge`; [`Bridge::Direct`] unless told).
     pub bridge: Bridge,
 }
@@ -220,8 +223,9 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
     let spec = PathSpec::from_file(&file, &model_text)?;
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
 
-    std::fs::create_dir_all(&out)
-        .map_err(|e| Error::io(format!("cannot create {}", out.display()), e))?;
+    // Before anything is written there: another run writing into `out` is refused here.
+    let mut outputs = OutputDirs::default();
+    outputs.claim(&out, "--out")?;
     // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let scene = emit::scene_from_file(&file, &model_text)?;
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
@@ -235,6 +239,7 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
         mjcf,
         urdf,
         out,
+        outputs,
         bridge: Bridge::Direct,
     })
 }
@@ -461,8 +466,7 @@ fn write_metrics(prepared: &Prepared, runs: &[&Finished]) -> Result<PathBuf, Err
     let path = prepared.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&file)
         .map_err(|e| Error::Usage(format!("cannot encode the metrics: {e}")))?;
-    std::fs::write(&path, text + "\n")
-        .map_err(|e| Error::io(format!("cannot write {}", path.display()), e))?;
+    crate::output::write_file(&path, (text + "\n").as_bytes())?;
     Ok(path)
 }
 
@@ -625,12 +629,15 @@ fn default_log(prepared: &Prepared, controller: &str) -> PathBuf {
 pub fn run(args: RunArgs) -> Result<(), Error> {
     single_threaded_blas();
     install_interrupt_handler();
-    let prepared = prepare(&args.scenario)?;
+    let mut prepared = prepare(&args.scenario)?;
     let log = match (&args.log, args.no_log) {
         (_, true) => None,
         (Some(path), false) => Some(path.clone()),
         (None, false) => Some(default_log(&prepared, &args.controller)),
     };
+    if let Some(log) = &log {
+        prepared.outputs.claim_parent_of(log, "--log")?;
+    }
     let finished = run_controller_logged(
         &prepared,
         &args.controller,
@@ -654,7 +661,13 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
 pub fn compare(args: CompareArgs) -> Result<(), Error> {
     single_threaded_blas();
     install_interrupt_handler();
-    let prepared = prepare(&args.scenario)?;
+    let mut prepared = prepare(&args.scenario)?;
+    let plot = args
+        .plot
+        .clone()
+        .unwrap_or_else(|| prepared.out.join("fig7_joint_errors.png"));
+    // Claimed before the runs, so that a conflict stops the command before minutes of work.
+    prepared.outputs.claim_parent_of(&plot, "--plot")?;
     let mut runs: Vec<Finished> = Vec::new();
     for name in CONTROLLER_NAMES {
         let log = default_log(&prepared, name);
@@ -689,9 +702,6 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
             logs.push(logged);
         }
     }
-    let plot = args
-        .plot
-        .unwrap_or_else(|| prepared.out.join("fig7_joint_errors.png"));
     draw_fig7(&logs, &plot)?;
     println!("wrote {}", plot.display());
     Ok(())
