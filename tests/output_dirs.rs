@@ -1,0 +1,298 @@
+//! Runs that share an output directory, and files that are never left half written: a second
+//! run on a directory in use is refused naming the first (whose log stays whole), a finished
+//! command leaves no temporary file, and a write that fails (the file size limit here; a full
+//! disk when a small file system is given) names the log and keeps its complete part readable.
+
+mod common;
+use common::{millsim, scratch, text};
+
+use millsim::log::{read_log, schema};
+use millsim::output::LOCK_FILE;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A `millsim` child that is resumed and killed if the test ends without waiting for it, so
+/// that a failing test leaves no stopped process behind.
+struct Running(Option<Child>);
+
+impl Running {
+    fn signal(&self, signal: libc::c_int) {
+        if let Some(child) = &self.0 {
+            // SAFETY: kill(2) on our own child's PID; no memory is involved.
+            assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, signal) }, 0);
+        }
+    }
+
+    fn wait(mut self) -> Output {
+        let child = self.0.take().expect("waited once");
+        child.wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            // SAFETY: as in `signal`; the child is not reaped yet, so the PID is still its.
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGCONT) };
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The names in `dir`, sorted (hidden ones included).
+fn names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// Names that say a file was left half done (or a lock left held).
+fn leftovers(dir: &Path) -> Vec<String> {
+    names(dir)
+        .into_iter()
+        .filter(|n| n.contains(".tmp-") || n.contains(".incomplete-") || n == LOCK_FILE)
+        .collect()
+}
+
+/// Waits until `dir`'s lock file names `child` (it holds the directory), 120 s at most.
+fn wait_for_lock(child: &mut Child, dir: &Path) {
+    let record = format!("pid = {}", child.id());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !std::fs::read_to_string(dir.join(LOCK_FILE)).is_ok_and(|t| t.contains(&record)) {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the first run ended before it was seen holding {}",
+            dir.display()
+        );
+        assert!(
+            Instant::now() < deadline,
+            "the first run never took the lock"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn run_args(out: &Path) -> Vec<String> {
+    ["run", "--controller", "idpd", "--duration", "2", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect()
+}
+
+#[test]
+fn a_second_run_on_a_directory_in_use_is_refused_naming_the_first() {
+    let dir = scratch("output", "busy");
+    let out = dir.join("out");
+    let mut first = Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(run_args(&out))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_lock(&mut first, &out);
+    let first_pid = first.id();
+    let first = Running(Some(first));
+    // Stopped while it holds the directory, so that the second run meets it there however
+    // fast the machine is (a 2 s run takes a fraction of a second of wall time).
+    first.signal(libc::SIGSTOP);
+    let args = run_args(&out);
+    let second = millsim(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    first.signal(libc::SIGCONT);
+
+    let message = text(&second);
+    assert_eq!(second.status.code(), Some(1), "{message}");
+    for part in [
+        &format!("PID {first_pid}"),
+        &out.display().to_string(),
+        "--controller idpd --duration 2",
+        "Wait for it to end",
+        "another directory (--out)",
+    ] {
+        assert!(message.contains(part), "no '{part}' in: {message}");
+    }
+    assert!(!message.contains("wrote"), "{message}");
+
+    let first = first.wait();
+    assert!(first.status.success(), "{}", text(&first));
+    let log = read_log(&out.join("idpd.mcap")).unwrap();
+    assert_eq!(log.steps(), 20_000);
+    assert_eq!(log.outcome().unwrap().outcome, "completed");
+    assert_eq!(
+        names(&out),
+        [
+            "idpd.mcap",
+            "metrics.json",
+            "table1_milling_robot.urdf",
+            "table1_milling_robot.xml"
+        ],
+        "the lock file is removed, no temporary is left"
+    );
+    // Free again: a third run goes through.
+    let third = millsim(&[
+        "run",
+        "--controller",
+        "idpd",
+        "--duration",
+        "0.2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(third.status.success(), "{}", text(&third));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn compare_and_report_leave_no_temporary_file() {
+    let dir = scratch("output", "clean");
+    let out = dir.to_str().unwrap();
+    let compare = millsim(&[
+        "compare",
+        "--duration",
+        "0.05",
+        "--transient",
+        "0.02",
+        "--out",
+        out,
+    ]);
+    assert!(compare.status.success(), "{}", text(&compare));
+    let report = millsim(&[
+        "report",
+        dir.join("idpd.mcap").to_str().unwrap(),
+        "--json",
+        dir.join("report.json").to_str().unwrap(),
+    ]);
+    assert!(report.status.success(), "{}", text(&report));
+    assert_eq!(leftovers(&dir), Vec::<String>::new());
+    for name in [
+        "idpd.mcap",
+        "idpd-hc.mcap",
+        "metrics.json",
+        "fig7_joint_errors.png",
+        "report.json",
+    ] {
+        assert!(dir.join(name).is_file(), "no {name}: {:?}", names(&dir));
+    }
+    // The plot is a whole PNG (drawn in memory, written through a temporary name).
+    let png = std::fs::read(dir.join("fig7_joint_errors.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The `/step` log times of an MCAP file read linearly; fails on any unreadable record.
+fn step_times(path: &Path) -> Vec<u64> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == schema::STEP)
+        .map(|m| m.log_time)
+        .collect()
+}
+
+/// What a run whose log cannot be written whole must leave: exit 1 naming the cut file and
+/// `cause`, the file ending after its complete chunks (all of it readable, steps 0 to the
+/// number the message gives, without a gap), no final log, no metrics, no temporary file.
+fn check_cut_run(run: &Output, out: &Path, cause: &[&str]) {
+    let message = text(run);
+    assert_eq!(run.status.code(), Some(1), "{message}");
+    let cut: Vec<PathBuf> = names(out)
+        .iter()
+        .filter(|n| n.starts_with("idpd.mcap.incomplete-"))
+        .map(|n| out.join(n))
+        .collect();
+    assert_eq!(cut.len(), 1, "{:?}", names(out));
+    for part in cause.iter().copied().chain([
+        cut[0].to_str().unwrap(),
+        "cut after its last complete chunk",
+    ]) {
+        assert!(message.contains(part), "no '{part}' in: {message}");
+    }
+    let last: u64 = message
+        .split("holds steps 0 to ")
+        .nth(1)
+        .and_then(|rest| rest.split(';').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no step count in: {message}"));
+    let times = step_times(&cut[0]);
+    assert_eq!(times.len() as u64, last + 1);
+    assert!(times.len() > 1000, "{} steps", times.len());
+    // Simulated time in ns: steps of 0.1 ms (MuJoCo's summed time rounds to the ns).
+    assert!(times
+        .iter()
+        .enumerate()
+        .all(|(k, t)| t.abs_diff(k as u64 * 100_000) <= 1));
+    let message = read_log(&cut[0]).unwrap_err().to_string();
+    assert!(message.contains("no summary"), "{message}");
+    assert!(!out.join("idpd.mcap").exists());
+    assert!(!out.join("metrics.json").exists());
+    assert!(
+        !names(out).iter().any(|n| n.contains(".tmp-")),
+        "{:?}",
+        names(out)
+    );
+}
+
+#[test]
+fn a_file_size_limit_stops_the_run_naming_the_log_and_keeps_its_complete_chunks() {
+    // RLIMIT_FSIZE makes a write past it fail with EFBIG, as a full disk fails one with ENOSPC;
+    // millsim ignores SIGXFSZ, which would kill it otherwise (the test checks the exit code).
+    const LIMIT: libc::rlim_t = 3 << 20;
+    let dir = scratch("output", "limit");
+    let out = dir.join("out");
+    let mut command = Command::new(env!("CARGO_BIN_EXE_millsim"));
+    command.args([
+        "run",
+        "--controller",
+        "idpd",
+        "--duration",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // SAFETY: setrlimit is async-signal-safe, as a pre_exec closure must be.
+    unsafe {
+        command.pre_exec(|| {
+            let limit = libc::rlimit {
+                rlim_cur: LIMIT,
+                rlim_max: LIMIT,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    let run = command.output().unwrap();
+    check_cut_run(&run, &out, &["File too large", "ulimit -f"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+#[ignore = "needs MILLSIM_TEST_SMALL_FS: a directory on a file system of 2-4 MiB (a tmpfs)"]
+fn a_full_disk_stops_the_run_naming_the_log_and_keeps_its_complete_chunks() {
+    // For example, as root: mount -t tmpfs -o size=2m tmpfs /mnt/small.
+    let small = std::env::var_os("MILLSIM_TEST_SMALL_FS")
+        .map(PathBuf::from)
+        .expect("MILLSIM_TEST_SMALL_FS names a directory on a small file system");
+    let out = small.join(format!("millsim-full-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let run = millsim(&[
+        "run",
+        "--controller",
+        "idpd",
+        "--duration",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    check_cut_run(&run, &out, &["No space left on device", "the disk is full"]);
+    std::fs::remove_dir_all(&out).unwrap();
+}
