@@ -14,7 +14,7 @@
 //! to the disk first). So a file at the final name is always a finished log, with its summary,
 //! and two runs can never write into one file; a name ending in `.incomplete-<pid>` is a run
 //! that was cut off, by process `<pid>`. A previous log of the same name is removed when the
-//! new one starts (as it was truncated then before), so that its cost is not in the run's
+//! new one starts (where it used to be truncated), so that freeing it is not in the run's
 //! timed end. Finished chunks are handed to the disk as they are written
 //! (`sync_file_range`), so the fsync at the end waits for the last one only.
 //!
@@ -145,6 +145,7 @@ pub struct RunEnd {
 /// A finished log file.
 #[derive(Clone, Debug)]
 pub struct WrittenLog {
+    /// Its final name.
     pub path: PathBuf,
     /// Steps on `/step`.
     pub steps: u64,
@@ -319,7 +320,7 @@ enum ToWriter {
 
 /// The sink. Create with [`McapLog::start`], hand it to `lockstep::run`, then
 /// [`McapLog::finish`] with the outcome. Dropped unfinished (an early return), it still
-/// finishes the file, recording the outcome "error".
+/// finishes the file and renames it, recording the outcome "error".
 pub struct McapLog {
     path: PathBuf,
     current: Batch,
@@ -400,8 +401,10 @@ impl McapLog {
         Ok(())
     }
 
-    /// Writes the remaining steps, `/run/status` and the `outcome` metadata, and finishes
-    /// the file.
+    /// Writes the remaining steps, `/run/status` and the `outcome` metadata, finishes the
+    /// file and renames it to its final name ([`LogSettings::path`]). A write that failed
+    /// during the run is returned here as [`LogError::Cut`] (the file left cut, see the
+    /// module docs), unless the loop met it first.
     pub fn finish(mut self, end: RunEnd) -> Result<WrittenLog, LogError> {
         self.finish_with(end)
     }
