@@ -12,6 +12,7 @@
 //! - [`mismatch`]: the plant's robot as the nominal model plus the scenario's mismatch.
 //! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
+//! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
 //! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
@@ -30,6 +31,7 @@ pub mod log;
 pub mod metrics;
 pub mod mismatch;
 pub mod model;
+pub mod output;
 pub mod path;
 pub mod plant;
 pub mod report;
