@@ -26,6 +26,10 @@ pub struct Args {
     /// Directory the stored scenario's model path is relative to [default: models/]
     #[arg(long, value_name = "DIR")]
     model_dir: Option<PathBuf>,
+    /// Set a key of the stored scenario before the rerun, repeatable (`--set
+    /// sensing.mode=encoder`): how far the metrics move under a change, against the baseline
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<crate::scenario::overrides::Setting>,
     /// Output directory of the rerun [default: a temporary directory]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -152,10 +156,15 @@ pub fn run(args: Args) -> Result<(), Error> {
     baseline
         .scenario
         .validate(&args.baseline.display().to_string())?;
+    let scenario = crate::scenario::overrides::apply(
+        &baseline.scenario,
+        &args.set,
+        &args.baseline.display().to_string(),
+    )?;
     let scratch = args.out.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("millsim-check-{}", std::process::id()))
     });
-    let prepared = super::run::prepare_scenario(baseline.scenario.clone(), scratch.clone())?;
+    let prepared = super::run::prepare_scenario(scenario, scratch.clone())?;
     let mut all = Vec::new();
     for (name, base) in &baseline.runs {
         let now = run_controller(&prepared, name, interrupt_flag())?;

@@ -9,6 +9,7 @@ mod forces;
 mod path;
 mod report;
 mod run;
+mod study;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -44,6 +45,9 @@ enum Command {
     /// Run several controllers (default IDPD and IDPD-HC) on the scenario, compare them, draw
     /// the paper's Fig. 7.
     Compare(run::CompareArgs),
+    /// Every condition of a study directory (default models/studies/robustness) with every
+    /// controller: where IDPD-HC stops winning, and which estimator wins there.
+    Study(study::Args),
     /// Rerun the scenario of a metrics file and fail when a metric drifts (a CI gate).
     Check(check::Args),
     /// The tool path (inward spiral on the workpiece) and its inverse kinematics, checked.
@@ -64,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Compare(args) => run::compare(args),
         Command::Check(args) => check::run(args),
+        Command::Study(args) => study::run(args),
         Command::Path(args) => path::run(args),
         Command::Report(args) => report::run(args),
         Command::Bench(args) => bench::run(args),
