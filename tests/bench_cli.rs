@@ -60,6 +60,7 @@ fn the_report_has_every_row_and_each_lockstep_row_its_paired_ratio() {
         ("(b')", "direct bridge"),
         ("(c) ", "direct bridge"),
         ("(c) ", "python bridge"),
+        ("(e) ", "IDPD-DOB"),
     ] {
         let line = row(prefix, what);
         let (median, min, max) =
@@ -75,6 +76,7 @@ fn the_report_has_every_row_and_each_lockstep_row_its_paired_ratio() {
         "fastest run over fastest run",
         "plain-Python IDPD / direct lockstep",
         "RNEA per call",
+        "(e) realistic (encoder, low-pass, IDPD-DOB, log) / (b)",
     ] {
         assert!(report.contains(target), "no '{target}' in:\n{report}");
     }

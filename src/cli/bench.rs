@@ -10,6 +10,8 @@
 //!   the load reconstruction and the MCAP log (`crate::log`), per bridge;
 //! - (b') the same with the log's chunks uncompressed (what lz4 costs);
 //! - (c) the same without the log;
+//! - (e) the realistic loop: encoder sensing (2^20 counts, gear 100), q' through the
+//!   low-pass filter, `idpd-dob`, the lz4 log; its target is at most 1.1 times (b);
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
 
@@ -103,6 +105,7 @@ fn start_state(prepared: &Prepared) -> (Vec<f64>, Vec<f64>) {
 fn lockstep_run(
     prepared: &Prepared,
     plant: &mut MujocoPlant,
+    controller_name: &str,
     steps: usize,
     log: Option<(&Path, LogCompression)>,
 ) -> Result<RowTiming, Error> {
@@ -112,12 +115,12 @@ fn lockstep_run(
         plant_cutting,
         mut controller,
         mut sensing,
-    } = prepared.run_parts(CONTROLLER)?;
+    } = prepared.run_parts(controller_name)?;
     let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut logger = match log {
         Some((path, compression)) => {
-            let mut settings = log_settings(prepared, CONTROLLER, plant, path);
+            let mut settings = log_settings(prepared, controller_name, plant, path);
             settings.compression = compression;
             Some(McapLog::start(settings)?)
         }
@@ -206,12 +209,29 @@ enum Row {
         bridge: Bridge,
         log: Option<LogCompression>,
     },
+    /// (e): encoder, low-pass, IDPD-DOB, lz4 log, direct bridge.
+    Realistic,
+}
+
+/// The controller of the realistic row (e).
+const REALISTIC_CONTROLLER: &str = "idpd-dob";
+
+/// The sensing of the realistic row (e): a motor-side encoder and a filtered velocity.
+fn realistic_sensing() -> crate::sensing::SensingSection {
+    crate::sensing::SensingSection {
+        mode: crate::sensing::SensingMode::Encoder,
+        counts_per_rev: Some(crate::scenario::PerJoint::One(1_048_576.0)),
+        gear_ratio: Some(crate::scenario::PerJoint::One(100.0)),
+        velocity_estimate: Some(crate::sensing::EstimatorKind::Lowpass),
+        lowpass_cutoff_hz: Some(3000.0),
+        ..Default::default()
+    }
 }
 
 /// (a): the floor every ratio is taken against.
 const BARE: Row = Row::Bare { timer: false };
 
-const ROWS: [Row; 7] = [
+const ROWS: [Row; 8] = [
     BARE,
     Row::Bare { timer: true },
     Row::Lockstep {
@@ -234,6 +254,7 @@ const ROWS: [Row; 7] = [
         bridge: Bridge::Python,
         log: None,
     },
+    Row::Realistic,
 ];
 
 impl Row {
@@ -257,6 +278,9 @@ impl Row {
             Row::Lockstep { bridge, log: None } => {
                 format!("(c)  lockstep, {bridge} bridge: the same, no log")
             }
+            Row::Realistic => {
+                "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (lz4)".into()
+            }
         }
     }
 }
@@ -267,6 +291,8 @@ struct Plants {
     direct: MujocoPlant,
     python: MujocoPlant,
     q0: Vec<f64>,
+    /// The scenario with the realistic sensing of row (e).
+    realistic: Prepared,
 }
 
 impl Plants {
@@ -288,10 +314,28 @@ impl Plants {
                     Bridge::Python => &mut self.python,
                 };
                 timer_as_python_leaves_it(bridge)?;
-                let result = lockstep_run(prepared, plant, steps, compression.map(|c| (log, c)));
+                let result = lockstep_run(
+                    prepared,
+                    plant,
+                    CONTROLLER,
+                    steps,
+                    compression.map(|c| (log, c)),
+                );
                 if compression.is_some() {
                     let _ = std::fs::remove_file(log);
                 }
+                result
+            }
+            Row::Realistic => {
+                timer_as_python_leaves_it(Bridge::Direct)?;
+                let result = lockstep_run(
+                    &self.realistic,
+                    &mut self.direct,
+                    REALISTIC_CONTROLLER,
+                    steps,
+                    Some((log, LogCompression::Lz4)),
+                );
+                let _ = std::fs::remove_file(log);
                 result
             }
         }
@@ -305,6 +349,7 @@ fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
     lockstep_run(
         prepared,
         &mut plant,
+        CONTROLLER,
         steps,
         Some((&log, LogCompression::default())),
     )?;
@@ -399,11 +444,17 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     // before it: the ratio of the two adjacent runs, taken round by round, cancels a drift
     // slower than one pair, which the ratio of the rows' medians does not.
     let (q0, _) = start_state(&prepared);
+    let mut realistic_scenario = prepared.scenario.clone();
+    realistic_scenario.sensing = Some(realistic_sensing());
+    realistic_scenario.validate("the bench's realistic row")?;
+    let mut realistic = prepare_scenario(realistic_scenario, out.join("realistic"))?;
+    realistic.bridge = Bridge::Direct;
     let mut plants = Plants {
         bare: load_plant(&prepared, Bridge::Direct)?,
         direct: load_plant(&prepared, Bridge::Direct)?,
         python: load_plant(&prepared, Bridge::Python)?,
         q0: q0.clone(),
+        realistic,
     };
     let log = prepared.out.join("bench.mcap");
     progress("warm-up");
@@ -417,7 +468,9 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         progress(&format!("round {} of {repeats}", round + 1));
         for ((row, samples), paired) in ROWS.iter().zip(samples.iter_mut()).zip(&mut paired) {
             let partner = match row {
-                Row::Lockstep { .. } => Some(plants.run(&prepared, BARE, steps, &log)?),
+                Row::Lockstep { .. } | Row::Realistic => {
+                    Some(plants.run(&prepared, BARE, steps, &log)?)
+                }
                 Row::Bare { .. } => None,
             };
             let timing = plants.run(&prepared, *row, steps, &log)?;
@@ -608,6 +661,22 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         "  RNEA per call:                                              {rnea:.3} µs, {:.2} of mj_step (at most 0.5 µs: {})",
         rnea / bare.wall.median_us,
         verdict(rnea <= 0.5)
+    );
+    let realistic_index = ROWS.iter().position(|r| *r == Row::Realistic);
+    let realistic = row_timing(Row::Realistic);
+    let realistic_over_b = realistic.wall.median_us / direct_all.wall.median_us;
+    let realistic_over_b_cpu = realistic.cpu.median_us / direct_all.cpu.median_us;
+    let realistic_paired = realistic_index
+        .and_then(|i| paired[i])
+        .map_or(f64::NAN, |p| p.median_us)
+        / over_adjacent;
+    println!(
+        "  (e) realistic (encoder, low-pass, IDPD-DOB, log) / (b):   {realistic_over_b:.2} [{realistic_over_b_cpu:.2}] (at most 1.1: {})",
+        verdict(realistic_over_b <= 1.1)
+    );
+    println!(
+        "    the same, from the medians of the ratios to the adjacent bare runs: {realistic_paired:.2} (at most 1.1: {})",
+        verdict(realistic_paired <= 1.1)
     );
     if let Some((short, long)) = memory {
         let ratio = long as f64 / short as f64;
