@@ -8,12 +8,16 @@
 //!   body: combined with that body's inertia ([`RigidInertia::combined_with`]);
 //! - per joint: viscous friction (MuJoCo `damping`), Coulomb friction (`frictionloss`, a
 //!   constraint force of the solver) and rotor inertia (`armature`), written into the
-//!   plant's MJCF.
+//!   plant's MJCF;
+//! - elastic joints ([`plant_elasticity`]): motor and link coupled by a torsional spring and
+//!   damper, the rotor inertia and the friction on the motor side, the actuator on the motor
+//!   (`crate::emit::mjcf::to_string_with_elastic_joints`).
 //!
 //! With the Euler integrator MuJoCo integrates joint damping implicitly, so `qacc` after a
 //! step is no longer the acceleration that moved the state: the plant then reports
 //! `(q'_{k+1} - q'_k) / h` instead (`crate::plant`), and ideal sensing stays exact.
 
+use crate::emit::mjcf::ElasticJoint;
 use crate::model::{ModelError, RigidInertia, RobotModel};
 use crate::scenario::{PerJoint, PlantSection};
 
@@ -30,6 +34,8 @@ pub fn is_nominal(plant: &PlantSection) -> bool {
         viscous_friction_nms_per_rad,
         coulomb_friction_nm,
         armature_kg_m2,
+        joint_stiffness_nm_per_rad,
+        joint_spring_damping_nms_per_rad,
     } = plant;
     mass_scale.is_none()
         && com_scale.is_none()
@@ -40,6 +46,8 @@ pub fn is_nominal(plant: &PlantSection) -> bool {
         && viscous_friction_nms_per_rad.is_none()
         && coulomb_friction_nm.is_none()
         && armature_kg_m2.is_none()
+        && joint_stiffness_nm_per_rad.is_none()
+        && joint_spring_damping_nms_per_rad.is_none()
 }
 
 /// The per-joint values of `key`, or `default` for every joint, checked with `ok` (`rule`
@@ -222,7 +230,80 @@ fn read(plant: &PlantSection, n: usize, origin: &str) -> Result<Mismatch, ModelE
 
 /// Checks the mismatch keys for a robot of `n` joints.
 pub fn validate(plant: &PlantSection, n: usize, origin: &str) -> Result<(), ModelError> {
-    read(plant, n, origin).map(drop)
+    read(plant, n, origin)?;
+    plant_elasticity(plant, n, origin).map(drop)
+}
+
+/// The elastic joints of the plant, by dof (`None`: rigid). Empty when the scenario makes no
+/// joint elastic.
+pub fn plant_elasticity(
+    plant: &PlantSection,
+    n: usize,
+    origin: &str,
+) -> Result<Vec<Option<ElasticJoint>>, ModelError> {
+    let Some(stiffness) = &plant.joint_stiffness_nm_per_rad else {
+        if plant.joint_spring_damping_nms_per_rad.is_some() {
+            return Err(ModelError::BadValue {
+                path: origin.to_string(),
+                key: "plant.joint_spring_damping_nms_per_rad".into(),
+                value: "set".into(),
+                reason:
+                    "the spring damping needs plant.joint_stiffness_nm_per_rad (elastic joints)"
+                        .into(),
+            });
+        }
+        return Ok(Vec::new());
+    };
+    let stiffness = per_joint(
+        &Some(stiffness.clone()),
+        "plant.joint_stiffness_nm_per_rad",
+        n,
+        origin,
+        f64::INFINITY,
+        |v| v > 0.0,
+        "must be a positive stiffness, N*m/rad (inf keeps the joint rigid)",
+    )?;
+    let damping = per_joint(
+        &plant.joint_spring_damping_nms_per_rad,
+        "plant.joint_spring_damping_nms_per_rad",
+        n,
+        origin,
+        0.0,
+        non_negative,
+        "must be zero or a positive finite damping, N*m*s/rad",
+    )?;
+    let armature = per_joint(
+        &plant.armature_kg_m2,
+        "plant.armature_kg_m2",
+        n,
+        origin,
+        0.0,
+        non_negative,
+        "must be zero or a positive finite number",
+    )?;
+    let mut elastic = Vec::with_capacity(n);
+    for i in 0..n {
+        if stiffness[i].is_infinite() {
+            elastic.push(None);
+            continue;
+        }
+        if armature[i] <= 0.0 {
+            return Err(ModelError::BadValue {
+                path: origin.to_string(),
+                key: "plant.armature_kg_m2".into(),
+                value: armature[i].to_string(),
+                reason: format!(
+                    "joint {} is elastic: its motor side needs a rotor inertia > 0 (without one the spring would drive a massless rotor)",
+                    i + 1
+                ),
+            });
+        }
+        elastic.push(Some(ElasticJoint {
+            stiffness_nm_per_rad: stiffness[i],
+            damping_nms_per_rad: damping[i],
+        }));
+    }
+    Ok(elastic)
 }
 
 /// The plant's robot: `nominal` with the mismatch of `plant` applied. The nominal model's
@@ -285,6 +366,8 @@ mod tests {
             viscous_friction_nms_per_rad: None,
             coulomb_friction_nm: None,
             armature_kg_m2: None,
+            joint_stiffness_nm_per_rad: None,
+            joint_spring_damping_nms_per_rad: None,
         }
     }
 

@@ -49,6 +49,8 @@ fn nominal_section() -> PlantSection {
         viscous_friction_nms_per_rad: None,
         coulomb_friction_nm: None,
         armature_kg_m2: None,
+        joint_stiffness_nm_per_rad: None,
+        joint_spring_damping_nms_per_rad: None,
     }
 }
 
@@ -251,4 +253,69 @@ fn the_payload_changes_the_plants_mass_matrix_by_its_jacobian_term() {
     assert!(expected.amax() > 1.0);
     // The controllers keep the nominal model: the file's robot is unchanged.
     assert_eq!(file().robot, nominal);
+}
+
+/// Elastic joints (motor and link coupled by a spring, the rotor inertia on the motor side):
+/// started at the springs' static deflection, `delta = -G(q) / k`, and driven with the
+/// gravity torque of the link at q, the robot stays where it is: the split of each joint
+/// into motor and deflection, the initial state and the actuator on the motor agree.
+///
+/// Bound 1e-7 rad over 0.1 s: the motor bodies' own mass (1e-6 kg each, MuJoCo needs one) is
+/// not in our gravity torque, ~2e-5 N*m on rotors of >= 1 kg*m^2, so at most ~1e-5 rad/s^2
+/// and 5e-8 rad after 0.1 s. Started with the springs at rest instead, the links would sag by
+/// G / k ~ 1e-3 rad.
+#[test]
+fn elastic_joints_start_at_their_static_deflection_and_hold_under_gravity_torque() {
+    use millsim::dynamics::gravity_forces;
+    use millsim::lockstep::coordinates::PlantCoordinates;
+    let stiffness = [5e6, 5e6, 3e6, 5e5, 5e5, 2e5];
+    let mut section = nominal_section();
+    section.armature_kg_m2 = Some(PerJoint::Each(vec![20.0, 20.0, 10.0, 2.0, 2.0, 1.0]));
+    section.joint_stiffness_nm_per_rad = Some(PerJoint::Each(stiffness.to_vec()));
+    let file = file();
+    let scene = emit::scene_from_file(&file, MODEL).unwrap();
+    let elastic = millsim::mismatch::plant_elasticity(&section, 6, "test").unwrap();
+    let robot = plant_model(&file.robot, &section, "test").unwrap();
+    let text = emit::mjcf::to_string_with_elastic_joints(
+        &robot,
+        &scene,
+        &EmitOptions::default(),
+        "test",
+        &elastic,
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("millsim-mismatch-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("elastic.xml");
+    std::fs::write(&path, text).unwrap();
+    let mut plant = MujocoPlant::load_mjcf(&path).unwrap();
+    plant.set_timestep(DT).unwrap();
+    assert_eq!(plant.info().nv, 12, "a motor and a deflection per joint");
+    let mut coordinates = PlantCoordinates::of(&file.robot, &plant).unwrap();
+    assert!(!coordinates.is_rigid());
+    let deflection = coordinates
+        .static_deflection(&mut plant, &Q0, &stiffness)
+        .unwrap();
+    assert!(deflection.iter().any(|d| d.abs() > 1e-4), "{deflection:?}");
+    let (q_plant, qd_plant) = coordinates.plant_state(&Q0, &[0.0; 6], Some(&deflection));
+    plant.reset(&q_plant, &qd_plant).unwrap();
+    let nominal = file.robot.clone();
+    let gravity = gravity_forces(&nominal, &mut Dynamics::new(&nominal), &Q0).to_vec();
+    let (mut q, mut qd, mut qdd, mut motor) = ([0.0; 6], [0.0; 6], [0.0; 6], [0.0; 6]);
+    let mut load = [0.0; 6];
+    let mut worst: f64 = 0.0;
+    for _ in 0..1000 {
+        let sensors = plant.begin_step().unwrap().clone();
+        coordinates.joints_from_plant(&sensors, &mut q, &mut qd, &mut qdd, &mut motor);
+        for i in 0..6 {
+            worst = worst.max((q[i] - Q0[i]).abs());
+            // The encoder's angle is the motor's, behind the link by the deflection.
+            assert!((motor[i] - (q[i] - deflection[i])).abs() < 1e-7);
+        }
+        coordinates
+            .tool_wrench_generalized_force(&plant, &Wrench::default(), &mut load)
+            .unwrap();
+        plant.finish_step(&gravity, &Wrench::default()).unwrap();
+    }
+    assert!(worst < 1e-7, "the links moved by {worst:e} rad");
 }

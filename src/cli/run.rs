@@ -129,6 +129,9 @@ pub(super) struct Prepared {
     /// The MJCF the plant loads: `mjcf` itself, or the nominal model with the scenario's
     /// plant mismatch (`DIR/<robot>_plant.xml`).
     pub plant_mjcf: PathBuf,
+    /// The plant's spring stiffness per joint when it has elastic joints (`inf`: rigid),
+    /// N*m/rad; empty otherwise.
+    pub joint_stiffness: Vec<f64>,
     pub out: PathBuf,
     /// The directories the command writes into (`out` first), locked against other runs.
     pub outputs: OutputDirs,
@@ -186,6 +189,7 @@ impl Prepared {
             steps,
             control_period_steps: s.timing.control_period_steps,
             initial_offset: &s.start.initial_offset_rad,
+            joint_stiffness: &self.joint_stiffness,
         }
     }
 }
@@ -261,16 +265,27 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
     let scene = emit::scene_from_file(&file, &model_text)?;
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
     let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, &out)?;
+    let elastic =
+        crate::mismatch::plant_elasticity(&scenario.plant, file.robot.dof_count(), "the scenario")?;
+    let joint_stiffness: Vec<f64> = if elastic.iter().any(Option::is_some) {
+        elastic
+            .iter()
+            .map(|e| e.map_or(f64::INFINITY, |e| e.stiffness_nm_per_rad))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let plant_mjcf = if crate::mismatch::is_nominal(&scenario.plant) {
         mjcf.clone()
     } else {
         let plant_robot =
             crate::mismatch::plant_model(&file.robot, &scenario.plant, "the scenario")?;
-        let text = emit::mjcf::to_string(
+        let text = emit::mjcf::to_string_with_elastic_joints(
             &plant_robot,
             &scene,
             &EmitOptions::default(),
             &format!("{model_text} with the scenario's plant mismatch"),
+            &elastic,
         )?;
         let path = out.join(format!("{}_plant.xml", file.robot.name));
         crate::output::atomic::write_file(&path, text.as_bytes())?;
@@ -285,6 +300,7 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
         mjcf,
         urdf,
         plant_mjcf,
+        joint_stiffness,
         out,
         outputs,
         bridge: Bridge::Direct,

@@ -36,12 +36,46 @@ const FRAME_SITE_RADIUS_M: f64 = 0.01;
 const RGBA_TOOL_TIP: [f64; 4] = [0.9, 0.1, 0.1, 1.0];
 const RGBA_FRAME: [f64; 4] = [0.2, 0.6, 0.9, 0.6];
 
+/// A joint made elastic in the plant: motor and link coupled by a torsional spring and
+/// damper (the gear), the motor driven by the actuator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ElasticJoint {
+    /// k, N*m/rad.
+    pub stiffness_nm_per_rad: f64,
+    /// c of the spring, N*m*s/rad.
+    pub damping_nms_per_rad: f64,
+}
+
+/// Suffix of the motor-side body and joint of an elastic joint (`joint3_motor`).
+pub const MOTOR_SUFFIX: &str = "_motor";
+/// Mass and principal moment of the motor-side body: MuJoCo refuses a moving body without
+/// mass; the rotor's inertia is the joint's armature, so the body itself carries next to
+/// nothing (1e-6 kg and 1e-9 kg*m^2 against rotor inertias of 1..20 kg*m^2).
+const MOTOR_BODY_MASS_KG: f64 = 1e-6;
+const MOTOR_BODY_INERTIA_KG_M2: f64 = 1e-9;
+
 /// MJCF of `model` with `scene`. `source` names the model file in the header comment.
 pub fn to_string(
     model: &RobotModel,
     scene: &Scene,
     options: &EmitOptions,
     source: &str,
+) -> Result<String, EmitError> {
+    to_string_with_elastic_joints(model, scene, options, source, &[])
+}
+
+/// [`to_string`] with the joints of `elastic` (indexed by dof; `None` or missing: rigid)
+/// split in two. Such a joint is a motor-side body `<link>_motor` on the joint frame with a
+/// hinge `<joint>_motor` (the model's range, armature, damping and friction loss: the rotor
+/// and the gear's friction) driven by the actuator, and the link body on the same frame with
+/// the hinge `<joint>` measuring the spring's deflection (`stiffness`, spring `damping`,
+/// `springref` 0, unlimited). The link's angle is the sum of the two.
+pub fn to_string_with_elastic_joints(
+    model: &RobotModel,
+    scene: &Scene,
+    options: &EmitOptions,
+    source: &str,
+    elastic: &[Option<ElasticJoint>],
 ) -> Result<String, EmitError> {
     check_model_and_scene(model, scene)?;
     if !(options.timestep_s.is_finite() && options.timestep_s > 0.0) {
@@ -84,17 +118,22 @@ pub fn to_string(
         write_box(&mut w, b)?;
     }
     let children = children_of(model);
+    let joints = Joints { model, elastic };
     for root in (0..model.bodies.len()).filter(|&i| model.bodies[i].parent.is_none()) {
-        write_body(&mut w, model, scene, &children, root)?;
+        write_body(&mut w, &joints, scene, &children, root)?;
     }
     w.close(); // worldbody
 
     w.open(Element::new("actuator"))?;
     for body in model.bodies.iter().filter(|b| b.dof.is_some()) {
+        let driven = match joints.elastic_of(body) {
+            Some(_) => format!("{}{MOTOR_SUFFIX}", body.joint.name),
+            None => body.joint.name.clone(),
+        };
         w.empty(
             Element::new("motor")
                 .attr("name", body.joint.name.as_str())
-                .attr("joint", body.joint.name.as_str())
+                .attr("joint", driven.as_str())
                 .num("gear", 1.0)
                 .attr("ctrllimited", "false")
                 .attr("forcelimited", "false"),
@@ -112,17 +151,39 @@ fn with_pose(element: Element, pose: &Isometry3<f64>) -> Element {
         .nums("quat", &[q.w, q.i, q.j, q.k])
 }
 
+/// The model and which of its joints are elastic.
+struct Joints<'a> {
+    model: &'a RobotModel,
+    elastic: &'a [Option<ElasticJoint>],
+}
+
+impl Joints<'_> {
+    fn elastic_of(&self, body: &crate::model::Body) -> Option<ElasticJoint> {
+        body.dof
+            .and_then(|dof| self.elastic.get(dof).copied().flatten())
+    }
+}
+
 fn write_body(
     w: &mut XmlWriter,
-    model: &RobotModel,
+    joints: &Joints,
     scene: &Scene,
     children: &[Vec<usize>],
     index: usize,
 ) -> Result<(), EmitError> {
+    let model = joints.model;
     let body = &model.bodies[index];
+    let elastic = joints.elastic_of(body);
+    if let Some(spring) = elastic {
+        write_motor_side(w, body, spring)?;
+    }
     w.open(with_pose(
         Element::new("body").attr("name", body.name.as_str()),
-        &body.parent_from_joint,
+        &match elastic {
+            // Inside the motor-side body, which sits on the joint frame.
+            Some(_) => Isometry3::identity(),
+            None => body.parent_from_joint,
+        },
     ))?;
     let inertia = &body.inertia;
     let i = &inertia.inertia_about_com;
@@ -149,7 +210,19 @@ fn write_body(
         JointKind::Prismatic { axis, limits_m } => (Some("slide"), Some(axis), *limits_m),
         JointKind::Fixed => (None, None, None),
     };
-    if let (Some(kind), Some(axis)) = (kind, axis) {
+    if let (Some(kind), Some(axis), Some(spring)) = (kind, axis, elastic) {
+        w.empty(
+            Element::new("joint")
+                .attr("name", joint.name.as_str())
+                .attr("type", kind)
+                .nums("axis", axis.as_slice())
+                .attr("limited", "false")
+                .attr("actuatorfrclimited", "false")
+                .num("stiffness", spring.stiffness_nm_per_rad)
+                .num("springref", 0.0)
+                .num("damping", spring.damping_nms_per_rad),
+        )?;
+    } else if let (Some(kind), Some(axis)) = (kind, axis) {
         let mut element = Element::new("joint")
             .attr("name", joint.name.as_str())
             .attr("type", kind)
@@ -198,10 +271,65 @@ fn write_body(
         write_box(w, b)?;
     }
     for &child in &children[index] {
-        write_body(w, model, scene, children, child)?;
+        write_body(w, joints, scene, children, child)?;
     }
     w.close();
+    if elastic.is_some() {
+        w.close(); // the motor-side body
+    }
     Ok(())
+}
+
+/// Opens the motor-side body of an elastic joint: on the joint frame, the rotor's hinge with
+/// the model's range and passive terms.
+fn write_motor_side(
+    w: &mut XmlWriter,
+    body: &crate::model::Body,
+    spring: ElasticJoint,
+) -> Result<(), EmitError> {
+    let joint = &body.joint;
+    let (kind, axis, limits) = match &joint.kind {
+        JointKind::Revolute { axis, limits_rad } => ("hinge", axis, *limits_rad),
+        JointKind::Prismatic { axis, limits_m } => ("slide", axis, *limits_m),
+        JointKind::Fixed => return Ok(()),
+    };
+    if !(spring.stiffness_nm_per_rad.is_finite() && spring.stiffness_nm_per_rad > 0.0) {
+        return Err(EmitError::BadOption {
+            key: "stiffness",
+            value: spring.stiffness_nm_per_rad.to_string(),
+            reason: format!(
+                "joint '{}': an elastic joint needs a positive finite stiffness",
+                joint.name
+            ),
+        });
+    }
+    w.open(with_pose(
+        Element::new("body").attr("name", format!("{}{MOTOR_SUFFIX}", body.name)),
+        &body.parent_from_joint,
+    ))?;
+    w.empty(
+        Element::new("inertial")
+            .nums("pos", &[0.0, 0.0, 0.0])
+            .num("mass", MOTOR_BODY_MASS_KG)
+            .nums("diaginertia", &[MOTOR_BODY_INERTIA_KG_M2; 3]),
+    )?;
+    let mut element = Element::new("joint")
+        .attr("name", format!("{}{MOTOR_SUFFIX}", joint.name))
+        .attr("type", kind)
+        .nums("axis", axis.as_slice());
+    element = match limits {
+        Some((lower, upper)) => element
+            .attr("limited", "true")
+            .nums("range", &[lower, upper]),
+        None => element.attr("limited", "false"),
+    };
+    w.empty(
+        element
+            .attr("actuatorfrclimited", "false")
+            .num("armature", joint.passive.armature)
+            .num("damping", joint.passive.damping)
+            .num("frictionloss", joint.passive.friction),
+    )
 }
 
 fn visual(element: Element) -> Element {

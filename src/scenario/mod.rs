@@ -110,9 +110,17 @@ pub struct PlantSection {
     /// Coulomb joint friction, N*m (MuJoCo frictionloss).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coulomb_friction_nm: Option<PerJoint>,
-    /// Rotor inertia reflected to the joint, kg*m^2 (MuJoCo armature).
+    /// Rotor inertia reflected to the joint, kg*m^2 (MuJoCo armature; on the motor side of
+    /// an elastic joint).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub armature_kg_m2: Option<PerJoint>,
+    /// Elastic joints: the torsional stiffness between motor and link, N*m/rad (`inf`: that
+    /// joint stays rigid). An elastic joint needs a rotor inertia (`armature_kg_m2` > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_stiffness_nm_per_rad: Option<PerJoint>,
+    /// The damping of that spring, N*m*s/rad (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_spring_damping_nms_per_rad: Option<PerJoint>,
 }
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]

@@ -243,9 +243,10 @@ impl JointSensing {
         &self.measured
     }
 
-    /// The measurement of the step from the plant's true q, q' and previous q''.
+    /// The measurement of the step from the plant's true q, q' and previous q'', and the
+    /// motor angles the encoder sits on (the link's q for a rigid joint)
     /// ([`JointSensing::measured`] then holds it).
-    pub fn measure(&mut self, q: &[f64], qd: &[f64], qdd_last: &[f64]) {
+    pub fn measure(&mut self, q: &[f64], qd: &[f64], qdd_last: &[f64], motor_angle: &[f64]) {
         let m = &mut self.measured;
         let chain = match &mut self.stage {
             Stage::Ideal => {
@@ -261,7 +262,7 @@ impl JointSensing {
             .delay
             .pop_front()
             .unwrap_or_else(|| vec![0.0; q.len()]);
-        chain.encoder.read(q, &mut chain.reading);
+        chain.encoder.read(motor_angle, &mut chain.reading);
         slot.copy_from_slice(&chain.reading);
         chain.delay.push_back(slot);
         let h = chain.h;
@@ -317,7 +318,7 @@ mod tests {
         sensing.reset(&[q], &[v]);
         let mut previous_acceleration = 0.0;
         for k in 0..5000 {
-            sensing.measure(&[q], &[v], &[previous_acceleration]);
+            sensing.measure(&[q], &[v], &[previous_acceleration], &[q]);
             let m = sensing.measured().clone();
             // y ~ 1 rad: rounding 1.1e-16 becomes 2.2e-12 rad/s in v and 4.4e-8 rad/s^2 in a.
             assert!((m.qd[0] - v).abs() < 1e-11, "step {k}: {} vs {v}", m.qd[0]);
@@ -336,7 +337,7 @@ mod tests {
         let mut sensing = JointSensing::new(Some(&section), 1, 1e-3, "test").unwrap();
         sensing.reset(&[0.0], &[0.0]);
         for k in 0..10 {
-            sensing.measure(&[k as f64], &[0.0], &[0.0]);
+            sensing.measure(&[k as f64], &[0.0], &[0.0], &[k as f64]);
             let m = sensing.measured();
             let expected = if k >= 3 { (k - 3) as f64 } else { 0.0 };
             assert_eq!(m.q[0], expected);

@@ -16,6 +16,8 @@
 //! generalized force the plant applied, `Q_{k-1} = -J_E(q_{k-1})^T W_{k-1}`, which the plant
 //! computes from its own joint axes ([`MujocoPlant::tool_wrench_generalized_force`]).
 
+pub mod coordinates;
+
 use crate::control::{Controller, Desired, LastStep, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
 use crate::model::RobotModel;
@@ -23,6 +25,7 @@ use crate::path::{JointReference, PlannedPath};
 use crate::plant::{MujocoPlant, PlantError};
 use crate::sensing::{JointSensing, MeasuredJoints};
 use crate::spatial::Wrench;
+use coordinates::PlantCoordinates;
 use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -36,6 +39,10 @@ pub struct RunSetup<'a> {
     pub control_period_steps: u32,
     /// q(0) = q_d(0) - offset.
     pub initial_offset: &'a [f64],
+    /// The spring stiffness of each joint of a plant with elastic joints, N*m/rad (`inf`:
+    /// rigid); empty for a rigid plant. The run starts with every spring at its static
+    /// deflection.
+    pub joint_stiffness: &'a [f64],
 }
 
 /// Everything one step produced, for the sinks.
@@ -112,14 +119,26 @@ pub fn run(
 ) -> Result<Outcome, crate::Error> {
     let model = setup.model;
     let n = model.dof_count();
-    check_layout(model, plant)?;
+    let mut coordinates = PlantCoordinates::of(model, plant)?;
     let (_, start) = setup.path.reference(0.0);
     let q0: Vec<f64> = (0..n)
         .map(|i| start.q[i] - setup.initial_offset[i])
         .collect();
     let qd0: Vec<f64> = (0..n).map(|i| start.qd[i]).collect();
-    plant.reset(&q0, &qd0)?;
-    sensing.reset(&q0, &qd0);
+    let deflection = if coordinates.is_rigid() {
+        None
+    } else {
+        Some(coordinates.static_deflection(plant, &q0, setup.joint_stiffness)?)
+    };
+    let (plant_q0, plant_qd0) = coordinates.plant_state(&q0, &qd0, deflection.as_deref());
+    plant.reset(&plant_q0, &plant_qd0)?;
+    let mut motor_angle = vec![0.0; n];
+    // What the encoder reads at the start: the motor angles.
+    let motor0: Vec<f64> = match &deflection {
+        Some(d) => (0..n).map(|i| q0[i] - d[i]).collect(),
+        None => q0.clone(),
+    };
+    sensing.reset(&motor0, &qd0);
 
     let mut torque = vec![0.0; n];
     let mut true_load = vec![0.0; n];
@@ -148,11 +167,9 @@ pub fn run(
             Err(e) => return Err(e.into()),
         };
         let time = sensors.time;
-        q.copy_from_slice(&sensors.q);
-        qd.copy_from_slice(&sensors.qd);
-        qdd_last.copy_from_slice(&sensors.qdd_last);
+        coordinates.joints_from_plant(sensors, &mut q, &mut qd, &mut qdd_last, &mut motor_angle);
         let tool_actual = sensors.world_from_tool;
-        sensing.measure(&q, &qd, &qdd_last);
+        sensing.measure(&q, &qd, &qdd_last, &motor_angle);
         let measured = sensing.measured();
         if let Some(last) = last_step.as_mut() {
             last.qdd.copy_from_slice(&measured.qdd_last);
@@ -200,7 +217,7 @@ pub fn run(
             .plant_cutting
             .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool));
         // Q = -J_E^T W as the plant applies it: MuJoCo's joint axes at this step's state.
-        plant.tool_wrench_generalized_force(&true_wrench, &mut true_load)?;
+        coordinates.tool_wrench_generalized_force(plant, &true_wrench, &mut true_load)?;
         for value in true_load.iter_mut() {
             *value = -*value;
         }
@@ -300,17 +317,4 @@ pub fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
         .zip(b)
         .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
     error / scale
-}
-
-fn check_layout(model: &RobotModel, plant: &MujocoPlant) -> Result<(), crate::Error> {
-    let ours = model.dof_joint_names();
-    let theirs = &plant.info().joint_names;
-    if ours.len() != theirs.len() || ours.iter().zip(theirs).any(|(a, b)| a != b) {
-        return Err(crate::Error::CheckFailed(format!(
-            "the plant's joints ({}) are not the model's ({}) in the same order: load the MJCF emitted from this model",
-            theirs.join(", "),
-            ours.join(", ")
-        )));
-    }
-    Ok(())
 }
