@@ -280,6 +280,25 @@ fn bad_sensing_mismatch_and_set_values_are_refused_by_key() {
             vec!["controller.rls_forgetting=1.5"],
             "controller.rls_forgetting",
         ),
+        (
+            vec![
+                "plant.joint_stiffness_nm_per_rad=-1",
+                "plant.armature_kg_m2=1",
+            ],
+            "plant.joint_stiffness_nm_per_rad",
+        ),
+        (
+            vec!["plant.joint_stiffness_nm_per_rad=1e6"],
+            "plant.armature_kg_m2",
+        ),
+        (
+            vec!["plant.joint_spring_damping_nms_per_rad=10"],
+            "plant.joint_spring_damping_nms_per_rad",
+        ),
+        (
+            vec!["sensing.mode=encoder", "sensing.velocity_estimate=magic"],
+            "sensing.velocity_estimate",
+        ),
         (vec!["timing.nosuch=1"], "timing.nosuch"),
         (vec!["nosuch.key=1"], "nosuch.key"),
     ] {
@@ -295,6 +314,42 @@ fn bad_sensing_mismatch_and_set_values_are_refused_by_key() {
         assert_eq!(message.trim().lines().count(), 1, "one line: {message}");
         assert!(!message.contains("panicked"), "{message}");
     }
+    // `check --set` edits the stored scenario with the same checks.
+    let baseline = dir.join("baseline");
+    let run = millsim(&[
+        "run",
+        "--controller",
+        "idpd",
+        "--duration",
+        "0.02",
+        "--transient",
+        "0.01",
+        "--no-log",
+        "--out",
+        baseline.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let metrics = baseline.join("metrics.json");
+    let output = millsim(&[
+        "check",
+        "--baseline",
+        metrics.to_str().unwrap(),
+        "--set",
+        "sensing.moed=encoder",
+    ]);
+    let message = String::from_utf8_lossy(&output.stderr).to_string();
+    assert_eq!(output.status.code(), Some(1), "{}", text(&output));
+    assert!(message.contains("sensing.moed"), "{message}");
+    // ... and a real change drifts: friction in the plant moves IDPD's metrics.
+    let output = millsim(&[
+        "check",
+        "--baseline",
+        metrics.to_str().unwrap(),
+        "--set",
+        "plant.viscous_friction_nms_per_rad=500",
+    ]);
+    assert_eq!(output.status.code(), Some(1), "{}", text(&output));
+    assert!(text(&output).contains("drifted"), "{}", text(&output));
     // Not KEY=VALUE: a usage error of the command line (exit 2).
     let output = millsim(&["run", "--set", "sensing.mode", "--no-log", "--out", out]);
     assert_eq!(output.status.code(), Some(2), "{}", text(&output));
