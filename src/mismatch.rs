@@ -355,20 +355,7 @@ mod tests {
     }
 
     fn section() -> PlantSection {
-        PlantSection {
-            cutting_case: 1,
-            mass_scale: None,
-            com_scale: None,
-            inertia_scale: None,
-            payload_mass_kg: None,
-            payload_com_m: None,
-            payload_inertia_kg_m2: None,
-            viscous_friction_nms_per_rad: None,
-            coulomb_friction_nm: None,
-            armature_kg_m2: None,
-            joint_stiffness_nm_per_rad: None,
-            joint_spring_damping_nms_per_rad: None,
-        }
+        PlantSection::nominal(1)
     }
 
     #[test]

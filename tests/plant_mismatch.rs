@@ -38,20 +38,7 @@ const Q0: [f64; 6] = [-0.377, -1.405, 0.544, 1.823, -1.853, -0.824];
 const DT: f64 = 1e-4;
 
 fn nominal_section() -> PlantSection {
-    PlantSection {
-        cutting_case: 1,
-        mass_scale: None,
-        com_scale: None,
-        inertia_scale: None,
-        payload_mass_kg: None,
-        payload_com_m: None,
-        payload_inertia_kg_m2: None,
-        viscous_friction_nms_per_rad: None,
-        coulomb_friction_nm: None,
-        armature_kg_m2: None,
-        joint_stiffness_nm_per_rad: None,
-        joint_spring_damping_nms_per_rad: None,
-    }
+    PlantSection::nominal(1)
 }
 
 fn file() -> RobotFile {
@@ -138,29 +125,46 @@ fn closed_loop(plant: &mut MujocoPlant, steps: usize) -> Vec<Step> {
     out
 }
 
-#[test]
-fn viscous_friction_is_the_load_idpd_hc_reconstructs() {
-    let damping = [80.0, 80.0, 60.0, 20.0, 20.0, 10.0];
-    let mut section = nominal_section();
-    section.viscous_friction_nms_per_rad = Some(PerJoint::Each(damping.to_vec()));
-    let mut plant = mismatched_plant(&section, "viscous");
+/// Runs IDPD-HC on the plant of `section` and checks that every reconstructed load is
+/// `expected(step, joint)` within `LOAD_TOL`, and that the largest is above `felt` (the
+/// effect is there to be seen).
+fn reconstructs_exactly(
+    section: &PlantSection,
+    name: &str,
+    expected: impl Fn(&Step, usize) -> f64,
+    felt: f64,
+) {
+    let mut plant = mismatched_plant(section, name);
     let steps = closed_loop(&mut plant, 2000);
     let mut largest: f64 = 0.0;
     for step in &steps {
         for i in 0..6 {
-            // Q = -(friction torque on the joint) = +D q' (the paper's sign: a load the motors
-            // must overcome), at the velocity after the step.
-            let expected = damping[i] * step.qd_after[i];
+            let expected = expected(step, i);
             let error = (step.reconstructed[i] - expected).abs();
             assert!(
                 error < LOAD_TOL,
-                "joint {i}: {} vs {expected}",
+                "{name}, joint {i}: {} vs {expected}",
                 step.reconstructed[i]
             );
             largest = largest.max(expected.abs());
         }
     }
-    assert!(largest > 1.0, "the friction must be felt: {largest}");
+    assert!(largest > felt, "{name} must be felt: {largest}");
+}
+
+#[test]
+fn viscous_friction_is_the_load_idpd_hc_reconstructs() {
+    let damping = [80.0, 80.0, 60.0, 20.0, 20.0, 10.0];
+    let mut section = nominal_section();
+    section.viscous_friction_nms_per_rad = Some(PerJoint::Each(damping.to_vec()));
+    // Q = -(friction torque on the joint) = +D q' (the paper's sign: a load the motors must
+    // overcome), at the velocity after the step.
+    reconstructs_exactly(
+        &section,
+        "viscous",
+        |step, i| damping[i] * step.qd_after[i],
+        1.0,
+    );
 }
 
 #[test]
@@ -168,22 +172,12 @@ fn rotor_inertia_is_the_load_idpd_hc_reconstructs() {
     let armature = [5.0, 5.0, 3.0, 1.0, 1.0, 0.5];
     let mut section = nominal_section();
     section.armature_kg_m2 = Some(PerJoint::Each(armature.to_vec()));
-    let mut plant = mismatched_plant(&section, "armature");
-    let steps = closed_loop(&mut plant, 2000);
-    let mut largest: f64 = 0.0;
-    for step in &steps {
-        for i in 0..6 {
-            let expected = armature[i] * step.qdd[i];
-            let error = (step.reconstructed[i] - expected).abs();
-            assert!(
-                error < LOAD_TOL,
-                "joint {i}: {} vs {expected}",
-                step.reconstructed[i]
-            );
-            largest = largest.max(expected.abs());
-        }
-    }
-    assert!(largest > 0.1, "the rotor inertia must be felt: {largest}");
+    reconstructs_exactly(
+        &section,
+        "armature",
+        |step, i| armature[i] * step.qdd[i],
+        0.1,
+    );
 }
 
 #[test]

@@ -40,7 +40,10 @@ fn the_readmes_two_commands_are_the_main_job_and_the_ci_test_command() {
     let readme = read("README.md");
     let blocks = shell_blocks(&readme);
     assert_eq!(blocks.len(), 2, "two commands: {blocks:?}");
-    assert_eq!(blocks[0], "python/setup.sh && cargo run --release -- compare");
+    assert_eq!(
+        blocks[0],
+        "python/setup.sh && cargo run --release -- compare"
+    );
     let ci = read(".ci/run");
     assert!(
         ci.lines().any(|l| l.trim() == blocks[1]),
@@ -61,7 +64,10 @@ fn the_readme_is_short_and_its_links_exist() {
         if target.starts_with("http") {
             continue;
         }
-        assert!(root().join(target).exists(), "README links {target}, which is missing");
+        assert!(
+            root().join(target).exists(),
+            "README links {target}, which is missing"
+        );
         links += 1;
     }
     assert!(links >= 5, "the README points to the docs ({links} links)");

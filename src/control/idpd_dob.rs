@@ -62,13 +62,6 @@ impl IdpdDob {
         gain: f64,
     ) -> Result<Self, ControlError> {
         let n = model.dof_count();
-        if n != 6 {
-            return Err(ControlError::Dimension {
-                controller: "idpd-dob",
-                expected: 6,
-                got: n,
-            });
-        }
         if !(gain.is_finite() && gain > 0.0) {
             return Err(ControlError::BadGain {
                 name: "K_O",
@@ -77,7 +70,7 @@ impl IdpdDob {
             });
         }
         Ok(Self {
-            law: SplitLaw::new(model, gains, cutting)?,
+            law: SplitLaw::six_dof(model, gains, cutting, "idpd-dob")?,
             gain,
             residual: vec![0.0; n],
             previous: None,

@@ -6,7 +6,7 @@
 //! compensates it at the current configuration, `Q_hat_k = J_E(q_k)^T R_c`. In our sign
 //! convention the wrench on the tool is `W = -R_c`, and `Q = -J^T W`.
 
-use super::reconstruct::reconstruct_previous_load;
+use super::reconstruct::Reconstruction;
 use super::split_law::SplitLaw;
 use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
@@ -15,7 +15,7 @@ use crate::model::RobotModel;
 pub struct IdpdHc {
     law: SplitLaw,
     /// Q_{k-1} of eq. (10), the paper's sign.
-    reconstructed_load: Vec<f64>,
+    reconstruction: Reconstruction,
 }
 
 impl IdpdHc {
@@ -27,16 +27,9 @@ impl IdpdHc {
         cutting: CuttingModel,
     ) -> Result<Self, ControlError> {
         let n = model.dof_count();
-        if n != 6 {
-            return Err(ControlError::Dimension {
-                controller: "idpd-hc",
-                expected: 6,
-                got: n,
-            });
-        }
         Ok(Self {
-            law: SplitLaw::new(model, gains, cutting)?,
-            reconstructed_load: vec![0.0; n],
+            law: SplitLaw::six_dof(model, gains, cutting, "idpd-hc")?,
+            reconstruction: Reconstruction::new("idpd-hc", n),
         })
     }
 }
@@ -52,16 +45,9 @@ impl Controller for IdpdHc {
         desired: &Desired,
         torque: &mut [f64],
     ) -> Result<(), ControlError> {
-        let reconstructed = match measurement.last_step {
-            Some(last) => Some(reconstruct_previous_load(
-                &mut self.law,
-                last,
-                measurement.time,
-                "idpd-hc",
-                &mut self.reconstructed_load,
-            )?),
-            None => None,
-        };
+        let reconstructed = self
+            .reconstruction
+            .previous_wrench(&mut self.law, measurement)?;
         self.law.set_configuration(measurement.q);
         let wrench = match reconstructed {
             Some(wrench) => wrench,
@@ -82,9 +68,6 @@ impl Controller for IdpdHc {
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {
-        self.law
-            .estimate()
-            .reconstructed
-            .then_some(self.reconstructed_load.as_slice())
+        self.reconstruction.reported(&self.law)
     }
 }

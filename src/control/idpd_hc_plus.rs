@@ -10,7 +10,7 @@
 //! With a model whose coefficients are a constant factor off, that is the factor's share of
 //! the change. The first step is the empirical estimate alone.
 
-use super::reconstruct::reconstruct_previous_load;
+use super::reconstruct::Reconstruction;
 use super::split_law::SplitLaw;
 use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
@@ -19,7 +19,7 @@ use crate::model::RobotModel;
 pub struct IdpdHcPlus {
     law: SplitLaw,
     /// Q_{k-1} of eq. (10), the paper's sign.
-    reconstructed_load: Vec<f64>,
+    reconstruction: Reconstruction,
 }
 
 impl IdpdHcPlus {
@@ -30,16 +30,9 @@ impl IdpdHcPlus {
         cutting: CuttingModel,
     ) -> Result<Self, ControlError> {
         let n = model.dof_count();
-        if n != 6 {
-            return Err(ControlError::Dimension {
-                controller: "idpd-hc-plus",
-                expected: 6,
-                got: n,
-            });
-        }
         Ok(Self {
-            law: SplitLaw::new(model, gains, cutting)?,
-            reconstructed_load: vec![0.0; n],
+            law: SplitLaw::six_dof(model, gains, cutting, "idpd-hc-plus")?,
+            reconstruction: Reconstruction::new("idpd-hc-plus", n),
         })
     }
 }
@@ -56,15 +49,11 @@ impl Controller for IdpdHcPlus {
         torque: &mut [f64],
     ) -> Result<(), ControlError> {
         // The residual of the previous step: measured minus modelled, both at q_{k-1}.
-        let residual = match measurement.last_step {
-            Some(last) => {
-                let measured = reconstruct_previous_load(
-                    &mut self.law,
-                    last,
-                    measurement.time,
-                    "idpd-hc-plus",
-                    &mut self.reconstructed_load,
-                )?;
+        let measured = self
+            .reconstruction
+            .previous_wrench(&mut self.law, measurement)?;
+        let residual = match (measured, measurement.last_step) {
+            (Some(measured), Some(last)) => {
                 let previous = Desired {
                     feed_in_tool: last.feed_in_tool,
                     ..*desired
@@ -72,7 +61,7 @@ impl Controller for IdpdHcPlus {
                 let modelled = self.law.empirical_wrench(last.time, &previous);
                 Some(measured - modelled)
             }
-            None => None,
+            _ => None,
         };
         self.law.set_configuration(measurement.q);
         let empirical = self.law.empirical_wrench(measurement.time, desired);
@@ -90,9 +79,6 @@ impl Controller for IdpdHcPlus {
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {
-        self.law
-            .estimate()
-            .reconstructed
-            .then_some(self.reconstructed_load.as_slice())
+        self.reconstruction.reported(&self.law)
     }
 }

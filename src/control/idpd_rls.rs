@@ -19,7 +19,7 @@
 //! update is IDPD's with `k0`. The identified coefficients are logged every step
 //! (`Control.identified_coefficients`).
 
-use super::reconstruct::reconstruct_previous_load;
+use super::reconstruct::Reconstruction;
 use super::split_law::SplitLaw;
 use super::{ControlError, Controller, Desired, Gains, LoadEstimate, Measurement};
 use crate::cutting::CuttingModel;
@@ -52,7 +52,7 @@ pub struct IdpdRls {
     covariance: [[f64; 6]; 6],
     /// `unit * s` (Ktc, Krc, Kac in N/m^2, Kte, Kre, Kae in N/m).
     identified: [f64; 6],
-    reconstructed_load: Vec<f64>,
+    reconstruction: Reconstruction,
     /// 2 / D, 1/m.
     moment_weight: f64,
 }
@@ -68,13 +68,6 @@ impl IdpdRls {
         initial_covariance: f64,
     ) -> Result<Self, ControlError> {
         let n = model.dof_count();
-        if n != 6 {
-            return Err(ControlError::Dimension {
-                controller: "idpd-rls",
-                expected: 6,
-                got: n,
-            });
-        }
         for (name, value, ok) in [
             ("lambda", forgetting, forgetting > 0.0 && forgetting <= 1.0),
             (
@@ -98,14 +91,14 @@ impl IdpdRls {
         }
         let moment_weight = 2.0 / cutting.diameter();
         Ok(Self {
-            law: SplitLaw::new(model, gains, cutting.clone())?,
+            law: SplitLaw::six_dof(model, gains, cutting.clone(), "idpd-rls")?,
             identified: unit.as_array(),
             unit,
             cutting,
             forgetting,
             relative: [1.0; 6],
             covariance,
-            reconstructed_load: vec![0.0; n],
+            reconstruction: Reconstruction::new("idpd-rls", n),
             moment_weight,
         })
     }
@@ -145,15 +138,11 @@ impl Controller for IdpdRls {
         desired: &Desired,
         torque: &mut [f64],
     ) -> Result<(), ControlError> {
-        let learned = match measurement.last_step {
-            Some(last) => {
-                let wrench = reconstruct_previous_load(
-                    &mut self.law,
-                    last,
-                    measurement.time,
-                    "idpd-rls",
-                    &mut self.reconstructed_load,
-                )?;
+        let measured = self
+            .reconstruction
+            .previous_wrench(&mut self.law, measurement)?;
+        let learned = match (measured, measurement.last_step) {
+            (Some(wrench), Some(last)) => {
                 // The previous step's feed frame, at the configuration just set (q_{k-1}).
                 let world_from_feed = self.law.world_from_tool() * last.feed_in_tool;
                 let force = world_from_feed.inverse_transform_vector(&wrench.force);
@@ -178,7 +167,7 @@ impl Controller for IdpdRls {
                     .set_cutting(CuttingCoefficients::from_array(self.identified));
                 true
             }
-            None => false,
+            _ => false,
         };
         self.law.set_configuration(measurement.q);
         let wrench = self.law.empirical_wrench(measurement.time, desired);
@@ -192,10 +181,7 @@ impl Controller for IdpdRls {
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {
-        self.law
-            .estimate()
-            .reconstructed
-            .then_some(self.reconstructed_load.as_slice())
+        self.reconstruction.reported(&self.law)
     }
 
     fn identified_coefficients(&self) -> Option<&[f64]> {

@@ -7,10 +7,51 @@
 //! is `W = -R_c`, and `Q = -J^T W`.
 
 use super::split_law::SplitLaw;
-use super::{ControlError, LastStep};
+use super::{ControlError, LastStep, Measurement};
 use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::spatial::Wrench;
 use nalgebra::Vector3;
+
+/// The reconstruction as a controller holds it: the load `Q_{k-1}` it found last, kept for
+/// the loop's self-check against what the plant applied.
+pub struct Reconstruction {
+    controller: &'static str,
+    load: Vec<f64>,
+}
+
+impl Reconstruction {
+    /// For `controller` (named in errors) on a robot of `n` joints.
+    pub fn new(controller: &'static str, n: usize) -> Self {
+        Self {
+            controller,
+            load: vec![0.0; n],
+        }
+    }
+
+    /// The wrench on the tool that explains the previous step; `None` on the first step.
+    /// Leaves `law` configured at the previous step's q.
+    pub fn previous_wrench(
+        &mut self,
+        law: &mut SplitLaw,
+        measurement: &Measurement,
+    ) -> Result<Option<Wrench>, ControlError> {
+        match measurement.last_step {
+            Some(last) => Ok(Some(reconstruct_previous_load(
+                law,
+                last,
+                measurement.time,
+                self.controller,
+                &mut self.load,
+            )?)),
+            None => Ok(None),
+        }
+    }
+
+    /// `Q_{k-1}` when the last update of `law` compensated a measured load, else `None`.
+    pub fn reported(&self, law: &SplitLaw) -> Option<&[f64]> {
+        law.estimate().reconstructed.then_some(self.load.as_slice())
+    }
+}
 
 /// The wrench on the tool (at the tip, world axes) that explains the previous step, and its
 /// generalized load `Q_{k-1}` into `load` (the paper's sign). Leaves `law` configured at

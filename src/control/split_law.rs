@@ -56,6 +56,25 @@ impl SplitLaw {
         })
     }
 
+    /// [`SplitLaw::new`] for a controller that inverts the 6 x 6 J_E (eq. 11, or the wrench
+    /// a joint-space load stands for): the robot must have six degrees of freedom.
+    pub fn six_dof(
+        model: RobotModel,
+        gains: Gains,
+        cutting: CuttingModel,
+        controller: &'static str,
+    ) -> Result<Self, ControlError> {
+        let n = model.dof_count();
+        if n != 6 {
+            return Err(ControlError::Dimension {
+                controller,
+                expected: 6,
+                got: n,
+            });
+        }
+        Self::new(model, gains, cutting)
+    }
+
     /// The joint transforms and J_E at `q`, kept in the workspace for the calls that follow. When the workspace
     /// already holds exactly this `q` (bit for bit), they are kept as they are: IDPD-HC sets
     /// the previous step's configuration, which its previous update left there.
@@ -113,18 +132,7 @@ impl SplitLaw {
         reconstructed: bool,
         torque: &mut [f64],
     ) {
-        pd_acceleration(&self.gains, measurement, desired, &mut self.u);
-        let terms = RneaTerms {
-            gravity: self.model.gravity,
-            tool_wrench: Some(&wrench),
-        };
-        rnea_at_transforms(
-            &self.model,
-            &mut self.dynamics,
-            measurement.qd,
-            &self.u,
-            &terms,
-        );
+        self.inverse_dynamics(measurement, desired, Some(&wrench));
         torque.copy_from_slice(self.dynamics.tau.as_slice());
         generalized_load(&self.jacobian, &wrench, &mut self.estimate.generalized);
         self.estimate.wrench = wrench;
@@ -142,10 +150,27 @@ impl SplitLaw {
         reconstructed: bool,
         torque: &mut [f64],
     ) {
+        self.inverse_dynamics(measurement, desired, None);
+        for ((u, tau), q) in torque.iter_mut().zip(self.dynamics.tau.iter()).zip(load) {
+            *u = tau + q;
+        }
+        self.estimate.generalized.copy_from_slice(load);
+        self.estimate.wrench = wrench;
+        self.estimate.reconstructed = reconstructed;
+    }
+
+    /// `M u + psi + G - J^T W` (W: `wrench`, or none) into the workspace's `tau`, with
+    /// `u` of eq. (3) at the measured state.
+    fn inverse_dynamics(
+        &mut self,
+        measurement: &Measurement,
+        desired: &Desired,
+        wrench: Option<&Wrench>,
+    ) {
         pd_acceleration(&self.gains, measurement, desired, &mut self.u);
         let terms = RneaTerms {
             gravity: self.model.gravity,
-            tool_wrench: None,
+            tool_wrench: wrench,
         };
         rnea_at_transforms(
             &self.model,
@@ -154,12 +179,6 @@ impl SplitLaw {
             &self.u,
             &terms,
         );
-        for ((u, tau), q) in torque.iter_mut().zip(self.dynamics.tau.iter()).zip(load) {
-            *u = tau + q;
-        }
-        self.estimate.generalized.copy_from_slice(load);
-        self.estimate.wrench = wrench;
-        self.estimate.reconstructed = reconstructed;
     }
 
     pub fn estimate(&self) -> &LoadEstimate {

@@ -223,23 +223,7 @@ fn write_body(
                 .num("damping", spring.damping_nms_per_rad),
         )?;
     } else if let (Some(kind), Some(axis)) = (kind, axis) {
-        let mut element = Element::new("joint")
-            .attr("name", joint.name.as_str())
-            .attr("type", kind)
-            .nums("axis", axis.as_slice());
-        element = match limits {
-            Some((lower, upper)) => element
-                .attr("limited", "true")
-                .nums("range", &[lower, upper]),
-            None => element.attr("limited", "false"),
-        };
-        w.empty(
-            element
-                .attr("actuatorfrclimited", "false")
-                .num("armature", joint.passive.armature)
-                .num("damping", joint.passive.damping)
-                .num("frictionloss", joint.passive.friction),
-        )?;
+        w.empty(driven_joint(joint, joint.name.clone(), kind, axis, limits))?;
     }
     for (frame_index, frame) in model.frames.iter().enumerate() {
         if frame.body != index {
@@ -313,23 +297,39 @@ fn write_motor_side(
             .num("mass", MOTOR_BODY_MASS_KG)
             .nums("diaginertia", &[MOTOR_BODY_INERTIA_KG_M2; 3]),
     )?;
-    let mut element = Element::new("joint")
-        .attr("name", format!("{}{MOTOR_SUFFIX}", joint.name))
+    w.empty(driven_joint(
+        joint,
+        format!("{}{MOTOR_SUFFIX}", joint.name),
+        kind,
+        axis,
+        limits,
+    ))
+}
+
+/// The `<joint>` the actuator drives: the model's range and passive terms (rotor inertia,
+/// damping, friction loss), named `name`.
+fn driven_joint(
+    joint: &crate::model::Joint,
+    name: String,
+    kind: &'static str,
+    axis: &nalgebra::Unit<Vector3<f64>>,
+    limits: Option<(f64, f64)>,
+) -> Element {
+    let element = Element::new("joint")
+        .attr("name", name)
         .attr("type", kind)
         .nums("axis", axis.as_slice());
-    element = match limits {
+    let element = match limits {
         Some((lower, upper)) => element
             .attr("limited", "true")
             .nums("range", &[lower, upper]),
         None => element.attr("limited", "false"),
     };
-    w.empty(
-        element
-            .attr("actuatorfrclimited", "false")
-            .num("armature", joint.passive.armature)
-            .num("damping", joint.passive.damping)
-            .num("frictionloss", joint.passive.friction),
-    )
+    element
+        .attr("actuatorfrclimited", "false")
+        .num("armature", joint.passive.armature)
+        .num("damping", joint.passive.damping)
+        .num("frictionloss", joint.passive.friction)
 }
 
 fn visual(element: Element) -> Element {

@@ -123,6 +123,26 @@ pub struct PlantSection {
     pub joint_spring_damping_nms_per_rad: Option<PerJoint>,
 }
 
+impl PlantSection {
+    /// The nominal plant (no mismatch key) cutting with Table 2 case `cutting_case`.
+    pub fn nominal(cutting_case: u32) -> Self {
+        Self {
+            cutting_case,
+            mass_scale: None,
+            com_scale: None,
+            inertia_scale: None,
+            payload_mass_kg: None,
+            payload_com_m: None,
+            payload_inertia_kg_m2: None,
+            viscous_friction_nms_per_rad: None,
+            coulomb_friction_nm: None,
+            armature_kg_m2: None,
+            joint_stiffness_nm_per_rad: None,
+            joint_spring_damping_nms_per_rad: None,
+        }
+    }
+}
+
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
