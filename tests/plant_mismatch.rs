@@ -313,3 +313,40 @@ fn elastic_joints_start_at_their_static_deflection_and_hold_under_gravity_torque
     }
     assert!(worst < 1e-7, "the links moved by {worst:e} rad");
 }
+
+/// Link scale factors (mass, centre of mass, inertia of links 5 and 6): MuJoCo's mass matrix
+/// and gravity of the plant MJCF are our CRBA and RNEA of the scaled model (1e-11 relative,
+/// as above), and both differ from the nominal model's, which the controllers keep.
+#[test]
+fn link_scale_factors_reach_the_plants_mass_matrix_and_gravity() {
+    use millsim::dynamics::gravity_forces;
+    let mut section = nominal_section();
+    section.mass_scale = Some(PerJoint::Each(vec![1.0, 1.0, 1.0, 1.0, 1.1, 1.1]));
+    section.com_scale = Some(PerJoint::Each(vec![1.0, 1.0, 1.0, 1.0, 1.05, 1.05]));
+    section.inertia_scale = Some(PerJoint::Each(vec![1.0, 1.0, 1.0, 1.0, 1.1, 1.1]));
+    let nominal = file().robot;
+    let scaled = plant_model(&nominal, &section, "test").unwrap();
+    let mut plant = mismatched_plant(&section, "scaled");
+    let q = [0.3, -0.4, 0.5, 0.2, -0.6, 0.1];
+    let tool = ToolPoint {
+        body_name: nominal.bodies[nominal.tool().body].name.clone(),
+        point_in_body: [0.0; 3],
+    };
+    let evaluation = plant
+        .evaluate(&q, &[0.0; 6], &[0.0; 6], &tool, [0.0; 3], [0.0; 3])
+        .unwrap();
+    let ours = mass_matrix(&scaled, &mut Dynamics::new(&scaled), &q).clone();
+    let before = mass_matrix(&nominal, &mut Dynamics::new(&nominal), &q).clone();
+    let scale = ours.amax();
+    assert!((&evaluation.mass_matrix - &ours).amax() < 1e-11 * scale);
+    assert!((&ours - &before).amax() > 1e-3 * scale, "the scaling shows in M");
+    let g_ours = gravity_forces(&scaled, &mut Dynamics::new(&scaled), &q).to_vec();
+    let g_nominal = gravity_forces(&nominal, &mut Dynamics::new(&nominal), &q).to_vec();
+    let g_scale = g_ours.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    for i in 0..6 {
+        assert!((evaluation.gravity[i] - g_ours[i]).abs() < 1e-11 * g_scale, "joint {i}");
+    }
+    // The wrist's weight moves the wrist joints' gravity torque by about 10%.
+    assert!((g_ours[4] - g_nominal[4]).abs() > 0.05 * g_nominal[4].abs());
+    assert_eq!(file().robot, nominal);
+}
