@@ -77,7 +77,13 @@ impl RigidInertia {
     pub fn combined_with(&self, other: &RigidInertia) -> Self {
         let mass = self.mass + other.mass;
         if mass == 0.0 {
-            return Self::zero();
+            // Massless bodies: no centre of mass, and the parallel-axis terms vanish, so the
+            // rotational inertias (about any point) simply add.
+            return Self {
+                mass: 0.0,
+                com: Vector3::zeros(),
+                inertia_about_com: self.inertia_about_com + other.inertia_about_com,
+            };
         }
         let com = (self.com * self.mass + other.com * other.mass) / mass;
         let shifted = |body: &RigidInertia| {

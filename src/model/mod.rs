@@ -20,6 +20,7 @@ pub mod inertia;
 pub mod process;
 pub mod robot_file;
 pub mod urdf_import;
+pub mod urdf_text;
 pub mod workcell;
 
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
@@ -214,6 +215,9 @@ pub enum ModelError {
     },
     #[error("{path}: {message}")]
     Urdf { path: String, message: String },
+    /// A URDF without a single `<link>` (example-robot-data's `ur3.urdf` is one).
+    #[error("{path}: the file defines no <link>: there is no robot to import")]
+    NoLinks { path: String },
     #[error("model structure: {0}")]
     Structure(String),
 }

@@ -1,12 +1,25 @@
 //! URDF import through `urdf-rs` into the same [`RobotModel`] the Table 1 file gives, so a
 //! user's own robot runs through every algorithm and check.
 //!
-//! The root link (the one that is nobody's child) becomes a body welded to the world, as
-//! MuJoCo and Pinocchio treat a fixed-base URDF. Revolute, continuous, prismatic and fixed
-//! joints are supported; floating, planar and spherical joints are refused by name. Mimic
-//! tags are ignored (the joint stays independent), as in MuJoCo's URDF import.
+//! As Pinocchio and MuJoCo (`fusestatic`) do:
+//! - the root link (the one that is nobody's child) is a body welded to the world;
+//! - a link welded to its parent by a `fixed` joint is merged into the parent's rigid body
+//!   ([`FixedLinks::Merge`]: masses, centres of mass and inertias combined by the
+//!   parallel-axis theorem), and stays addressable as a named [`Frame`]; every link is a
+//!   frame of that name;
+//! - a massless link is legal (welded to a body with mass, or the fixed root, it adds
+//!   nothing); a moving body without mass is accepted with a warning (RNEA and CRBA are
+//!   defined for it; M(q) is then singular), MuJoCo refuses it;
+//! - an inertia that is not physical (not positive definite by rounding, principal moments
+//!   violating the triangle inequality) is a warning and kept as written;
+//! - only the elements the dynamics read are given to urdf-rs ([`super::urdf_text`]):
+//!   geometry never stops the import, and unexpanded xacro is refused naming the line.
+//!
+//! Revolute, continuous, prismatic and fixed joints are supported; floating, planar and
+//! spherical joints are refused by name. Mimic tags are ignored (the joint stays
+//! independent), as in MuJoCo's URDF import.
 
-use super::inertia::RigidInertia;
+use super::inertia::{InertiaDefect, RigidInertia};
 use super::{Body, Frame, Joint, JointKind, JointPassive, ModelError, RobotModel};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;
@@ -25,31 +38,102 @@ pub fn pose_from_urdf(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     )
 }
 
-/// Reads a URDF file; `tool_link` names the link whose frame is the tool frame E (default:
-/// the deepest link, the end of the longest chain).
-pub fn load(path: &Path, tool_link: Option<&str>) -> Result<RobotModel, ModelError> {
+/// How links welded by `fixed` joints are imported.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FixedLinks {
+    /// Merged into the rigid body of their parent (Pinocchio's import, MuJoCo's
+    /// `fusestatic`): masses, centres of mass and inertias combine by the parallel-axis
+    /// theorem, and the link stays addressable as a [`Frame`] of that body.
+    Merge,
+    /// One body per link, welded to its parent by a [`JointKind::Fixed`] joint.
+    Keep,
+}
+
+/// An imported model and what the import noticed but accepted.
+#[derive(Clone, Debug)]
+pub struct Imported {
+    pub model: RobotModel,
+    /// One line each, naming the link: inertias that are not physical (kept as written:
+    /// RNEA and CRBA are defined for any symmetric inertia) and moving bodies without mass.
+    pub warnings: Vec<String>,
+}
+
+/// Reads a URDF file (fixed links merged); `tool_link` names the link whose frame is the
+/// tool frame E (default: the deepest link, the end of the longest chain).
+pub fn load(path: &Path, tool_link: Option<&str>) -> Result<Imported, ModelError> {
+    load_with(path, tool_link, FixedLinks::Merge)
+}
+
+/// [`load`] with the choice of [`FixedLinks`].
+pub fn load_with(
+    path: &Path,
+    tool_link: Option<&str>,
+    fixed: FixedLinks,
+) -> Result<Imported, ModelError> {
     let path_text = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path_text.clone(),
         source,
     })?;
-    let robot = urdf_rs::read_from_string(&text).map_err(|e| ModelError::Urdf {
-        path: path_text.clone(),
-        message: e.to_string(),
-    })?;
-    from_urdf(&robot, &path_text, tool_link)
+    let robot = parse(&text, &path_text)?;
+    let mut imported = import(&robot, &path_text, tool_link, fixed)?;
+    if imported.model.name.is_empty() {
+        // urdfdom (Pinocchio) refuses a nameless robot; MuJoCo and we need no name, but the
+        // report does: the file's stem.
+        imported.model.name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+    }
+    Ok(imported)
 }
 
-/// Converts a parsed URDF; `path` only labels messages.
+/// The URDF text parsed by urdf-rs after [`super::urdf_text::for_dynamics`] (geometry and
+/// extensions dropped, unexpanded xacro refused).
+pub fn parse(text: &str, path: &str) -> Result<urdf_rs::Robot, ModelError> {
+    let dynamics = super::urdf_text::for_dynamics(text, path)?;
+    urdf_rs::read_from_string(&dynamics).map_err(|e| ModelError::Urdf {
+        path: path.to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Converts a parsed URDF with fixed links merged, warnings dropped; `path` only labels
+/// messages.
 pub fn from_urdf(
     robot: &urdf_rs::Robot,
     path: &str,
     tool_link: Option<&str>,
 ) -> Result<RobotModel, ModelError> {
+    import(robot, path, tool_link, FixedLinks::Merge).map(|i| i.model)
+}
+
+/// Where a URDF link ended up: the body it belongs to and its frame in that body.
+struct LinkPlace {
+    body: usize,
+    body_from_link: Isometry3<f64>,
+}
+
+/// Converts a parsed URDF; `path` only labels messages.
+///
+/// Every link becomes a [`Frame`] named like it, in depth-first order from the root, so
+/// that it stays addressable whether or not it was merged (its pose is
+/// `world_from_body * body_from_frame`).
+pub fn import(
+    robot: &urdf_rs::Robot,
+    path: &str,
+    tool_link: Option<&str>,
+    fixed: FixedLinks,
+) -> Result<Imported, ModelError> {
     let error = |message: String| ModelError::Urdf {
         path: path.to_string(),
         message,
     };
+    if robot.links.is_empty() {
+        return Err(ModelError::NoLinks {
+            path: path.to_string(),
+        });
+    }
     let link_by_name: HashMap<&str, &urdf_rs::Link> =
         robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
@@ -92,9 +176,8 @@ pub fn from_urdf(
         }
     };
 
-    let mut bodies = Vec::with_capacity(robot.links.len());
-    let root_link = link_by_name[root];
-    bodies.push(Body {
+    let mut warnings = Vec::new();
+    let mut bodies = vec![Body {
         name: root.to_string(),
         parent: None,
         parent_from_joint: Isometry3::identity(),
@@ -103,65 +186,106 @@ pub fn from_urdf(
             kind: JointKind::Fixed,
             passive: JointPassive::default(),
         },
-        inertia: link_inertia(root_link, path)?,
+        inertia: RigidInertia::zero(),
         dof: None,
-    });
-    // Depth-first from the root, children in file order: parents always precede children,
-    // and the dof order follows the URDF's joint order along each chain.
-    let mut stack: Vec<(usize, &str)> = vec![(0, root)];
-    let mut depth = vec![0usize];
-    while let Some((parent_index, link_name)) = stack.pop() {
-        let Some(joints) = children.get(link_name) else {
-            continue;
-        };
-        for joint in joints.iter().rev() {
-            let child = link_by_name[joint.child.link.as_str()];
+    }];
+    // Links in depth-first order from the root, children in file order: parents always
+    // precede children, and the dof order follows the URDF's joint order along each chain.
+    let mut links: Vec<(&urdf_rs::Link, LinkPlace, usize)> = Vec::with_capacity(robot.links.len());
+    let mut stack: Vec<(&str, LinkPlace, usize)> = vec![(
+        root,
+        LinkPlace {
+            body: 0,
+            body_from_link: Isometry3::identity(),
+        },
+        0,
+    )];
+    while let Some((link_name, place, depth)) = stack.pop() {
+        let link = link_by_name[link_name];
+        let mut pushed = Vec::new();
+        for joint in children.get(link_name).into_iter().flatten() {
             let kind = joint_kind(joint, path)?;
-            let passive = joint
-                .dynamics
-                .as_ref()
-                .map_or_else(JointPassive::default, |d| JointPassive {
-                    damping: d.damping,
-                    friction: d.friction,
-                    armature: 0.0,
+            let joint_in_body = place.body_from_link * pose_from_urdf(&joint.origin);
+            let child_place = if kind == JointKind::Fixed && fixed == FixedLinks::Merge {
+                LinkPlace {
+                    body: place.body,
+                    body_from_link: joint_in_body,
+                }
+            } else {
+                let passive = joint
+                    .dynamics
+                    .as_ref()
+                    .map_or_else(JointPassive::default, |d| JointPassive {
+                        damping: d.damping,
+                        friction: d.friction,
+                        armature: 0.0,
+                    });
+                bodies.push(Body {
+                    name: joint.child.link.clone(),
+                    parent: Some(place.body),
+                    parent_from_joint: joint_in_body,
+                    joint: Joint {
+                        name: joint.name.clone(),
+                        kind,
+                        passive,
+                    },
+                    inertia: RigidInertia::zero(),
+                    dof: None,
                 });
-            bodies.push(Body {
-                name: child.name.clone(),
-                parent: Some(parent_index),
-                parent_from_joint: pose_from_urdf(&joint.origin),
-                joint: Joint {
-                    name: joint.name.clone(),
-                    kind,
-                    passive,
-                },
-                inertia: link_inertia(child, path)?,
-                dof: None,
-            });
-            depth.push(depth[parent_index] + 1);
-            stack.push((bodies.len() - 1, child.name.as_str()));
+                LinkPlace {
+                    body: bodies.len() - 1,
+                    body_from_link: Isometry3::identity(),
+                }
+            };
+            pushed.push((joint.child.link.as_str(), child_place, depth + 1));
+        }
+        // Reversed onto the stack: the first child in the file is visited first.
+        stack.extend(pushed.into_iter().rev());
+        links.push((link, place, depth));
+    }
+
+    // Each link's inertia moved into its body's frame and added to the body.
+    for (link, place, _) in &links {
+        let inertia = link_inertia(link, path, &mut warnings)?;
+        let body = &mut bodies[place.body];
+        body.inertia = body
+            .inertia
+            .combined_with(&inertia.transformed(&place.body_from_link));
+    }
+    for body in bodies.iter().filter(|b| b.joint.kind != JointKind::Fixed) {
+        if body.inertia.mass == 0.0 {
+            warnings.push(format!(
+                "link '{}' moves (joint '{}') and has no mass, with the links welded to it:                  compared only against references that accept it (MuJoCo refuses moving                  bodies without mass)",
+                body.name, body.joint.name
+            ));
         }
     }
-    let tool_body = match tool_link {
-        Some(name) => bodies
+
+    let frames: Vec<Frame> = links
+        .iter()
+        .map(|(link, place, _)| Frame {
+            name: link.name.clone(),
+            body: place.body,
+            body_from_frame: place.body_from_link,
+        })
+        .collect();
+    let tool_frame = match tool_link {
+        Some(name) => frames
             .iter()
-            .position(|b| b.name == name)
+            .position(|f| f.name == name)
             .ok_or_else(|| error(format!("tool link '{name}' is not a link of this URDF")))?,
-        None => (0..bodies.len())
-            .max_by_key(|&i| (depth[i], std::cmp::Reverse(i)))
+        None => (0..links.len())
+            .max_by_key(|&i| (links[i].2, std::cmp::Reverse(i)))
             .unwrap_or(0),
     };
-    let frames = vec![Frame {
-        name: bodies[tool_body].name.clone(),
-        body: tool_body,
-        body_from_frame: Isometry3::identity(),
-    }];
-    RobotModel::new(
+    let model = RobotModel::new(
         robot.name.clone(),
         bodies,
         frames,
         Vector3::from(STANDARD_GRAVITY),
-        0,
-    )
+        tool_frame,
+    )?;
+    Ok(Imported { model, warnings })
 }
 
 fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelError> {
@@ -208,7 +332,15 @@ fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelErro
     })
 }
 
-fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<RigidInertia, ModelError> {
+/// The link's inertia in the link frame, as written. Not finite or a negative mass is an
+/// error; other defects (not positive definite, triangle inequality, mass 0 with a tensor)
+/// are warnings: such inertias are common in real URDFs (a 1e-6 kg placeholder with a
+/// rounded tensor) and Pinocchio takes them as they are.
+fn link_inertia(
+    link: &urdf_rs::Link,
+    path: &str,
+    warnings: &mut Vec<String>,
+) -> Result<RigidInertia, ModelError> {
     let inertial = &link.inertial;
     let i = &inertial.inertia;
     let in_inertial_frame = RigidInertia {
@@ -219,13 +351,29 @@ fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<RigidInertia, ModelE
         ]),
     };
     let inertia = in_inertial_frame.transformed(&pose_from_urdf(&inertial.origin));
-    inertia.check(true).map_err(|defect| ModelError::BadValue {
+    match inertia.check(true) {
+        Ok(()) => {}
+        Err(defect @ (InertiaDefect::NotFinite | InertiaDefect::NotSymmetric)) => {
+            return Err(bad_inertia(link, path, &defect))
+        }
+        Err(defect @ InertiaDefect::NegativeMass(m)) if m < 0.0 => {
+            return Err(bad_inertia(link, path, &defect))
+        }
+        Err(defect) => warnings.push(format!(
+            "link '{}' <inertial> (mass {} kg): {defect}; kept as written",
+            link.name, inertial.mass.value
+        )),
+    }
+    Ok(inertia)
+}
+
+fn bad_inertia(link: &urdf_rs::Link, path: &str, defect: &InertiaDefect) -> ModelError {
+    ModelError::BadValue {
         path: path.to_string(),
         key: format!("link '{}' <inertial>", link.name),
-        value: format!("mass {} kg", inertial.mass.value),
+        value: format!("mass {} kg", link.inertial.mass.value),
         reason: defect.to_string(),
-    })?;
-    Ok(inertia)
+    }
 }
 
 #[cfg(test)]
@@ -242,12 +390,19 @@ mod tests {
 </robot>"#;
 
     #[test]
-    fn imports_tree_with_fixed_leaf_as_tool() {
+    fn imports_tree_with_fixed_leaf_merged_as_tool_frame() {
         let robot = urdf_rs::read_from_string(TWO_LINK).unwrap();
         let model = from_urdf(&robot, "two_link.urdf", None).unwrap();
         assert_eq!(model.dof_count(), 1);
-        assert_eq!(model.bodies.len(), 3);
+        // base, upper; the massless tip merged into upper, addressable as a frame.
+        assert_eq!(model.bodies.len(), 2);
+        assert_eq!(model.frames.len(), 3);
         assert_eq!(model.tool().name, "tip");
+        assert_eq!(model.tool().body, 1);
+        assert_eq!(
+            model.tool().body_from_frame.translation.vector,
+            Vector3::new(0.0, 0.0, 0.5)
+        );
         match &model.bodies[1].joint.kind {
             JointKind::Revolute { axis, limits_rad } => {
                 assert_eq!(axis.into_inner(), Vector3::y());
@@ -256,6 +411,48 @@ mod tests {
             other => panic!("expected revolute, got {other:?}"),
         }
         assert_eq!(model.bodies[1].inertia.com, Vector3::new(0.0, 0.0, 0.25));
+        let kept = import(&robot, "two_link.urdf", None, FixedLinks::Keep).unwrap();
+        assert_eq!(kept.model.bodies.len(), 3);
+        assert_eq!(kept.model.tool().body, 2);
+    }
+
+    #[test]
+    fn welded_mass_combines_and_unphysical_inertia_is_a_warning() {
+        // The tip now has 1 kg at its origin, 0.5 m above upper's origin, and a tensor whose
+        // principal moments violate the triangle inequality (0.1 > 0.01 + 0.01).
+        let text = TWO_LINK.replace(
+            r#"<link name="tip"/>"#,
+            r#"<link name="tip"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>"#,
+        );
+        let robot = urdf_rs::read_from_string(&text).unwrap();
+        let imported = import(&robot, "t.urdf", None, FixedLinks::Merge).unwrap();
+        let upper = &imported.model.bodies[1].inertia;
+        assert_eq!(upper.mass, 2.0);
+        assert!((upper.com - Vector3::new(0.0, 0.0, 0.375)).norm() < 1e-15);
+        // I_xx about the joint axis origin: 0.02 + 0.1 + 1 * 0.25^2 + 1 * 0.5^2 about the
+        // joint origin, i.e. about the com: 0.02 + 0.1 + 2 * (0.125)^2.
+        let expected = 0.02 + 0.1 + 2.0 * 0.125f64.powi(2);
+        assert!((upper.inertia_about_com[(0, 0)] - expected).abs() < 1e-15);
+        assert_eq!(imported.warnings.len(), 1, "{:?}", imported.warnings);
+        assert!(
+            imported.warnings[0].starts_with("link 'tip' <inertial> (mass 1 kg): principal"),
+            "{:?}",
+            imported.warnings
+        );
+    }
+
+    #[test]
+    fn negative_mass_is_an_error_and_an_empty_robot_is_named_as_such() {
+        let text = TWO_LINK.replace(r#"<mass value="2"/>"#, r#"<mass value="-2"/>"#);
+        let robot = urdf_rs::read_from_string(&text).unwrap();
+        let err = from_urdf(&robot, "n.urdf", None).unwrap_err().to_string();
+        assert!(err.contains("link 'base'") && err.contains("-2"), "{err}");
+        let robot = parse("<robot><!-- no links --></robot>", "e.urdf").unwrap();
+        let err = from_urdf(&robot, "e.urdf", None).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "e.urdf: the file defines no <link>: there is no robot to import"
+        );
     }
 
     #[test]
