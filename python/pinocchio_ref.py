@@ -145,7 +145,9 @@ def _tool_jacobian(model, data, tool_id: int, q_pin: np.ndarray) -> np.ndarray:
     if model.frames[tool_id].parentJoint == 0:
         return np.zeros((6, model.nv))
     pin.computeJointJacobians(model, data, q_pin)
-    return pin.getFrameJacobian(model, data, tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    jacobian = pin.getFrameJacobian(model, data, tool_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    # eigenpy returns a 6 x 1 matrix (a model with one dof) as a 1-D array of 6.
+    return np.asarray(jacobian).reshape(6, model.nv)
 
 
 def evaluate_urdf(
@@ -186,7 +188,7 @@ def evaluate_urdf(
     order = [idx_v for _, _, idx_v in layout]  # MuJoCo dof k is Pinocchio dof order[k]
 
     tau = pin.rnea(model, data, q_pin, v_pin, a_pin).copy()
-    mass = pin.crba(model, data, q_pin).copy()
+    mass = np.asarray(pin.crba(model, data, q_pin)).reshape(model.nv, model.nv).copy()
     mass = np.triu(mass) + np.triu(mass, 1).T
     bias = pin.nonLinearEffects(model, data, q_pin, v_pin).copy()
     gravity_torque = pin.computeGeneralizedGravity(model, data, q_pin).copy()
@@ -214,3 +216,9 @@ def evaluate_urdf(
         "jacobian": jacobian.tolist(),
         "wrench_qfrc": (jacobian.T @ wrench).tolist(),
     }
+
+
+def check_loads(path: str) -> int:
+    """Builds the URDF's model (cached by nothing); ModelRefused with urdfdom's reason when
+    Pinocchio cannot. Returns the model's nv."""
+    return int(_build_model(path).nv)

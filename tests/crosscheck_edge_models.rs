@@ -124,21 +124,48 @@ fn iris_with_only_fixed_joints_ends_with_a_report() {
 
 #[test]
 fn mujoco_refusal_is_one_line_naming_the_file_and_the_link() {
-    // MuJoCo loads the URDF before Pinocchio is asked, so this holds with and without it.
+    // Without another reference the refusal is the error: one line naming file and link.
     let urdf = fixture("massless_link.urdf");
-    for extra in [&[][..], &["--no-pinocchio"][..]] {
-        let output = crosscheck(&urdf, extra);
-        let line = one_error_line(&output);
-        assert_eq!(
-            line,
-            format!(
-                "error: {}: MuJoCo refused the model: mass and inertia of moving bodies must \
-                 be larger than mjMINVAL (link 'arm')",
-                urdf.display()
-            )
-        );
-        assert_no_traceback(&output);
+    let output = crosscheck(&urdf, &["--no-pinocchio"]);
+    let line = one_error_line(&output);
+    assert_eq!(
+        line,
+        format!(
+            "error: {}: MuJoCo refused the model: mass and inertia of moving bodies must \
+             be larger than mjMINVAL (link 'arm')",
+            urdf.display()
+        )
+    );
+    assert_no_traceback(&output);
+}
+
+#[test]
+fn moving_massless_body_is_compared_with_pinocchio_and_mujoco_refusal_stated() {
+    if skip_without_pinocchio(
+        "moving_massless_body_is_compared_with_pinocchio_and_mujoco_refusal_stated",
+    ) {
+        return;
     }
+    let urdf = fixture("massless_link.urdf");
+    let output = crosscheck(&urdf, &[]);
+    let text = common::text(&output);
+    assert_eq!(output.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("pinocchio rel") && !text.contains("mujoco rel"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "not compared with mujoco: it refused the model: mass and inertia of moving \
+             bodies must be larger than mjMINVAL (link 'arm')"
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("warning: link 'arm' moves (joint 'shoulder') and has no mass"),
+        "{text}"
+    );
+    assert_no_traceback(&output);
 }
 
 #[test]
@@ -146,20 +173,25 @@ fn pinocchio_refusal_is_one_line_with_urdfdom_reason() {
     if skip_without_pinocchio("pinocchio_refusal_is_one_line_with_urdfdom_reason") {
         return;
     }
+    // MuJoCo loads the nameless robot, Pinocchio refuses it: compared with MuJoCo, and the
+    // table gives urdfdom's reason in one line.
     let urdf = fixture("unnamed_robot.urdf");
     let output = crosscheck(&urdf, &[]);
-    let line = one_error_line(&output);
-    assert_eq!(
-        line,
-        format!(
-            "error: {}: Pinocchio refused the model: No name given for the robot.",
-            urdf.display()
-        )
+    let text = common::text(&output);
+    assert_eq!(output.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("mujoco rel") && !text.contains("pinocchio rel"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "not compared with pinocchio: it refused the model: No name given for the robot.\n"
+        ),
+        "{text}"
     );
     // urdfdom's own console line ("at line N in .../model.cpp") is kept out as well.
-    assert!(!common::text(&output).contains("model.cpp"));
+    assert!(!text.contains("model.cpp"), "{text}");
     assert_no_traceback(&output);
-    // Without Pinocchio the same file passes against MuJoCo.
-    let output = crosscheck(&urdf, &["--no-pinocchio"]);
-    assert_eq!(output.status.code(), Some(0), "{}", common::text(&output));
+    // The robot is named after the file.
+    assert!(text.contains("PASS"), "{text}");
 }

@@ -1,7 +1,8 @@
 //! `millsim crosscheck`: our dynamics against MuJoCo (and Pinocchio when installed).
 
 use crate::crosscheck::reference::{MujocoReference, PinocchioReference, Reference};
-use crate::crosscheck::{format_table, run as run_check, sampling, DEFAULT_TOLERANCE};
+use crate::crosscheck::urdf::{self as batch, BatchOptions, Verdict};
+use crate::crosscheck::{format_table, run as run_check, sampling, Refusal, DEFAULT_TOLERANCE};
 use crate::emit::{self, EmitOptions};
 use crate::model::{robot_file, urdf_import, RobotModel};
 use crate::plant::{pinocchio_available, MujocoPlant};
@@ -17,15 +18,25 @@ use std::path::{Path, PathBuf};
         installed it. Prints one row per quantity and exits non-zero when any row exceeds the \
         tolerance.\n\nWith --model (default: the Table 1 robot) the model file is emitted as \
         MJCF and URDF to a temporary directory and MuJoCo loads those. With --urdf MuJoCo loads \
-        the user's URDF with its own parser (meshes are not needed and may be missing)."
+        the user's URDF with its own parser (meshes are not needed and may be missing). A \
+        reference that refuses the URDF (MuJoCo: moving bodies without mass) is named with \
+        its reason and the others are compared.\n\nWith --urdf-dir every *.urdf below DIR is \
+        checked: one summary line per file, --json and --junit reports, and a non-zero exit \
+        when any file fails (a file no reference loads is skipped, with the reason)."
 )]
 pub struct Args {
     /// Robot file (TOML) to check [default: the built-in Table 1 robot]
-    #[arg(long, value_name = "FILE", conflicts_with = "urdf")]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["urdf", "urdf_dir"])]
     model: Option<PathBuf>,
     /// A URDF file to check instead of a robot file
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "urdf_dir")]
     urdf: Option<PathBuf>,
+    /// Check every *.urdf below DIR (recursively) and print one summary table
+    #[arg(long, value_name = "DIR")]
+    urdf_dir: Option<PathBuf>,
+    /// With --urdf-dir: also write a JUnit XML report (one test case per file and quantity)
+    #[arg(long, value_name = "OUT", requires = "urdf_dir")]
+    junit: Option<PathBuf>,
     /// URDF link whose origin is the tool frame [default: the deepest link]
     #[arg(long, value_name = "LINK", requires = "urdf")]
     tool: Option<String>,
@@ -54,10 +65,21 @@ pub fn run(args: Args) -> Result<(), Error> {
         )));
     }
     let use_pinocchio = !args.no_pinocchio && pinocchio_available();
+    if let Some(dir) = &args.urdf_dir {
+        return run_batch(&args, dir, use_pinocchio);
+    }
+    let mut refused = Vec::new();
+    let mut warnings = Vec::new();
     let (model, mut references, scratch) = match &args.urdf {
         Some(urdf) => {
-            let (model, references) = urdf_references(urdf, args.tool.as_deref(), use_pinocchio)?;
-            (model, references, None)
+            let imported = urdf_import::load(urdf, args.tool.as_deref())?;
+            let (references, refusals) = batch::references(&imported.model, urdf, use_pinocchio)?;
+            if references.is_empty() {
+                return Err(no_reference(urdf, &refusals));
+            }
+            refused = refusals;
+            warnings = imported.warnings;
+            (imported.model, references, None)
         }
         None => {
             let path = args
@@ -70,9 +92,14 @@ pub fn run(args: Args) -> Result<(), Error> {
         }
     };
     let samples = sampling::samples(&model, args.samples as usize, args.seed);
-    let report = run_check(&model, &mut references, &samples, args.seed, args.tolerance)?;
+    let mut report = run_check(&model, &mut references, &samples, args.seed, args.tolerance)?;
+    report.refused = refused;
+    report.warnings = warnings;
     drop(scratch);
     print!("{}", format_table(&report));
+    for warning in &report.warnings {
+        println!("warning: {warning}");
+    }
     if !use_pinocchio && !args.no_pinocchio {
         println!("(Pinocchio not installed: `python/setup.sh --test` adds it as a third column)");
     }
@@ -100,23 +127,76 @@ pub fn run(args: Args) -> Result<(), Error> {
 
 type References = Vec<Box<dyn Reference>>;
 
-fn urdf_references(
-    urdf: &Path,
-    tool: Option<&str>,
-    use_pinocchio: bool,
-) -> Result<(RobotModel, References), Error> {
-    let model = urdf_import::load(urdf, tool)?;
-    let mujoco = MujocoReference::new(&model, MujocoPlant::load_urdf(urdf)?, None)?;
-    let layout = mujoco.info().clone();
-    let mut references: References = vec![Box::new(mujoco)];
-    if use_pinocchio {
-        references.push(Box::new(PinocchioReference::new(
-            &model,
-            urdf.to_path_buf(),
-            layout,
-        )?));
+/// No reference loads `urdf`: one refusal is reported as the reference's own error (one
+/// line naming the file and the element), several in one line.
+fn no_reference(urdf: &Path, refused: &[Refusal]) -> Error {
+    let reasons: Vec<String> = refused
+        .iter()
+        .map(|r| {
+            let who = if r.reference == "mujoco" {
+                "MuJoCo"
+            } else {
+                "Pinocchio"
+            };
+            format!("{who} refused the model: {}", r.reason)
+        })
+        .collect();
+    let text = if reasons.is_empty() {
+        "no reference to compare with".to_string()
+    } else {
+        reasons.join("; ")
+    };
+    Error::CheckFailed(format!("{}: {text}", urdf.display()))
+}
+
+fn run_batch(args: &Args, dir: &Path, use_pinocchio: bool) -> Result<(), Error> {
+    let files = batch::find_urdfs(dir)?;
+    if files.is_empty() {
+        return Err(Error::Usage(format!(
+            "--urdf-dir {}: no *.urdf file below it",
+            dir.display()
+        )));
     }
-    Ok((model, references))
+    let options = BatchOptions {
+        samples: args.samples as usize,
+        seed: args.seed,
+        tolerance: args.tolerance,
+        use_pinocchio,
+    };
+    let results: Vec<batch::FileResult> = files
+        .iter()
+        .map(|file| {
+            let relative = file.strip_prefix(dir).unwrap_or(file).display().to_string();
+            batch::check_file(file, &relative, &options)
+        })
+        .collect();
+    print!("{}", batch::format_summary(&results, args.tolerance));
+    if !use_pinocchio && !args.no_pinocchio {
+        println!("(Pinocchio not installed: `python/setup.sh --test` adds it as a reference)");
+    }
+    if let Some(out) = &args.json {
+        let text = serde_json::to_string_pretty(&results)
+            .map_err(|e| Error::Usage(format!("cannot encode the report as JSON: {e}")))?;
+        crate::output::write_file(out, (text + "\n").as_bytes())?;
+    }
+    if let Some(out) = &args.junit {
+        crate::output::write_file(out, batch::junit_xml(&results, args.tolerance).as_bytes())?;
+    }
+    let failed: Vec<&str> = results
+        .iter()
+        .filter(|r| r.verdict == Verdict::Fail)
+        .map(|r| r.file.as_str())
+        .collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::CheckFailed(format!(
+            "crosscheck failed on {} of {} files: {}",
+            failed.len(),
+            results.len(),
+            failed.join(", ")
+        )))
+    }
 }
 
 fn model_references(

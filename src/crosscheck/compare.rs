@@ -11,15 +11,23 @@ pub struct Accumulator {
 }
 
 impl Accumulator {
-    /// One sample of a vector-valued quantity: `abs = max |a - b|`, `rel = abs / max(max |b|,
-    /// floor)`. A NaN anywhere makes both errors NaN-proof infinite, so it fails.
-    pub fn add_vectors(&mut self, ours: &[f64], reference: &[f64], floor: f64) {
+    /// One sample of a vector-valued quantity: `abs = max |a - b|`, `rel = abs / scale` with
+    /// `scale = max(term_scale, max |b|)`. `term_scale` is the magnitude of the terms the
+    /// quantity is made of (see [`super::TermScales`]), so that a reference that is exactly
+    /// zero by cancellation or symmetry is still judged on the scale of its terms. With a
+    /// zero scale (nothing to be made of) only an exact agreement passes. A NaN anywhere
+    /// makes both errors infinite, so it fails.
+    pub fn add_vectors(&mut self, ours: &[f64], reference: &[f64], term_scale: f64) {
         let mut abs: f64 = if ours.len() == reference.len() {
             0.0
         } else {
             f64::INFINITY
         };
-        let mut scale = floor.max(f64::MIN_POSITIVE);
+        let mut scale = if term_scale.is_nan() {
+            f64::INFINITY
+        } else {
+            term_scale.max(0.0)
+        };
         for (a, b) in ours.iter().zip(reference) {
             let difference = (a - b).abs();
             abs = if difference.is_nan() {
@@ -29,7 +37,14 @@ impl Accumulator {
             };
             scale = scale.max(b.abs());
         }
-        self.record(abs, abs / scale);
+        let rel = if abs == 0.0 {
+            0.0
+        } else if scale > 0.0 && scale.is_finite() {
+            abs / scale
+        } else {
+            f64::INFINITY
+        };
+        self.record(abs, rel);
     }
 
     /// One sample of an orientation error, already an angle (rad): relative to 1 rad.
@@ -67,6 +82,20 @@ mod tests {
         acc.add_vectors(&[f64::NAN], &[1.0], 0.0);
         assert!(acc.max_rel.is_infinite());
         assert_eq!(acc.count, 2);
+    }
+
+    #[test]
+    fn zero_reference_is_judged_on_the_term_scale() {
+        // iris.urdf's bias: exactly zero in the reference, 1e-37 in ours, terms of 1e-4.
+        let mut acc = Accumulator::default();
+        acc.add_vectors(&[3.7e-37, 0.0], &[0.0, 0.0], 1e-4);
+        assert!(acc.max_rel < 1e-32, "{}", acc.max_rel);
+        // The same error against a zero scale: only exact agreement passes.
+        let mut acc = Accumulator::default();
+        acc.add_vectors(&[0.0], &[0.0], 0.0);
+        assert_eq!(acc.max_rel, 0.0);
+        acc.add_vectors(&[3.7e-37], &[0.0], 0.0);
+        assert!(acc.max_rel.is_infinite());
     }
 
     #[test]

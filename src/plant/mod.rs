@@ -42,7 +42,7 @@ pub use self::direct::{
     CHECKED_MUJOCO_VERSION_STRING,
 };
 pub use self::mujoco::MujocoPlant;
-pub use self::pinocchio::{pinocchio_available, pinocchio_reference};
+pub use self::pinocchio::{pinocchio_available, pinocchio_loads, pinocchio_reference};
 pub use self::python_env::{python_env, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR};
 pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
 

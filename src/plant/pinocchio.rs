@@ -18,6 +18,33 @@ pub fn pinocchio_available() -> bool {
         .get_or_init(|| python_env().is_ok() && Python::attach(|py| py.import(REFERENCE).is_ok()))
 }
 
+/// Whether Pinocchio builds a model from `urdf`: its number of dofs, or
+/// [`PlantError::PinocchioRefused`] with urdfdom's reason.
+pub fn pinocchio_loads(urdf: &Path) -> Result<usize, PlantError> {
+    python_env()?;
+    Python::attach(|py| {
+        let reference = py.import(REFERENCE).map_err(|e| PlantError::ModuleImport {
+            module: REFERENCE.into(),
+            message: PlantError::python_message(py, &e),
+            fix: "python/setup.sh --test".into(),
+        })?;
+        let nv = reference
+            .getattr("check_loads")
+            .and_then(|f| f.call1((urdf.to_string_lossy().into_owned(),)))
+            .map_err(|e| match PlantError::refusal(py, &e) {
+                Some(message) => PlantError::PinocchioRefused {
+                    urdf: urdf.to_path_buf(),
+                    message,
+                },
+                None => {
+                    PlantError::python(py, format!("loading {} with Pinocchio", urdf.display()), e)
+                }
+            })?;
+        nv.extract::<usize>()
+            .map_err(|e| PlantError::python(py, "reading Pinocchio's nv".to_string(), e))
+    })
+}
+
 /// Pinocchio's evaluation of `urdf` at MuJoCo's state, laid out like the MuJoCo plant
 /// described by `layout` (the [`PlantInfo`] of `MujocoPlant::load_urdf(urdf)`): joints mapped
 /// by name, one angle per joint, bodies (URDF links) in `layout.body_names` order, gravity
