@@ -140,90 +140,70 @@
     <parent link="base_link"/>
     <child link="link1"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="joint2" type="continuous">
     <origin xyz="0.3 0 0.5145" rpy="1.5707963267948963 0 0"/>
     <parent link="link1"/>
     <child link="link2"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="joint3" type="continuous">
     <origin xyz="0.7 0 0" rpy="0 0 0"/>
     <parent link="link2"/>
     <child link="link3"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="joint4" type="continuous">
     <origin xyz="0.28 0 0" rpy="-1.5707963267948963 0 0"/>
     <parent link="link3"/>
     <child link="link4"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="joint5" type="continuous">
     <origin xyz="0 0 1.05024" rpy="1.5707963267948963 0 0"/>
     <parent link="link4"/>
     <child link="link5"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="joint6" type="continuous">
     <origin xyz="0 0 0" rpy="-1.5707963267948963 0 0"/>
     <parent link="link5"/>
     <child link="link6"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame1_joint" type="fixed">
     <origin xyz="0.3 0 0.5145" rpy="1.5707963267948963 0 0"/>
     <parent link="link1"/>
     <child link="frame1"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame2_joint" type="fixed">
     <origin xyz="0.7 0 0" rpy="0 0 0"/>
     <parent link="link2"/>
     <child link="frame2"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame3_joint" type="fixed">
     <origin xyz="0.28 0 0" rpy="-1.5707963267948963 0 0"/>
     <parent link="link3"/>
     <child link="frame3"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame4_joint" type="fixed">
     <origin xyz="0 0 1.05024" rpy="1.5707963267948963 0 0"/>
     <parent link="link4"/>
     <child link="frame4"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame5_joint" type="fixed">
     <origin xyz="0 0 0" rpy="-1.5707963267948963 0 0"/>
     <parent link="link5"/>
     <child link="frame5"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="frame6_joint" type="fixed">
     <origin xyz="0 0 0.377" rpy="0 0 0"/>
     <parent link="link6"/>
     <child link="frame6"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
   <joint name="tool_tip_joint" type="fixed">
     <origin xyz="0 0 0.377" rpy="-1.5707963267948966 0.0000000000000002220446049250313 -1.5707963267948963"/>
     <parent link="link6"/>
     <child link="tool_tip"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0" effort="0" velocity="0"/>
   </joint>
 </robot>

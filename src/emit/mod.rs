@@ -618,7 +618,19 @@ mod tests {
         );
         let dynamics = joint("joint2").dynamics.as_ref().unwrap();
         assert_eq!((dynamics.damping, dynamics.friction), (3.5, 1.25));
-        assert_eq!(warnings.len(), 1);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(
+            warnings[1].contains("joint 'joint5': the model file has no effort"),
+            "{warnings:?}"
+        );
         assert!(warnings[0].contains("armature"), "{warnings:?}");
+        // Only the limited joint has a <limit>; the fixed joint has no <axis> either.
+        assert_eq!(urdf_text.matches("<limit ").count(), 1, "{urdf_text}");
+        let fixed = &urdf_text[urdf_text.find(r#"<joint name="joint6""#).unwrap()..];
+        let fixed = &fixed[..fixed.find("</joint>").unwrap()];
+        assert!(
+            !fixed.contains("<axis") && !fixed.contains("<limit"),
+            "{fixed}"
+        );
     }
 }
