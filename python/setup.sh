@@ -117,4 +117,18 @@ install runtime "$runtime_req" "$runtime_req"
     die "'import mujoco, numpy' fails in $venv; remove $venv and run python/setup.sh again"
 if [ "$with_test" = 1 ]; then
     install test "$test_req" "$runtime_req" "$test_req"
+    # urdfdom's check_urdf (Debian liburdfdom-tools) validates the emitted URDF in the tests:
+    # installed from Debian when missing and this shell may (root, apt-get present); otherwise
+    # that one test is skipped and says why.
+    if ! command -v check_urdf >/dev/null; then
+        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+            note "installing liburdfdom-tools (check_urdf) from Debian"
+            { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools >/dev/null 2>&1 ||
+                { apt-get update -qq >/dev/null 2>&1 &&
+                    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools >/dev/null 2>&1; }; } ||
+                note "could not install liburdfdom-tools: the check_urdf test will be skipped"
+        else
+            note "check_urdf not found (Debian: apt-get install liburdfdom-tools): its test will be skipped"
+        fi
+    fi
 fi
