@@ -339,12 +339,18 @@ fn link_scale_factors_reach_the_plants_mass_matrix_and_gravity() {
     let before = mass_matrix(&nominal, &mut Dynamics::new(&nominal), &q).clone();
     let scale = ours.amax();
     assert!((&evaluation.mass_matrix - &ours).amax() < 1e-11 * scale);
-    assert!((&ours - &before).amax() > 1e-3 * scale, "the scaling shows in M");
+    assert!(
+        (&ours - &before).amax() > 1e-3 * scale,
+        "the scaling shows in M"
+    );
     let g_ours = gravity_forces(&scaled, &mut Dynamics::new(&scaled), &q).to_vec();
     let g_nominal = gravity_forces(&nominal, &mut Dynamics::new(&nominal), &q).to_vec();
     let g_scale = g_ours.iter().fold(1.0f64, |m, v| m.max(v.abs()));
     for i in 0..6 {
-        assert!((evaluation.gravity[i] - g_ours[i]).abs() < 1e-11 * g_scale, "joint {i}");
+        assert!(
+            (evaluation.gravity[i] - g_ours[i]).abs() < 1e-11 * g_scale,
+            "joint {i}"
+        );
     }
     // The wrist's weight moves the wrist joints' gravity torque by about 10%.
     assert!((g_ours[4] - g_nominal[4]).abs() > 0.05 * g_nominal[4].abs());

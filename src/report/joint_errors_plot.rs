@@ -71,12 +71,14 @@ const HEADER_HEIGHT: u32 = 118;
 const LEFT_PERCENT: u32 = 36;
 
 /// Colour and dash (length, gap in px; `None` solid) of series i, cycled: distinguishable in
-/// colour and in grey.
-const LOOKS: [(RGBColor, Option<(i32, i32)>); 4] = [
+/// colour and in grey. Six looks: every controller of the factory gets its own in one figure.
+const LOOKS: [(RGBColor, Option<(i32, i32)>); 6] = [
     (RGBColor(31, 119, 180), None),
     (RGBColor(214, 39, 40), Some((10, 6))),
     (RGBColor(44, 160, 44), Some((3, 4))),
     (RGBColor(148, 103, 189), Some((18, 5))),
+    (RGBColor(255, 127, 14), Some((6, 3))),
+    (RGBColor(23, 190, 207), Some((2, 8))),
 ];
 
 /// Writes the figure to `path` (`.png` or `.svg`).
