@@ -14,6 +14,7 @@
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
+//! - [`run`]: the run API (a request in, a report out) every front end calls.
 //! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
 
@@ -35,6 +36,7 @@ pub mod output;
 pub mod path;
 pub mod plant;
 pub mod report;
+pub mod run;
 pub mod scenario;
 pub mod sensing;
 pub mod sinks;

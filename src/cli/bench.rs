@@ -15,12 +15,12 @@
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
 
-use super::run::{log_settings, prepare_scenario, Prepared, RunParts};
 use crate::bench::{self, KernelTiming, PythonIdpd, Stopwatch, Timings};
 use crate::cutting::CuttingModel;
 use crate::lockstep::{self, Outcome, StepSink};
 use crate::log::{LogCompression, McapLog, RunEnd};
 use crate::plant::{self, Bridge, MujocoPlant, PYTHON_DIR};
+use crate::run::{log_settings, prepare_scenario, Prepared, RunParts};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
 use crate::sinks::MetricsSink;
 use crate::Error;

@@ -1,8 +1,8 @@
 //! `millsim check --baseline FILE`: the regression gate. Reruns the scenario stored in a
 //! metrics file and fails, naming the metric, when one drifts beyond the tolerance.
 
-use super::run::{interrupt_flag, run_controller, MetricsFile};
 use crate::metrics::RunMetrics;
+use crate::run::{interrupt_flag, run_controller, MetricsFile};
 use crate::Error;
 use std::path::{Path, PathBuf};
 
@@ -164,7 +164,7 @@ pub fn run(args: Args) -> Result<(), Error> {
     let scratch = args.out.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("millsim-check-{}", std::process::id()))
     });
-    let prepared = super::run::prepare_scenario(scenario, scratch.clone())?;
+    let prepared = crate::run::prepare_scenario(scenario, scratch.clone())?;
     let mut all = Vec::new();
     for (name, base) in &baseline.runs {
         let now = run_controller(&prepared, name, interrupt_flag())?;

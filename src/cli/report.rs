@@ -1,10 +1,11 @@
 //! `millsim report LOG.mcap...`: the metrics table and the Fig. 7 plot recomputed from run
 //! logs alone. On the two logs `compare` writes it prints the very table `compare` printed.
 
-use super::run::{draw_fig7, print_comparison, print_run};
+use super::run::{print_comparison, print_run};
 use crate::log::read_log;
 use crate::metrics::RunMetrics;
 use crate::output::OutputDirs;
+use crate::run::draw_fig7;
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -4,9 +4,9 @@
 //! the winner, and per joint the RMS error. A diverged run is a cell that says so, and the
 //! study goes on. Thin over the run functions `compare` uses (no logs).
 
-use super::run::{interrupt_flag, prepare_scenario, run_controller_to_end, Finished};
 use crate::control::CONTROLLER_NAMES;
 use crate::lockstep::Outcome;
+use crate::run::{interrupt_flag, prepare_scenario, run_controller_to_end, Finished};
 use crate::scenario::Scenario;
 use crate::Error;
 use serde::Serialize;
@@ -113,7 +113,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             .join("logs")
             .join("study")
     });
-    super::run::install_interrupt_handler();
+    crate::run::install_interrupt_handler();
     let mut conditions = Vec::new();
     for file in &files {
         let mut scenario = Scenario::load(file)?;

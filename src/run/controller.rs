@@ -1,0 +1,313 @@
+//! One controller's run on a prepared scenario: a fresh MuJoCo plant, the sinks (metrics,
+//! progress, the MCAP log when asked, the time series when asked), the lockstep loop.
+
+use super::prepare::{Prepared, RunParts};
+use super::series::{RunSeries, SeriesSink};
+use crate::lockstep::{self, Outcome, StepSink};
+use crate::log::{LogAttachment, LogCompression, LogSettings, McapLog, RunEnd, WrittenLog};
+use crate::metrics::{RunHeader, RunMetrics};
+use crate::plant::MujocoPlant;
+use crate::scenario::Scenario;
+use crate::sinks::{MetricsSink, ProgressSink};
+use crate::Error;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// Points of the desired tool path drawn on the log's `/scene`.
+const SCENE_PATH_POINTS: usize = 1000;
+
+/// One controller's run: its metrics, how it ended and its log.
+pub struct Finished {
+    pub metrics: RunMetrics,
+    pub outcome: Outcome,
+    pub log: Option<WrittenLog>,
+    /// Wall-clock time of the loop (the log finished), s: printed, never written to a file.
+    pub loop_wall_s: f64,
+    /// The decimated time series, when [`RunOptions::series_points`] asked for them.
+    pub series: Option<RunSeries>,
+}
+
+/// How one controller's run is watched, besides its metrics.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions<'a> {
+    /// The MCAP log of every step, when given.
+    pub log: Option<&'a Path>,
+    pub compression: LogCompression,
+    /// Keep about this many samples of the time series ([`RunSeries`]).
+    pub series_points: Option<usize>,
+    /// A progress bar on stderr (off in sweep workers, whose parent draws its own).
+    pub progress: bool,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        Self {
+            log: None,
+            compression: LogCompression::default(),
+            series_points: None,
+            progress: true,
+        }
+    }
+}
+
+/// A run without a log.
+pub fn run_controller(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+) -> Result<Finished, Error> {
+    run_controller_logged(prepared, name, interrupt, None, LogCompression::default())
+}
+
+/// A run, every step logged to `log` when given. The log is finished however the run ends
+/// (completed, interrupted, diverged, an error) and records how; a diverged run is an error
+/// (no metrics), an interrupted one returns its metrics so far with `Outcome::Interrupted`.
+pub fn run_controller_logged(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+    log: Option<&Path>,
+    compression: LogCompression,
+) -> Result<Finished, Error> {
+    let finished = run_controller_to_end(prepared, name, interrupt, log, compression)?;
+    match diverged(&finished) {
+        Some(message) => Err(Error::CheckFailed(message)),
+        None => Ok(finished),
+    }
+}
+
+/// The message of a diverged run (`None` for any other outcome).
+pub fn diverged(finished: &Finished) -> Option<String> {
+    let Outcome::Diverged { step, time, detail } = &finished.outcome else {
+        return None;
+    };
+    let name = &finished.metrics.controller;
+    let kept = finished.log.as_ref().map_or(String::new(), |w| {
+        format!(
+            "; the log {} holds the run up to that step",
+            w.path.display()
+        )
+    });
+    Some(format!(
+        "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written{kept}. \
+         Check the gains and the scenario's plant_dt_s"
+    ))
+}
+
+/// As [`run_controller_logged`], but a diverged run is returned (its metrics up to the
+/// divergence, `Outcome::Diverged`) for the caller to report.
+pub fn run_controller_to_end(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+    log: Option<&Path>,
+    compression: LogCompression,
+) -> Result<Finished, Error> {
+    let options = RunOptions {
+        log,
+        compression,
+        ..RunOptions::default()
+    };
+    run_controller_with(prepared, name, interrupt, &options)
+}
+
+/// As [`run_controller_to_end`], with every option of [`RunOptions`].
+pub fn run_controller_with(
+    prepared: &Prepared,
+    name: &str,
+    interrupt: &AtomicBool,
+    options: &RunOptions,
+) -> Result<Finished, Error> {
+    let s = &prepared.scenario;
+    let model = &prepared.file.robot;
+    let RunParts {
+        plant_cutting,
+        mut controller,
+        mut sensing,
+    } = prepared.run_parts(name)?;
+    let mut plant = MujocoPlant::load_mjcf(&prepared.plant_mjcf)?;
+    plant.set_timestep(s.timing.plant_dt_s)?;
+    plant.set_bridge(prepared.bridge)?;
+    let steps = s.steps();
+    let setup = prepared.run_setup(&plant_cutting, steps);
+    let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
+    let mut progress = options.progress.then(|| ProgressSink::new(name, steps));
+    let mut series = options
+        .series_points
+        .map(|points| SeriesSink::new(model.dof_count(), steps, points));
+    let mut logger = match options.log {
+        Some(path) => {
+            let mut settings = log_settings(prepared, name, &plant, path);
+            settings.compression = options.compression;
+            Some(McapLog::start(settings)?)
+        }
+        None => None,
+    };
+    let started = std::time::Instant::now();
+    let result = {
+        let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics];
+        if let Some(progress) = progress.as_mut() {
+            sinks.push(progress);
+        }
+        if let Some(series) = series.as_mut() {
+            sinks.push(series);
+        }
+        if let Some(logger) = logger.as_mut() {
+            sinks.push(logger);
+        }
+        lockstep::run(
+            &setup,
+            &mut plant,
+            &mut sensing,
+            controller.as_mut(),
+            &mut sinks,
+            interrupt,
+        )
+    };
+    if let Some(progress) = &progress {
+        progress.finish();
+    }
+    let end = match &result {
+        Ok(Outcome::Completed) => RunEnd {
+            outcome: "completed".into(),
+            detail: String::new(),
+        },
+        Ok(Outcome::Interrupted { step }) => RunEnd {
+            outcome: "interrupted".into(),
+            detail: format!("stopped by a signal before step {step}"),
+        },
+        Ok(Outcome::Diverged { step, time, detail }) => RunEnd {
+            outcome: "diverged".into(),
+            detail: format!("at step {step} (t = {time} s): {detail}"),
+        },
+        Err(e) => RunEnd {
+            outcome: "error".into(),
+            detail: e.to_string(),
+        },
+    };
+    // The log is finished first, whatever happened; the run's own error wins over the log's.
+    let written = logger.map(|l| l.finish(end)).transpose();
+    let loop_wall_s = started.elapsed().as_secs_f64();
+    let outcome = result?;
+    let written = written?;
+    Ok(Finished {
+        metrics: metrics.accumulator.finish(RunHeader {
+            controller: name.to_string(),
+            plant_dt_s: s.timing.plant_dt_s,
+            control_period_steps: s.timing.control_period_steps,
+            duration_s: s.timing.duration_s,
+            outcome: outcome.label().to_string(),
+        }),
+        outcome,
+        log: written,
+        loop_wall_s,
+        series: series.map(SeriesSink::finish),
+    })
+}
+
+/// What the log of one run holds besides the steps: versions, the run's identity, the
+/// emitted models and the scenario as run. Nothing here depends on the wall clock.
+pub fn log_settings(
+    prepared: &Prepared,
+    name: &str,
+    plant: &MujocoPlant,
+    path: &Path,
+) -> LogSettings {
+    let s = &prepared.scenario;
+    let model = &prepared.file.robot;
+    let metadata: BTreeMap<String, String> = [
+        ("millsim_version", env!("CARGO_PKG_VERSION").to_string()),
+        ("git_commit", env!("MILLSIM_GIT_COMMIT").to_string()),
+        ("mujoco_version", plant.info().mujoco_version.clone()),
+        ("mujoco_bridge", plant.bridge().to_string()),
+        ("controller", name.to_string()),
+        ("scenario", s.scenario.name.clone()),
+        ("robot", model.name.clone()),
+        ("dof", model.dof_count().to_string()),
+        ("joint_names", model.dof_joint_names().join(",")),
+        ("plant_dt_s", s.timing.plant_dt_s.to_string()),
+        (
+            "control_period_steps",
+            s.timing.control_period_steps.to_string(),
+        ),
+        ("duration_s", s.timing.duration_s.to_string()),
+        ("transient_s", s.timing.transient_s.to_string()),
+        ("planned_steps", s.steps().to_string()),
+        ("plant_cutting_case", s.plant.cutting_case.to_string()),
+        (
+            "controller_cutting_case",
+            s.controller.cutting_case.to_string(),
+        ),
+        ("seed", seed_note(s)),
+        (
+            "log_time",
+            "simulated time since the start of the run, ns".into(),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mut attachments = Vec::new();
+    let mut attach_file = |file: &Path, media_type: &str| {
+        // A file that cannot be read is left out rather than failing the run.
+        if let (Ok(data), Some(file_name)) = (std::fs::read(file), file.file_name()) {
+            attachments.push(LogAttachment {
+                name: file_name.to_string_lossy().into_owned(),
+                media_type: media_type.into(),
+                data,
+            });
+        }
+    };
+    attach_file(&prepared.mjcf, "application/xml");
+    attach_file(&prepared.urdf, "application/xml");
+    if prepared.plant_mjcf != prepared.mjcf {
+        attach_file(&prepared.plant_mjcf, "application/xml");
+    }
+    attach_file(&s.model_path(), "application/toml");
+    attachments.push(LogAttachment {
+        name: crate::log::read::SCENARIO_ATTACHMENT.into(),
+        media_type: "application/toml".into(),
+        data: toml::to_string(s).unwrap_or_default().into_bytes(),
+    });
+    let duration = s.timing.duration_s;
+    let tool_path = (0..SCENE_PATH_POINTS)
+        .map(|k| {
+            let t = duration * k as f64 / (SCENE_PATH_POINTS - 1) as f64;
+            prepared
+                .path
+                .reference(t)
+                .0
+                .world_from_tool
+                .translation
+                .vector
+        })
+        .collect();
+    LogSettings {
+        path: path.to_path_buf(),
+        model: model.clone(),
+        scene: prepared.scene.clone(),
+        tool_path,
+        plant_dt_s: s.timing.plant_dt_s,
+        planned_steps: s.steps(),
+        metadata,
+        attachments,
+        compression: LogCompression::default(),
+    }
+}
+
+/// What the log says of the run's random numbers.
+fn seed_note(s: &Scenario) -> String {
+    match s.sensing.as_ref() {
+        Some(sensing)
+            if sensing.mode == crate::sensing::SensingMode::Encoder
+                && sensing.noise_rad.unwrap_or(0.0) > 0.0 =>
+        {
+            format!(
+                "{}: the seed of the sensing noise (ChaCha8), a rerun with it is bitwise identical",
+                sensing.seed.unwrap_or(0)
+            )
+        }
+        _ => "none: the scenario draws no random numbers, a rerun is bitwise identical".into(),
+    }
+}

@@ -1,0 +1,311 @@
+//! [`RunRequest`] in, [`RunReport`] out: what `millsim run` and `millsim compare` do, for
+//! every front end.
+
+use super::controller::{diverged, run_controller_with, Finished, RunOptions};
+use super::files::{check_log_reproduces, draw_fig7, metrics_text};
+use super::prepare::{prepare_scenario, Prepared};
+use super::signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};
+use crate::control::CONTROLLER_NAMES;
+use crate::lockstep::Outcome;
+use crate::log::{read_log, LogCompression};
+use crate::metrics::RunMetrics;
+use crate::plant::Bridge;
+use crate::scenario::overrides::{self, Setting};
+use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::Error;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Where the scenario comes from.
+#[derive(Clone, Debug)]
+pub enum ScenarioSource {
+    /// A scenario file (`--scenario`); [`ScenarioSource::default`] is the paper's.
+    File(PathBuf),
+    /// A scenario already loaded (a sweep point), with the name its messages give it.
+    Value {
+        scenario: Box<Scenario>,
+        origin: String,
+    },
+}
+
+impl Default for ScenarioSource {
+    fn default() -> Self {
+        ScenarioSource::File(PathBuf::from(DEFAULT_SCENARIO))
+    }
+}
+
+/// The named overrides of `run` and `compare` (`--duration`, ...), applied after the
+/// `--set` settings, so that they win over them.
+#[derive(Clone, Debug, Default)]
+pub struct TimingOverrides {
+    pub duration_s: Option<f64>,
+    pub plant_dt_s: Option<f64>,
+    pub control_period_steps: Option<u32>,
+    pub transient_s: Option<f64>,
+    pub plant_case: Option<u32>,
+    pub controller_case: Option<u32>,
+}
+
+/// Which MCAP logs a request writes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum Logs {
+    /// None (`--no-log`).
+    #[default]
+    None,
+    /// One per controller, `DIR/<controller>.mcap`.
+    InOut,
+    /// This file (one controller only: `run --log FILE`).
+    File(PathBuf),
+}
+
+/// What a diverged controller does to the request.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum OnDivergence {
+    /// The request fails with the divergence's message and writes no metrics (`run`).
+    #[default]
+    Fail,
+    /// The others go on; the divergence is reported in [`RunReport::diverged`] and in
+    /// `metrics.json`'s `diverged` (`compare`, `sweep`).
+    Record,
+}
+
+/// One request: a scenario, its overrides, the controllers and the outputs.
+#[derive(Clone, Debug)]
+pub struct RunRequest {
+    pub scenario: ScenarioSource,
+    /// `--set KEY=VALUE` settings, in order.
+    pub settings: Vec<Setting>,
+    pub overrides: TimingOverrides,
+    /// Run in this order; names must be distinct.
+    pub controllers: Vec<String>,
+    /// The output directory; `None`: `logs/<scenario name>` in the checkout.
+    pub out: Option<PathBuf>,
+    pub logs: Logs,
+    pub compression: LogCompression,
+    pub bridge: Bridge,
+    pub on_divergence: OnDivergence,
+    /// The Fig. 7 plot, drawn from the logs (with [`Logs::InOut`]) after they are shown to
+    /// reproduce the metrics.
+    pub plot: Option<PathBuf>,
+    /// Keep about this many samples of each run's time series ([`super::RunSeries`]).
+    pub series_points: Option<usize>,
+    /// Progress bars on stderr.
+    pub progress: bool,
+    /// Ctrl-C and SIGTERM stop the run before its next step (the CLI); an embedding host
+    /// such as Python keeps its own signal handling.
+    pub handle_signals: bool,
+}
+
+impl Default for RunRequest {
+    fn default() -> Self {
+        Self {
+            scenario: ScenarioSource::default(),
+            settings: Vec::new(),
+            overrides: TimingOverrides::default(),
+            controllers: vec!["idpd-hc".into()],
+            out: None,
+            logs: Logs::None,
+            compression: LogCompression::default(),
+            bridge: Bridge::Direct,
+            on_divergence: OnDivergence::Fail,
+            plot: None,
+            series_points: None,
+            progress: true,
+            handle_signals: true,
+        }
+    }
+}
+
+/// What a request produced.
+pub struct RunReport {
+    /// The scenario as run (every override applied).
+    pub scenario: Scenario,
+    pub out: PathBuf,
+    /// `DIR/metrics.json`.
+    pub metrics_path: PathBuf,
+    /// Its exact text.
+    pub metrics_json: String,
+    /// The runs in `metrics.json` (completed, or the interrupted last one), in order.
+    pub runs: Vec<Finished>,
+    /// Diverged controllers and their messages ([`OnDivergence::Record`]).
+    pub diverged: BTreeMap<String, String>,
+    /// True when a signal stopped the last run: the later controllers did not run, and
+    /// no plot was drawn.
+    pub interrupted: bool,
+    /// The Fig. 7 plot, when drawn.
+    pub plot: Option<PathBuf>,
+}
+
+impl RunReport {
+    pub fn metrics(&self) -> Vec<&RunMetrics> {
+        self.runs.iter().map(|r| &r.metrics).collect()
+    }
+}
+
+/// The scenario of a request: loaded, `--set` applied, then the named overrides, validated.
+pub fn resolve_scenario(request: &RunRequest) -> Result<Scenario, Error> {
+    let (scenario, origin) = match &request.scenario {
+        ScenarioSource::File(path) => (Scenario::load(path)?, path.display().to_string()),
+        ScenarioSource::Value { scenario, origin } => {
+            scenario.validate(origin)?;
+            ((**scenario).clone(), origin.clone())
+        }
+    };
+    let mut scenario = overrides::apply(&scenario, &request.settings, &origin)?;
+    let o = &request.overrides;
+    let t = &mut scenario.timing;
+    if let Some(v) = o.duration_s {
+        t.duration_s = v;
+    }
+    if let Some(v) = o.plant_dt_s {
+        t.plant_dt_s = v;
+    }
+    if let Some(v) = o.control_period_steps {
+        t.control_period_steps = v;
+    }
+    if let Some(v) = o.transient_s {
+        t.transient_s = v;
+    }
+    if let Some(v) = o.plant_case {
+        scenario.plant.cutting_case = v;
+    }
+    if let Some(v) = o.controller_case {
+        scenario.controller.cutting_case = v;
+    }
+    scenario.validate(&format!("{origin} with the command-line overrides"))?;
+    Ok(scenario)
+}
+
+/// `logs/<scenario name>` in the checkout.
+pub fn default_out(scenario: &Scenario) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("logs")
+        .join(&scenario.scenario.name)
+}
+
+fn check_controllers(names: &[String]) -> Result<(), Error> {
+    if names.is_empty() {
+        return Err(Error::Usage("no controller to run".into()));
+    }
+    for (k, name) in names.iter().enumerate() {
+        if !CONTROLLER_NAMES.contains(&name.as_str()) {
+            return Err(Error::Usage(format!(
+                "unknown controller '{name}' (known: {})",
+                CONTROLLER_NAMES.join(", ")
+            )));
+        }
+        if names[..k].contains(name) {
+            return Err(Error::Usage(format!(
+                "--controllers names '{name}' twice: each controller runs once"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Runs a request: prepares the scenario (claiming the output directory), runs each
+/// controller, writes `metrics.json`, and with logs and a plot checks the logs and draws
+/// Fig. 7. An interrupted run ends the request with [`RunReport::interrupted`] (its metrics
+/// so far written); a diverged one fails it or is recorded ([`OnDivergence`]).
+pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
+    if request.handle_signals {
+        single_threaded_blas();
+        install_interrupt_handler();
+    }
+    check_controllers(&request.controllers)?;
+    if matches!(request.logs, Logs::File(_)) && request.controllers.len() != 1 {
+        return Err(Error::Usage(
+            "a log file names the log of one controller; with several, logs go to DIR/<controller>.mcap".into(),
+        ));
+    }
+    let scenario = resolve_scenario(request)?;
+    let out = request
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&scenario));
+    let mut prepared = prepare_scenario(scenario, out)?;
+    prepared.bridge = request.bridge;
+    // Claimed before the runs, so that a conflict stops the request before minutes of work.
+    if let Logs::File(log) = &request.logs {
+        prepared.outputs.claim_parent_of(log, "--log")?;
+    }
+    if let Some(plot) = &request.plot {
+        prepared.outputs.claim_parent_of(plot, "--plot")?;
+    }
+    let mut runs: Vec<Finished> = Vec::new();
+    let mut divergences: BTreeMap<String, String> = BTreeMap::new();
+    let mut interrupted = false;
+    for name in &request.controllers {
+        let log = match &request.logs {
+            Logs::None => None,
+            Logs::InOut => Some(default_log(&prepared, name)),
+            Logs::File(path) => Some(path.clone()),
+        };
+        let options = RunOptions {
+            log: log.as_deref(),
+            compression: request.compression,
+            series_points: request.series_points,
+            progress: request.progress,
+        };
+        let finished = run_controller_with(&prepared, name, interrupt_flag(), &options)?;
+        if let Some(message) = diverged(&finished) {
+            match request.on_divergence {
+                OnDivergence::Fail => return Err(Error::CheckFailed(message)),
+                OnDivergence::Record => {
+                    eprintln!("millsim: {message}");
+                    divergences.insert(name.to_string(), message);
+                    continue;
+                }
+            }
+        }
+        interrupted = matches!(finished.outcome, Outcome::Interrupted { .. });
+        runs.push(finished);
+        if interrupted {
+            break;
+        }
+    }
+    let metrics: Vec<&RunMetrics> = runs.iter().map(|r| &r.metrics).collect();
+    let metrics_json = metrics_text(&prepared.scenario, &metrics, &divergences)?;
+    let metrics_path = prepared.out.join("metrics.json");
+    crate::output::write_file(&metrics_path, metrics_json.as_bytes())?;
+    let mut plot = None;
+    if !interrupted {
+        plot = check_logs_and_draw(&runs, request.plot.as_deref())?;
+    }
+    Ok(RunReport {
+        scenario: prepared.scenario.clone(),
+        out: prepared.out.clone(),
+        metrics_path,
+        metrics_json,
+        runs,
+        diverged: divergences,
+        interrupted,
+        plot,
+    })
+}
+
+/// With a plot asked for: every run's log must reproduce its metrics bit for bit (so the
+/// figure shows the runs), then Fig. 7 is drawn from the logs.
+fn check_logs_and_draw(runs: &[Finished], plot: Option<&Path>) -> Result<Option<PathBuf>, Error> {
+    let Some(plot) = plot else {
+        return Ok(None);
+    };
+    let mut logs = Vec::new();
+    for run in runs {
+        if let Some(log) = &run.log {
+            let logged = read_log(&log.path)?;
+            check_log_reproduces(&logged, &run.metrics)?;
+            logs.push(logged);
+        }
+    }
+    if logs.is_empty() {
+        return Ok(None);
+    }
+    draw_fig7(&logs, plot)?;
+    Ok(Some(plot.to_path_buf()))
+}
+
+/// `DIR/<controller>.mcap`.
+pub fn default_log(prepared: &Prepared, controller: &str) -> PathBuf {
+    prepared.out.join(format!("{controller}.mcap"))
+}
