@@ -15,6 +15,7 @@
 //! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
 //! - [`run`]: the run API (a request in, a report out) every front end calls.
+//! - [`sweep`]: many runs on a pool of worker processes or on Ray, resumable, one table.
 //! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
 
@@ -41,5 +42,6 @@ pub mod scenario;
 pub mod sensing;
 pub mod sinks;
 pub mod spatial;
+pub mod sweep;
 
 pub use error::Error;

@@ -10,6 +10,7 @@ mod path;
 mod report;
 mod run;
 mod study;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -48,6 +49,12 @@ enum Command {
     /// Every condition of a study directory (default models/studies/robustness) with every
     /// controller: where IDPD-HC stops winning, and which estimator wins there.
     Study(study::Args),
+    /// Many runs: a grid or random draws of scenario keys times the controllers, on local
+    /// worker processes or on Ray; resumable; results.csv, results.parquet and a plot.
+    Sweep(sweep::Args),
+    /// The local sweep engine's worker process (tasks on stdin, results on stdout).
+    #[command(hide = true)]
+    SweepWorker,
     /// Rerun the scenario of a metrics file and fail when a metric drifts (a CI gate).
     Check(check::Args),
     /// The tool path (inward spiral on the workpiece) and its inverse kinematics, checked.
@@ -69,6 +76,8 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => run::compare(args),
         Command::Check(args) => check::run(args),
         Command::Study(args) => study::run(args),
+        Command::Sweep(args) => sweep::run(args),
+        Command::SweepWorker => sweep::worker(),
         Command::Path(args) => path::run(args),
         Command::Report(args) => report::run(args),
         Command::Bench(args) => bench::run(args),

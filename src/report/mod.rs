@@ -11,6 +11,7 @@ pub mod forces_plot;
 pub mod joint_errors_plot;
 pub mod path_plot;
 pub mod plot_common;
+pub mod sweep_plot;
 
 /// Errors of writing a report file.
 #[derive(Debug, thiserror::Error)]

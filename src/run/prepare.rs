@@ -4,7 +4,7 @@ use crate::control::{controller_by_name, Controller};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
 use crate::lockstep::RunSetup;
-use crate::model::process::{process_from_table, MillingProcess};
+use crate::model::process::{process_from_table, CuttingCoefficients, MillingProcess};
 use crate::model::robot_file::{self, RobotFile};
 use crate::output::OutputDirs;
 use crate::path::{plan, PathSpec, PlannedPath};
@@ -52,7 +52,14 @@ impl Prepared {
     pub fn run_parts(&self, name: &str) -> Result<RunParts, Error> {
         let s = &self.scenario;
         let plant_cutting = CuttingModel::new(&self.process, s.plant.cutting_case)?;
-        let controller_cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
+        let mut controller_cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
+        if let Some(scale) = s.controller.coefficient_scale {
+            let scaled = controller_cutting
+                .coefficients()
+                .as_array()
+                .map(|k| k * scale);
+            controller_cutting.set_coefficients(CuttingCoefficients::from_array(scaled));
+        }
         let controller = controller_by_name(
             name,
             self.file.robot.clone(),

@@ -131,6 +131,10 @@ pub struct ControllerSection {
     /// squared: 1 trusts the controller's case to about 100%).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rls_initial_covariance: Option<f64>,
+    /// Every coefficient of the controllers' empirical cutting model (the controller case)
+    /// times this factor: a coefficient error of known size (1: none; absent: 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coefficient_scale: Option<f64>,
 }
 
 /// The built-in scenario: the paper's.
@@ -278,6 +282,15 @@ impl Scenario {
                     "controller.rls_forgetting",
                     lambda.to_string(),
                     "must be in (0, 1] (1: no forgetting)",
+                ));
+            }
+        }
+        if let Some(scale) = c.coefficient_scale {
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(bad(
+                    "controller.coefficient_scale",
+                    scale.to_string(),
+                    "must be a positive finite factor (1: the controller case's coefficients as they are)",
                 ));
             }
         }

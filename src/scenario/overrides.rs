@@ -55,6 +55,19 @@ pub fn apply(
     if settings.is_empty() {
         return Ok(scenario.clone());
     }
+    let result = apply_keys(scenario, settings, origin)?;
+    result.validate(&format!("{origin} with --set"))?;
+    Ok(result)
+}
+
+/// As [`apply`] without the final validation: only unknown keys and wrong types are refused.
+/// A sweep checks its keys with it, leaving values that are wrong only in combination (a
+/// transient longer than the run) to the point that has them.
+pub fn apply_keys(
+    scenario: &Scenario,
+    settings: &[Setting],
+    origin: &str,
+) -> Result<Scenario, ModelError> {
     let bad = |setting: &Setting, reason: String| ModelError::BadValue {
         path: format!("{origin} with --set"),
         key: setting.key.clone(),
@@ -103,7 +116,6 @@ pub fn apply(
         message: e.message().to_string(),
     })?;
     result.base_dir = scenario.base_dir.clone();
-    result.validate(&format!("{origin} with --set"))?;
     Ok(result)
 }
 
