@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Create or update millsim's Python environment (the venv the embedded interpreter runs as).
 #
-#   python/setup.sh          runtime packages (python/requirements.txt)
-#   python/setup.sh --test   runtime + test-only packages (python/requirements-test.txt)
+#   python/setup.sh          runtime packages (python/requirements.txt), maturin, and the
+#                            Python package millsim built from python/millsim_py
+#   python/setup.sh --test   also Ray (python/requirements-ray.txt) and the test-only packages
+#                            (python/requirements-test.txt)
+#   python/setup.sh --ray    also Ray, without the test-only packages
 #
 # The venv is <repo>/.venv, or $MILLSIM_VENV when set (the Rust side reads the same variable).
 # It is built from Debian's /usr/bin/python3.11, the interpreter pyo3 links (see
@@ -23,14 +26,16 @@ note() {
 }
 
 with_test=0
+with_ray=0
 for arg in "$@"; do
     case "$arg" in
-        --test) with_test=1 ;;
+        --test) with_test=1 with_ray=1 ;;
+        --ray) with_ray=1 ;;
         -h | --help)
-            sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+            sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
             exit 0
             ;;
-        *) die "unknown argument '$arg' (usage: python/setup.sh [--test])" ;;
+        *) die "unknown argument '$arg' (usage: python/setup.sh [--test] [--ray])" ;;
     esac
 done
 
@@ -43,6 +48,8 @@ case "$venv" in
 esac
 runtime_req="$python_dir/requirements.txt"
 test_req="$python_dir/requirements-test.txt"
+build_req="$python_dir/requirements-build.txt"
+ray_req="$python_dir/requirements-ray.txt"
 
 [ -f "$runtime_req" ] || die "missing $runtime_req"
 [ -f "$test_req" ] || die "missing $test_req"
@@ -115,6 +122,27 @@ install() {
 install runtime "$runtime_req" "$runtime_req"
 "$venv_python" -c 'import mujoco, numpy' ||
     die "'import mujoco, numpy' fails in $venv; remove $venv and run python/setup.sh again"
+install build "$build_req" "$build_req"
+if [ "$with_ray" = 1 ]; then
+    install ray "$ray_req" "$runtime_req" "$ray_req"
+fi
 if [ "$with_test" = 1 ]; then
     install test "$test_req" "$runtime_req" "$test_req"
 fi
+
+# The Python package: the extension module built by maturin from python/millsim_py (cargo
+# rebuilds only what changed) and installed over the previous build. PYO3_PYTHON is the
+# interpreter the binary's build uses too (.cargo/config.toml), so that the two builds share
+# pyo3's build configuration instead of rebuilding each other's.
+command -v cargo >/dev/null || die "cargo not found: the Python package millsim is built from the Rust crate (install Rust)"
+wheels="$repo_dir/target/wheels"
+rm -f "$wheels"/millsim-*.whl
+PYO3_PYTHON="$BASE_PYTHON" "$venv/bin/maturin" build --release --quiet \
+    --manifest-path "$python_dir/millsim_py/Cargo.toml" --interpreter "$venv_python" \
+    --out "$wheels" >&2 ||
+    die "maturin could not build python/millsim_py (see the cargo output above)"
+wheel="$(ls "$wheels"/millsim-*.whl 2>/dev/null | head -n 1)"
+[ -n "$wheel" ] || die "maturin wrote no wheel into $wheels"
+"$venv_python" -m pip install --disable-pip-version-check --quiet --no-deps --force-reinstall "$wheel" ||
+    die "pip could not install $wheel into $venv"
+"$venv_python" -c 'import millsim' || die "'import millsim' fails in $venv after installing $wheel"

@@ -45,3 +45,6 @@ pub mod spatial;
 pub mod sweep;
 
 pub use error::Error;
+
+/// The commit this crate was built from (`git rev-parse HEAD`, "unknown" outside a checkout).
+pub const GIT_COMMIT: &str = env!("MILLSIM_GIT_COMMIT");

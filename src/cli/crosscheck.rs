@@ -1,12 +1,9 @@
 //! `millsim crosscheck`: our dynamics against MuJoCo (and Pinocchio when installed).
 
-use crate::crosscheck::reference::{MujocoReference, PinocchioReference, Reference};
-use crate::crosscheck::{format_table, run as run_check, sampling, DEFAULT_TOLERANCE};
-use crate::emit::{self, EmitOptions};
-use crate::model::{robot_file, urdf_import, RobotModel};
-use crate::plant::{pinocchio_available, MujocoPlant};
+use crate::crosscheck::api::{crosscheck, CrosscheckRequest};
+use crate::crosscheck::{format_table, DEFAULT_TOLERANCE};
 use crate::Error;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 #[command(
@@ -47,33 +44,17 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
-    if !(args.tolerance.is_finite() && args.tolerance > 0.0) {
-        return Err(Error::Usage(format!(
-            "--tolerance {} must be a positive number (for example 1e-10)",
-            args.tolerance
-        )));
-    }
-    let use_pinocchio = !args.no_pinocchio && pinocchio_available();
-    let (model, mut references, scratch) = match &args.urdf {
-        Some(urdf) => {
-            let (model, references) = urdf_references(urdf, args.tool.as_deref(), use_pinocchio)?;
-            (model, references, None)
-        }
-        None => {
-            let path = args
-                .model
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(crate::cli::DEFAULT_MODEL));
-            let scratch = ScratchDir::new()?;
-            let (model, references) = model_references(&path, scratch.path(), use_pinocchio)?;
-            (model, references, Some(scratch))
-        }
-    };
-    let samples = sampling::samples(&model, args.samples as usize, args.seed);
-    let report = run_check(&model, &mut references, &samples, args.seed, args.tolerance)?;
-    drop(scratch);
+    let (report, used_pinocchio) = crosscheck(&CrosscheckRequest {
+        model: args.model.clone(),
+        urdf: args.urdf.clone(),
+        tool: args.tool.clone(),
+        samples: args.samples as usize,
+        seed: args.seed,
+        tolerance: args.tolerance,
+        pinocchio: !args.no_pinocchio,
+    })?;
     print!("{}", format_table(&report));
-    if !use_pinocchio && !args.no_pinocchio {
+    if !used_pinocchio && !args.no_pinocchio {
         println!("(Pinocchio not installed: `python/setup.sh --test` adds it as a third column)");
     }
     if let Some(out) = &args.json {
@@ -95,69 +76,5 @@ pub fn run(args: Args) -> Result<(), Error> {
             failed.join(", "),
             args.tolerance
         )))
-    }
-}
-
-type References = Vec<Box<dyn Reference>>;
-
-fn urdf_references(
-    urdf: &Path,
-    tool: Option<&str>,
-    use_pinocchio: bool,
-) -> Result<(RobotModel, References), Error> {
-    let model = urdf_import::load(urdf, tool)?;
-    let mujoco = MujocoReference::new(&model, MujocoPlant::load_urdf(urdf)?, None)?;
-    let layout = mujoco.info().clone();
-    let mut references: References = vec![Box::new(mujoco)];
-    if use_pinocchio {
-        references.push(Box::new(PinocchioReference::new(
-            &model,
-            urdf.to_path_buf(),
-            layout,
-        )?));
-    }
-    Ok((model, references))
-}
-
-fn model_references(
-    path: &Path,
-    scratch: &Path,
-    use_pinocchio: bool,
-) -> Result<(RobotModel, References), Error> {
-    let file = robot_file::load(path)?;
-    let path_text = path.display().to_string();
-    let scene = emit::scene_from_file(&file, &path_text)?;
-    let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &path_text)?;
-    let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, scratch)?;
-    let model = file.robot;
-    let mujoco =
-        MujocoReference::new(&model, MujocoPlant::load_mjcf(&mjcf)?, Some(emit::TOOL_TIP))?;
-    let mut references: References = vec![Box::new(mujoco)];
-    if use_pinocchio {
-        let layout = MujocoPlant::load_urdf(&urdf)?.info().clone();
-        references.push(Box::new(PinocchioReference::new(&model, urdf, layout)?));
-    }
-    Ok((model, references))
-}
-
-/// A temporary directory removed when dropped.
-struct ScratchDir(PathBuf);
-
-impl ScratchDir {
-    fn new() -> Result<Self, Error> {
-        let path = std::env::temp_dir().join(format!("millsim-crosscheck-{}", std::process::id()));
-        std::fs::create_dir_all(&path)
-            .map_err(|e| Error::io(format!("cannot create {}", path.display()), e))?;
-        Ok(Self(path))
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for ScratchDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }

@@ -11,6 +11,7 @@
 //! passes when `rel <= tolerance` for every reference. Orientations are compared as the angle
 //! of `R_ours R_ref^T` (rad, `floor` 1 rad).
 
+pub mod api;
 pub mod compare;
 pub mod reference;
 pub mod sampling;

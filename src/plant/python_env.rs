@@ -20,7 +20,9 @@
 //!
 //! Every failure names the fix (usually `python/setup.sh`).
 
+#[cfg(feature = "embed")]
 use std::ffi::{CStr, CString};
+#[cfg(feature = "embed")]
 use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -39,6 +41,7 @@ pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
 /// The runtime pins; the start-up guard compares the imported mujoco with its pin.
 const RUNTIME_REQUIREMENTS: &str = include_str!("../../python/requirements.txt");
 
+#[cfg(feature = "embed")]
 /// The interpreter pyo3 was configured with when this crate was compiled (cargo `[env]`).
 const BUILD_PYTHON: Option<&str> = option_env!("PYO3_PYTHON");
 
@@ -78,6 +81,40 @@ pub fn python_env() -> Result<&'static PythonEnv, PlantError> {
         .map_err(Clone::clone)
 }
 
+/// Inside an extension module (`embed` off) the host interpreter is already running: it is
+/// whatever the user started, so only `mujoco` and the adapters' path are checked.
+#[cfg(not(feature = "embed"))]
+fn start(_venv: &Path) -> Result<PythonEnv, PlantError> {
+    // SAFETY: Py_IsInitialized may be called at any time.
+    if unsafe { ffi::Py_IsInitialized() } == 0 {
+        return Err(PlantError::InterpreterInit {
+            venv: venv_path(),
+            message: "millsim was built as an extension module (without the `embed` feature): it runs inside a Python interpreter, it does not start one".into(),
+        });
+    }
+    Python::attach(|py| {
+        let sys = py
+            .import("sys")
+            .map_err(|e| PlantError::python(py, "importing sys", e))?;
+        let get = |attr: &str| -> Result<String, PlantError> {
+            sys.getattr(attr)
+                .and_then(|v| v.extract::<String>())
+                .map_err(|e| PlantError::python(py, format!("reading sys.{attr}"), e))
+        };
+        let (prefix, base_prefix, python_version) =
+            (get("prefix")?, get("base_prefix")?, get("version")?);
+        let mujoco_version = adapters_and_mujoco(py, &sys)?;
+        Ok(PythonEnv {
+            venv: canonical(Path::new(&prefix)),
+            base_prefix: canonical(Path::new(&base_prefix)),
+            libpython: PathBuf::new(),
+            python_version,
+            mujoco_version,
+        })
+    })
+}
+
+#[cfg(feature = "embed")]
 fn start(venv: &Path) -> Result<PythonEnv, PlantError> {
     let program = venv.join("bin").join("python");
     if !program.exists() || !venv.join("pyvenv.cfg").is_file() {
@@ -93,6 +130,7 @@ fn start(venv: &Path) -> Result<PythonEnv, PlantError> {
     Python::attach(|py| guard(py, venv))
 }
 
+#[cfg(feature = "embed")]
 /// `Py_InitializeFromConfig` with program name `<venv>/bin/python`, then release the GIL
 /// (`PyEval_SaveThread`) so `Python::attach` works from any thread.
 fn initialize_from_config(venv: &Path, program: &Path) -> Result<(), PlantError> {
@@ -136,6 +174,7 @@ fn initialize_from_config(venv: &Path, program: &Path) -> Result<(), PlantError>
     Ok(())
 }
 
+#[cfg(feature = "embed")]
 fn status_message(status: &ffi::PyStatus) -> String {
     let text = |ptr: *const std::ffi::c_char| {
         if ptr.is_null() {
@@ -160,6 +199,7 @@ fn canonical(path: &Path) -> PathBuf {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
+#[cfg(feature = "embed")]
 /// The libpython shared objects mapped into this process (canonical, deduplicated).
 fn mapped_libpythons() -> Result<Vec<PathBuf>, PlantError> {
     let maps = std::fs::read_to_string("/proc/self/maps").map_err(|e| PlantError::Guard {
@@ -188,6 +228,7 @@ fn mapped_libpythons() -> Result<Vec<PathBuf>, PlantError> {
     Ok(found)
 }
 
+#[cfg(feature = "embed")]
 /// `major.minor` from a libpython file name (`libpython3.11.so.1.0` -> `3.11`).
 fn soname_version(libpython: &Path) -> Option<String> {
     let name = libpython.file_name()?.to_str()?;
@@ -211,6 +252,7 @@ fn pinned_version<'a>(requirements: &'a str, package: &str) -> Option<&'a str> {
     })
 }
 
+#[cfg(feature = "embed")]
 fn guard(py: Python<'_>, venv: &Path) -> Result<PythonEnv, PlantError> {
     let py_err = |during: &str| {
         let during = during.to_owned();
@@ -315,6 +357,23 @@ fn guard(py: Python<'_>, venv: &Path) -> Result<PythonEnv, PlantError> {
         }
     }
 
+    let mujoco_version = adapters_and_mujoco(py, &sys)?;
+    Ok(PythonEnv {
+        venv,
+        base_prefix,
+        libpython,
+        python_version,
+        mujoco_version,
+    })
+}
+
+/// The adapters' directory first on `sys.path`, then `mujoco` at its pinned version; returns
+/// that version.
+fn adapters_and_mujoco(py: Python<'_>, sys: &Bound<'_, PyModule>) -> Result<String, PlantError> {
+    let py_err = |during: &str| {
+        let during = during.to_owned();
+        move |e: PyErr| PlantError::python(py, during, e)
+    };
     // The adapter's directory first on sys.path, then mujoco.
     let path = sys.getattr("path").map_err(py_err("reading sys.path"))?;
     let already: bool = path
@@ -341,13 +400,7 @@ fn guard(py: Python<'_>, venv: &Path) -> Result<PythonEnv, PlantError> {
             });
         }
     }
-    Ok(PythonEnv {
-        venv,
-        base_prefix,
-        libpython,
-        python_version,
-        mujoco_version,
-    })
+    Ok(mujoco_version)
 }
 
 #[cfg(test)]

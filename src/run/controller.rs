@@ -24,7 +24,7 @@ pub struct Finished {
     pub log: Option<WrittenLog>,
     /// Wall-clock time of the loop (the log finished), s: printed, never written to a file.
     pub loop_wall_s: f64,
-    /// The decimated time series, when [`RunOptions::series_points`] asked for them.
+    /// The decimated time series, when [`RunOptions::series_every`] asked for them.
     pub series: Option<RunSeries>,
 }
 
@@ -34,8 +34,8 @@ pub struct RunOptions<'a> {
     /// The MCAP log of every step, when given.
     pub log: Option<&'a Path>,
     pub compression: LogCompression,
-    /// Keep about this many samples of the time series ([`RunSeries`]).
-    pub series_points: Option<usize>,
+    /// Keep every N-th step of the time series ([`RunSeries`]; 1: every step).
+    pub series_every: Option<usize>,
     /// A progress bar on stderr (off in sweep workers, whose parent draws its own).
     pub progress: bool,
 }
@@ -45,7 +45,7 @@ impl Default for RunOptions<'_> {
         Self {
             log: None,
             compression: LogCompression::default(),
-            series_points: None,
+            series_every: None,
             progress: true,
         }
     }
@@ -134,8 +134,8 @@ pub fn run_controller_with(
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut progress = options.progress.then(|| ProgressSink::new(name, steps));
     let mut series = options
-        .series_points
-        .map(|points| SeriesSink::new(model.dof_count(), steps, points));
+        .series_every
+        .map(|every| SeriesSink::every(model.dof_count(), steps, every));
     let mut logger = match options.log {
         Some(path) => {
             let mut settings = log_settings(prepared, name, &plant, path);

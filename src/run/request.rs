@@ -87,8 +87,8 @@ pub struct RunRequest {
     /// The Fig. 7 plot, drawn from the logs (with [`Logs::InOut`]) after they are shown to
     /// reproduce the metrics.
     pub plot: Option<PathBuf>,
-    /// Keep about this many samples of each run's time series ([`super::RunSeries`]).
-    pub series_points: Option<usize>,
+    /// Keep every N-th step of each run's time series ([`super::RunSeries`]; 1: every step).
+    pub series_every: Option<usize>,
     /// Progress bars on stderr.
     pub progress: bool,
     /// Ctrl-C and SIGTERM stop the run before its next step (the CLI); an embedding host
@@ -109,7 +109,7 @@ impl Default for RunRequest {
             bridge: Bridge::Direct,
             on_divergence: OnDivergence::Fail,
             plot: None,
-            series_points: None,
+            series_every: None,
             progress: true,
             handle_signals: true,
         }
@@ -244,7 +244,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         let options = RunOptions {
             log: log.as_deref(),
             compression: request.compression,
-            series_points: request.series_points,
+            series_every: request.series_every,
             progress: request.progress,
         };
         let finished = run_controller_with(&prepared, name, interrupt_flag(), &options)?;

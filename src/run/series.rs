@@ -32,7 +32,12 @@ pub struct SeriesSink {
 impl SeriesSink {
     /// Keeps about `points` samples (at least the first step) of a run of `steps` steps.
     pub fn new(dof: usize, steps: usize, points: usize) -> Self {
-        let every = steps.div_ceil(points.max(1)).max(1);
+        Self::every(dof, steps, steps.div_ceil(points.max(1)))
+    }
+
+    /// Keeps every `every`-th step (0 is taken as 1) of a run of `steps` steps.
+    pub fn every(dof: usize, steps: usize, every: usize) -> Self {
+        let every = every.max(1);
         let rows = steps / every + 1;
         Self {
             series: RunSeries {

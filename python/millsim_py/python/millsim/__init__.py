@@ -1,0 +1,198 @@
+"""millsim from Python: closed-loop milling runs on the MuJoCo plant, compare, crosscheck.
+
+The functions call millsim's run API (the Rust crate, through the extension module
+``millsim._native``) in this interpreter, stepping the ``mujoco`` module imported here; the
+numbers are those of the ``millsim`` command line bit for bit (``metrics.json`` included).
+
+    >>> import millsim
+    >>> r = millsim.run(controller="idpd-hc", overrides={"timing.duration_s": 0.2})
+    >>> r.metrics["tool_position_rms_mm"], r.e.shape            # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import _native
+from ._native import MillsimError
+
+__all__ = ["run", "compare", "crosscheck", "Run", "Comparison", "MillsimError", "__version__"]
+
+__version__, GIT_COMMIT = _native.version()
+
+
+def _toml(value: Any, key: str) -> str:
+    """A Python value as the TOML text ``--set KEY=VALUE`` takes."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return {True: "inf", False: "-inf"}[value > 0] if not math.isnan(value) else "nan"
+        return repr(value)  # shortest round-trip form: the same bits as the CLI's
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v, key) for v in value) + "]"
+    raise MillsimError(f"overrides: `{key}` = {value!r}: not a number, bool, string or list")
+
+
+def _settings(overrides: Mapping[str, Any] | None) -> list[str]:
+    return [f"{k}={_toml(v, k)}" for k, v in (overrides or {}).items()]
+
+
+def _path(p: str | os.PathLike[str] | None) -> str | None:
+    return None if p is None else os.fspath(p)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One controller's run.
+
+    ``metrics`` holds the numbers of ``metrics.json`` (``runs[controller]``); the arrays have
+    one row per kept step (every ``every``-th plant step) and, but ``time``, one column per
+    joint: ``q`` (rad), ``e = q_d - q`` (rad), ``U`` (N*m), ``true_load`` and
+    ``estimated_load`` (the paper's Q, N*m).
+    """
+
+    controller: str
+    outcome: str
+    metrics: dict[str, Any]
+    metrics_json: str
+    out: str
+    log: str | None
+    time: np.ndarray = field(repr=False)
+    q: np.ndarray = field(repr=False)
+    e: np.ndarray = field(repr=False)
+    U: np.ndarray = field(repr=False)
+    true_load: np.ndarray = field(repr=False)
+    estimated_load: np.ndarray = field(repr=False)
+    every: int = 1
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Several controllers on one scenario: their runs by name, the diverged ones' messages."""
+
+    runs: dict[str, Run]
+    diverged: dict[str, str]
+    metrics_json: str
+    out: str
+    plot: str | None
+
+
+def _arrays(series: dict[str, Any] | None) -> dict[str, np.ndarray]:
+    names = ["time", "q", "e", "U", "true_load", "estimated_load"]
+    if series is None:
+        return {n: np.empty((0,) if n == "time" else (0, 0)) for n in names}
+    dof = series["dof"]
+    out = {}
+    for n in names:
+        a = np.frombuffer(series[n], dtype="<f8").copy()
+        out[n] = a if n == "time" else a.reshape(-1, dof)
+    return out
+
+
+def _runs(report: dict[str, Any]) -> dict[str, Run]:
+    metrics = json.loads(report["metrics_json"])["runs"]
+    runs = {}
+    for r in report["runs"]:
+        series = r.get("series")
+        runs[r["controller"]] = Run(
+            controller=r["controller"],
+            outcome=r["outcome"],
+            metrics=metrics[r["controller"]],
+            metrics_json=report["metrics_json"],
+            out=report["out"],
+            log=r["log"],
+            every=series["every"] if series else 1,
+            **_arrays(series),
+        )
+    return runs
+
+
+def run(
+    scenario: str | os.PathLike[str] | None = None,
+    controller: str = "idpd-hc",
+    overrides: Mapping[str, Any] | None = None,
+    log: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | None = None,
+    every: int = 1,
+    bridge: str = "direct",
+) -> Run:
+    """Run one controller in lockstep with the MuJoCo plant, as ``millsim run`` does.
+
+    scenario: a scenario file (default: the paper's, ``models/paper_scenario.toml``).
+    controller: idpd, idpd-hc, idpd-hc-plus, idpd-dob or idpd-rls.
+    overrides: dotted scenario keys to values, as ``--set`` (``{"timing.duration_s": 1.0}``).
+    log: the MCAP log of every step (None: no log).
+    out: the output directory (``metrics.json``, the emitted MJCF); default
+        ``logs/<scenario name>`` in the checkout, as the CLI's.
+    every: keep every N-th step in the arrays (1: all).
+    bridge: "direct" (Rust calls MuJoCo's C step) or "python" (``mujoco.mj_step1/2``).
+
+    Raises MillsimError on a refused scenario, a failure or a diverged run (the message
+    names the step and the value).
+    """
+    report = _native.run(
+        _path(scenario), [controller], _settings(overrides), _path(out), _path(log),
+        every, bridge, False, None,
+    )
+    return _runs(report)[controller]
+
+
+def compare(
+    scenario: str | os.PathLike[str] | None = None,
+    controllers: Sequence[str] = ("idpd", "idpd-hc"),
+    overrides: Mapping[str, Any] | None = None,
+    logs: bool = False,
+    plot: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | None = None,
+    every: int = 1,
+    bridge: str = "direct",
+) -> Comparison:
+    """Run several controllers on one scenario, as ``millsim compare`` does.
+
+    A controller that diverges does not stop the others: it is in ``diverged`` with its
+    message. logs: write ``DIR/<controller>.mcap`` for each; plot: draw Fig. 7 from those
+    logs (needs ``logs=True``) after checking that they reproduce the metrics.
+    """
+    if plot is not None and not logs:
+        raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
+    report = _native.run(
+        _path(scenario), list(controllers), _settings(overrides), _path(out),
+        "dir" if logs else None, every, bridge, True, _path(plot),
+    )
+    return Comparison(
+        runs=_runs(report),
+        diverged=dict(report["diverged"]),
+        metrics_json=report["metrics_json"],
+        out=report["out"],
+        plot=report["plot"],
+    )
+
+
+def crosscheck(
+    model: str | os.PathLike[str] | None = None,
+    urdf: str | os.PathLike[str] | None = None,
+    tool: str | None = None,
+    samples: int = 100,
+    seed: int = 1,
+    tolerance: float = 1e-10,
+    pinocchio: bool = True,
+) -> dict[str, Any]:
+    """Our kinematics and dynamics against MuJoCo (and Pinocchio when installed), as
+    ``millsim crosscheck --json`` reports them: robot, samples, pass, rows."""
+    text, used = _native.crosscheck(
+        _path(model), _path(urdf), tool, samples, seed, tolerance, pinocchio
+    )
+    report = json.loads(text)
+    report["pinocchio_used"] = used
+    return report

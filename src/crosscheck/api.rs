@@ -1,0 +1,130 @@
+//! What `millsim crosscheck` does, as a library call (the CLI and the Python package):
+//! a robot file (emitted to MJCF and URDF in a scratch directory) or a URDF, against MuJoCo
+//! and, when installed and wanted, Pinocchio.
+
+use super::reference::{MujocoReference, PinocchioReference, Reference};
+use super::{run as run_check, sampling, Report};
+use crate::emit::{self, EmitOptions};
+use crate::model::{robot_file, urdf_import, RobotModel};
+use crate::plant::{pinocchio_available, MujocoPlant};
+use crate::Error;
+use std::path::{Path, PathBuf};
+
+/// What to check.
+#[derive(Clone, Debug)]
+pub struct CrosscheckRequest {
+    /// A robot file (TOML); `None` with no `urdf`: the built-in Table 1 robot.
+    pub model: Option<PathBuf>,
+    /// A URDF instead, with the link whose origin is the tool frame (default: the deepest).
+    pub urdf: Option<PathBuf>,
+    pub tool: Option<String>,
+    pub samples: usize,
+    pub seed: u64,
+    pub tolerance: f64,
+    /// Use Pinocchio when it is installed.
+    pub pinocchio: bool,
+}
+
+/// The report, and whether Pinocchio took part.
+pub fn crosscheck(request: &CrosscheckRequest) -> Result<(Report, bool), Error> {
+    if !(request.tolerance.is_finite() && request.tolerance > 0.0) {
+        return Err(Error::Usage(format!(
+            "--tolerance {} must be a positive number (for example 1e-10)",
+            request.tolerance
+        )));
+    }
+    let use_pinocchio = request.pinocchio && pinocchio_available();
+    let (model, mut references, scratch) = match &request.urdf {
+        Some(urdf) => {
+            let (model, references) =
+                urdf_references(urdf, request.tool.as_deref(), use_pinocchio)?;
+            (model, references, None)
+        }
+        None => {
+            let path = request
+                .model
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
+            let scratch = ScratchDir::new()?;
+            let (model, references) = model_references(&path, scratch.path(), use_pinocchio)?;
+            (model, references, Some(scratch))
+        }
+    };
+    let samples = sampling::samples(&model, request.samples, request.seed);
+    let report = run_check(
+        &model,
+        &mut references,
+        &samples,
+        request.seed,
+        request.tolerance,
+    )?;
+    drop(scratch);
+    Ok((report, use_pinocchio))
+}
+
+type References = Vec<Box<dyn Reference>>;
+
+/// The built-in model: the Table 1 robot of the seed paper.
+pub const DEFAULT_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+
+fn urdf_references(
+    urdf: &Path,
+    tool: Option<&str>,
+    use_pinocchio: bool,
+) -> Result<(RobotModel, References), Error> {
+    let model = urdf_import::load(urdf, tool)?;
+    let mujoco = MujocoReference::new(&model, MujocoPlant::load_urdf(urdf)?, None)?;
+    let layout = mujoco.info().clone();
+    let mut references: References = vec![Box::new(mujoco)];
+    if use_pinocchio {
+        references.push(Box::new(PinocchioReference::new(
+            &model,
+            urdf.to_path_buf(),
+            layout,
+        )?));
+    }
+    Ok((model, references))
+}
+
+fn model_references(
+    path: &Path,
+    scratch: &Path,
+    use_pinocchio: bool,
+) -> Result<(RobotModel, References), Error> {
+    let file = robot_file::load(path)?;
+    let path_text = path.display().to_string();
+    let scene = emit::scene_from_file(&file, &path_text)?;
+    let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &path_text)?;
+    let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, scratch)?;
+    let model = file.robot;
+    let mujoco =
+        MujocoReference::new(&model, MujocoPlant::load_mjcf(&mjcf)?, Some(emit::TOOL_TIP))?;
+    let mut references: References = vec![Box::new(mujoco)];
+    if use_pinocchio {
+        let layout = MujocoPlant::load_urdf(&urdf)?.info().clone();
+        references.push(Box::new(PinocchioReference::new(&model, urdf, layout)?));
+    }
+    Ok((model, references))
+}
+
+/// A temporary directory removed when dropped.
+struct ScratchDir(PathBuf);
+
+impl ScratchDir {
+    fn new() -> Result<Self, Error> {
+        let path = std::env::temp_dir().join(format!("millsim-crosscheck-{}", std::process::id()));
+        std::fs::create_dir_all(&path)
+            .map_err(|e| Error::io(format!("cannot create {}", path.display()), e))?;
+        Ok(Self(path))
+    }
+
+    fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
