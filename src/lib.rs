@@ -14,6 +14,8 @@
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
+//! - [`run`]: the run API (a request in, a report out) every front end calls.
+//! - [`sweep`]: many runs on a pool of worker processes or on Ray, resumable, one table.
 //! - [`bench`]: the measuring tools of `millsim bench`.
 //! - [`cli`]: the `millsim` command line.
 
@@ -35,9 +37,14 @@ pub mod output;
 pub mod path;
 pub mod plant;
 pub mod report;
+pub mod run;
 pub mod scenario;
 pub mod sensing;
 pub mod sinks;
 pub mod spatial;
+pub mod sweep;
 
 pub use error::Error;
+
+/// The commit this crate was built from (`git rev-parse HEAD`, "unknown" outside a checkout).
+pub const GIT_COMMIT: &str = env!("MILLSIM_GIT_COMMIT");

@@ -15,6 +15,7 @@
 //! judged against what its terms could have produced, not against itself. Orientations are
 //! compared as the angle of `R_ours R_ref^T` (rad, relative to 1 rad).
 
+pub mod api;
 pub mod compare;
 pub mod reference;
 pub mod sampling;
