@@ -12,8 +12,11 @@
 //! - [`mass_matrix`] (`crba.rs`): `M(q)` by the composite-rigid-body algorithm.
 //! - [`bias_forces`], [`gravity_forces`] (`terms.rs`): `psi(q, q')` (Coriolis and
 //!   centrifugal, gravity off) and `G(q)`, as eq. (1) separates them.
+//! - [`forward_dynamics`] (`forward.rs`): `q''` for given `U` and `W_E`, CRBA and a Cholesky
+//!   solve.
 
 pub mod crba;
+pub mod forward;
 pub mod rnea;
 pub mod terms;
 
@@ -23,6 +26,7 @@ use crate::spatial::WorldInertia;
 use nalgebra::{DMatrix, DVector};
 
 pub use crba::mass_matrix;
+pub use forward::{forward_dynamics, ForwardDynamics, ForwardError};
 pub use rnea::rnea;
 pub use terms::{bias_forces, gravity_forces};
 
