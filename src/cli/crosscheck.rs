@@ -17,7 +17,11 @@ use std::path::{Path, PathBuf};
         installed it. Prints one row per quantity and exits non-zero when any row exceeds the \
         tolerance.\n\nWith --model (default: the Table 1 robot) the model file is emitted as \
         MJCF and URDF to a temporary directory and MuJoCo loads those. With --urdf MuJoCo loads \
-        the user's URDF with its own parser (meshes are not needed and may be missing)."
+        the user's URDF with its own parser (meshes are not needed and may be missing).\n\n\
+        With --trajectory: the trajectory twin instead, our forward dynamics integrated with \
+        MuJoCo's semi-implicit Euler beside MuJoCo for --steps steps under the same torques and \
+        tip wrench (the Table 1 robot: the paper's IDPD-HC run; --model or --urdf: an \
+        excitation), failing above the stated bound (docs/twin_and_diff.md)."
 )]
 pub struct Args {
     /// Robot file (TOML) to check [default: the built-in Table 1 robot]
@@ -44,6 +48,12 @@ pub struct Args {
     /// Skip Pinocchio even when it is installed
     #[arg(long)]
     no_pinocchio: bool,
+    /// Run the trajectory twin (our forward dynamics beside MuJoCo's steps) instead
+    #[arg(long)]
+    trajectory: bool,
+    /// Steps of the trajectory twin
+    #[arg(long, default_value_t = 10_000, value_name = "N", requires = "trajectory", value_parser = clap::value_parser!(u64).range(1..))]
+    steps: u64,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
@@ -52,6 +62,17 @@ pub fn run(args: Args) -> Result<(), Error> {
             "--tolerance {} must be a positive number (for example 1e-10)",
             args.tolerance
         )));
+    }
+    if args.trajectory {
+        let scratch = ScratchDir::new()?;
+        return super::twin::run(super::twin::TwinArgs {
+            model: args.model.as_deref(),
+            urdf: args.urdf.as_deref(),
+            tool: args.tool.as_deref(),
+            steps: args.steps,
+            json: args.json.as_deref(),
+            scratch: scratch.path(),
+        });
     }
     let use_pinocchio = !args.no_pinocchio && pinocchio_available();
     let (model, mut references, scratch) = match &args.urdf {

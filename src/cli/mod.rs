@@ -10,6 +10,7 @@ mod path;
 mod report;
 mod run;
 mod study;
+mod twin;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

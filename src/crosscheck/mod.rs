@@ -14,6 +14,7 @@
 pub mod compare;
 pub mod reference;
 pub mod sampling;
+pub mod twin;
 
 use crate::dynamics::{bias_forces, gravity_forces, mass_matrix, rnea, Dynamics};
 use crate::kinematics::{forward_kinematics, frame_jacobian, frame_pose};

@@ -1,0 +1,566 @@
+//! The trajectory twin: our own forward dynamics ([`forward_dynamics`]) integrated with
+//! MuJoCo's semi-implicit Euler beside the MuJoCo plant, under the same torques and tool-tip
+//! wrench, from the same state:
+//!
+//! `q''_k = M(q_k)^{-1} (U_k - psi(q_k, q'_k) - G(q_k) + J_E(q_k)^T W_k)`   (eq. 1)
+//! `q'_{k+1} = q'_k + h q''_k`,  `q_{k+1} = q_k + h q'_{k+1}`.
+//!
+//! Two differences are measured at every step k (MuJoCo's state after k steps against
+//! ours), as `max_i |ours_i - mujoco_i|`:
+//!
+//! - **one step** (re-synchronised): our step from MuJoCo's state `k - 1` with `U_{k-1}`,
+//!   `W_{k-1}`. It isolates the accelerations of the two codes at the same state:
+//!   `dq'_k = h (q''_ours - q''_mujoco)`, reported as the relative acceleration disagreement
+//!   `|dq'_k| / (h max(|q''|_inf, 1 rad/s^2))`. Bound [`ONE_STEP_REL_BOUND`].
+//! - **free running**: the twin integrated from the start state alone. Each step adds one
+//!   step's disagreement, and the open-loop dynamics carry the earlier ones on: the twin
+//!   replays the torques of a controller that acted on MuJoCo's state, so no feedback pulls
+//!   it back, and a gravity-loaded arm under fixed torques is unstable about its path
+//!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`, a few 1/s). Bound
+//!   [`FreeBound`].
+//!
+//! The comparison is of rigid-body dynamics: the plant must be reduced to it
+//! ([`crate::plant::MujocoPlant::make_rigid_body`]: no joint damping, friction loss,
+//! armature or limits), as our dynamics has none of those terms.
+
+use crate::dynamics::{forward_dynamics, rnea, Dynamics, ForwardDynamics, ForwardError};
+use crate::lockstep::{StepRecord, StepSink};
+use crate::model::{JointKind, RobotModel};
+use crate::plant::{MujocoPlant, PlantError};
+use crate::spatial::Wrench;
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// Bound of the one-step acceleration disagreement, relative to `max(|q''|_inf, 1 rad/s^2)`:
+/// the two codes agree on `M`, `J` and the bias forces to ~1e-13 relative
+/// (tests/crosscheck_mujoco.rs) and the solve with `M` amplifies that by at most its
+/// condition number (~1e3..1e4 on the Table 1 arm), so 1e-10, the same bound as MuJoCo's
+/// `qacc` against ours in tests/plant_stepping.rs. A wrong sign, frame or term is O(1e-1).
+pub const ONE_STEP_REL_BOUND: f64 = 1e-10;
+
+/// Floor of the acceleration scale, rad/s^2 (or m/s^2): near rest `q''` may pass through 0.
+pub const ACCELERATION_FLOOR: f64 = 1.0;
+
+/// Bound of the free-running difference after `k` steps of `h` seconds:
+///
+/// `|dq'_k| <= E_k exp(L_k)`,  `|dq_k| <= t_k E_k exp(L_k)`,
+///
+/// with `E_k = sum_{j<k} h ONE_STEP_REL_BOUND max(|q''_j|_inf, 1)` (every step's allowed
+/// disagreement, added up with no cancellation), and `L_k = sum_{j<k} h margin lambda_j` the
+/// growth the open-loop dynamics may give it: `lambda_j` is the largest real part of the
+/// eigenvalues of the linearisation at MuJoCo's state ([`open_loop_growth_rate`], evaluated
+/// every `rate_every_steps` steps and held in between). `|dq|` integrates `dq'` over at most
+/// `t_k`.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct FreeBound {
+    /// Factor on the linearisation's growth rate: the eigenvalues of a time-varying system
+    /// do not bound its growth exactly, and the rate is held between evaluations.
+    pub growth_margin: f64,
+    pub rate_every_steps: u64,
+}
+
+/// Default [`FreeBound::growth_margin`]: see docs/twin_and_diff.md for the rates measured.
+pub const DEFAULT_GROWTH_MARGIN: f64 = 1.5;
+/// Default [`FreeBound::rate_every_steps`]: 10 ms at the paper's 0.1 ms step, short against
+/// the path's 1/w ~ 0.1 s of change.
+pub const DEFAULT_RATE_EVERY_STEPS: u64 = 100;
+
+impl Default for FreeBound {
+    fn default() -> Self {
+        Self {
+            growth_margin: DEFAULT_GROWTH_MARGIN,
+            rate_every_steps: DEFAULT_RATE_EVERY_STEPS,
+        }
+    }
+}
+
+/// Our side: the state and the forward-dynamics workspace.
+#[derive(Clone, Debug)]
+pub struct Twin {
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    work: ForwardDynamics,
+}
+
+impl Twin {
+    pub fn new(model: &RobotModel) -> Self {
+        let n = model.dof_count();
+        Self {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            work: ForwardDynamics::new(model),
+        }
+    }
+
+    pub fn set_state(&mut self, q: &[f64], qd: &[f64]) {
+        self.q.copy_from_slice(q);
+        self.qd.copy_from_slice(qd);
+    }
+
+    /// One semi-implicit Euler step of `h` seconds under `tau` and `wrench`; returns `q''`.
+    pub fn step(
+        &mut self,
+        model: &RobotModel,
+        h: f64,
+        tau: &[f64],
+        wrench: &Wrench,
+    ) -> Result<&[f64], ForwardError> {
+        let qdd = forward_dynamics(model, &mut self.work, &self.q, &self.qd, tau, Some(wrench))?;
+        for ((q, qd), a) in self.q.iter_mut().zip(self.qd.iter_mut()).zip(qdd) {
+            *qd += h * a;
+            *q += h * *qd;
+        }
+        Ok(self.work.qdd.as_slice())
+    }
+}
+
+/// The fastest growth rate of a small state difference under fixed torques and wrench at
+/// `(q, q')`, 1/s: the largest real part of the eigenvalues of the open-loop linearisation
+/// `d/dt (dq, dq') = [[0, I], [dq''/dq, dq''/dq']] (dq, dq')`, its blocks by central
+/// differences of our forward dynamics (step 1e-6: truncation ~1e-12, rounding
+/// ~1e-16 |q''| / 1e-6 = 1e-10 relative, far below what the rate needs).
+pub fn open_loop_growth_rate(
+    model: &RobotModel,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+    wrench: &Wrench,
+) -> Result<f64, ForwardError> {
+    const STEP: f64 = 1e-6;
+    let n = model.dof_count();
+    let mut work = ForwardDynamics::new(model);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        a[(i, n + i)] = 1.0;
+    }
+    let (mut qp, mut qdp) = (q.to_vec(), qd.to_vec());
+    for j in 0..2 * n {
+        let mut column = [vec![0.0; n], vec![0.0; n]];
+        for (side, sign) in [(0, 1.0), (1, -1.0)] {
+            qp.copy_from_slice(q);
+            qdp.copy_from_slice(qd);
+            if j < n {
+                qp[j] += sign * STEP;
+            } else {
+                qdp[j - n] += sign * STEP;
+            }
+            column[side].copy_from_slice(forward_dynamics(
+                model,
+                &mut work,
+                &qp,
+                &qdp,
+                tau,
+                Some(wrench),
+            )?);
+        }
+        for i in 0..n {
+            a[(n + i, j)] = (column[0][i] - column[1][i]) / (2.0 * STEP);
+        }
+    }
+    Ok(a.complex_eigenvalues()
+        .iter()
+        .fold(0.0f64, |m, e| m.max(e.re)))
+}
+
+/// One point of the reported series: the differences after `step` steps.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct TwinPoint {
+    pub step: u64,
+    pub time_s: f64,
+    /// Free running: `max_i |q_ours - q_mujoco|`, rad (m); `|q'...|`, rad/s (m/s).
+    pub q_diff: f64,
+    pub qd_diff: f64,
+    /// Their bounds at this step.
+    pub q_bound: f64,
+    pub qd_bound: f64,
+    /// One step: the relative acceleration disagreement.
+    pub one_step_rel: f64,
+    /// The open-loop growth rate `lambda` in force, 1/s.
+    pub growth_rate_per_s: f64,
+}
+
+/// The comparison's result.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct TwinReport {
+    pub robot: String,
+    /// What drove both sides (the paper's IDPD-HC run, or the excitation of any robot).
+    pub drive: String,
+    pub steps: u64,
+    pub dt_s: f64,
+    pub mujoco_version: String,
+    pub one_step_rel_bound: f64,
+    pub free_bound: FreeBound,
+    /// The largest open-loop growth rate `lambda` met, 1/s, and its step.
+    pub growth_rate_max_per_s: f64,
+    pub growth_rate_max_step: u64,
+    /// Worst one-step relative acceleration disagreement, and its step.
+    pub one_step_rel_max: f64,
+    pub one_step_rel_max_step: u64,
+    /// Worst free-running differences and their steps.
+    pub q_diff_max: f64,
+    pub q_diff_max_step: u64,
+    pub qd_diff_max: f64,
+    pub qd_diff_max_step: u64,
+    /// Worst ratio of a free-running difference to its bound (<= 1 passes), and its step.
+    pub worst_bound_ratio: f64,
+    pub worst_bound_ratio_step: u64,
+    /// At the last step.
+    pub last: Option<TwinPoint>,
+    /// The first step where a bound was exceeded, if any.
+    pub first_failure: Option<TwinPoint>,
+    /// About `series_points` evenly spaced points, the last included.
+    pub series: Vec<TwinPoint>,
+    pub pass: bool,
+}
+
+/// What the comparison holds between steps.
+#[derive(Clone, Debug)]
+struct Previous {
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
+    wrench: Wrench,
+    /// `lambda` in force during that step.
+    growth_rate: f64,
+}
+
+/// The twin beside a plant: fed MuJoCo's state and the inputs of every step, in order
+/// ([`TwinComparison::observe`]), it integrates our side and records the differences.
+#[derive(Debug)]
+pub struct TwinComparison<'m> {
+    model: &'m RobotModel,
+    h: f64,
+    bound: FreeBound,
+    free: Twin,
+    one_step: Twin,
+    previous: Option<Previous>,
+    /// `E_k` and `L_k` of [`FreeBound`], and the `lambda` in force.
+    summed_allowance: f64,
+    growth_exponent: f64,
+    growth_rate: f64,
+    every: u64,
+    report: TwinReport,
+}
+
+impl<'m> TwinComparison<'m> {
+    /// A comparison of `steps` steps of `h` seconds (the series keeps about `points`).
+    pub fn new(
+        model: &'m RobotModel,
+        h: f64,
+        steps: u64,
+        points: u64,
+        drive: &str,
+        mujoco_version: &str,
+    ) -> Self {
+        let bound = FreeBound::default();
+        Self {
+            model,
+            h,
+            bound,
+            free: Twin::new(model),
+            one_step: Twin::new(model),
+            previous: None,
+            summed_allowance: 0.0,
+            growth_exponent: 0.0,
+            growth_rate: 0.0,
+            every: steps.div_ceil(points.max(1)).max(1),
+            report: TwinReport {
+                robot: model.name.clone(),
+                drive: drive.to_string(),
+                steps: 0,
+                dt_s: h,
+                mujoco_version: mujoco_version.to_string(),
+                one_step_rel_bound: ONE_STEP_REL_BOUND,
+                free_bound: bound,
+                growth_rate_max_per_s: 0.0,
+                growth_rate_max_step: 0,
+                one_step_rel_max: 0.0,
+                one_step_rel_max_step: 0,
+                q_diff_max: 0.0,
+                q_diff_max_step: 0,
+                qd_diff_max: 0.0,
+                qd_diff_max_step: 0,
+                worst_bound_ratio: 0.0,
+                worst_bound_ratio_step: 0,
+                last: None,
+                first_failure: None,
+                series: Vec::new(),
+                pass: true,
+            },
+        }
+    }
+
+    /// Step `step` of the plant: MuJoCo's state at its start (`q`, `q'`, after `step` steps)
+    /// and the torques and tip wrench (on the robot, at the tool frame, world axes) it applies
+    /// during the step. Steps must come in order from 0.
+    pub fn observe(
+        &mut self,
+        step: u64,
+        q: &[f64],
+        qd: &[f64],
+        tau: &[f64],
+        wrench: &Wrench,
+    ) -> Result<(), ForwardError> {
+        if step % self.bound.rate_every_steps == 0 {
+            self.growth_rate = open_loop_growth_rate(self.model, q, qd, tau, wrench)?;
+            if self.growth_rate > self.report.growth_rate_max_per_s {
+                self.report.growth_rate_max_per_s = self.growth_rate;
+                self.report.growth_rate_max_step = step;
+            }
+        }
+        match self.previous.take() {
+            None => self.free.set_state(q, qd),
+            Some(mut previous) => {
+                // One step from MuJoCo's previous state.
+                self.one_step.set_state(&previous.q, &previous.qd);
+                let qdd =
+                    self.one_step
+                        .step(self.model, self.h, &previous.tau, &previous.wrench)?;
+                let scale = qdd.iter().fold(ACCELERATION_FLOOR, |m, a| m.max(a.abs()));
+                let one_step_rel = max_diff(&self.one_step.qd, qd) / (self.h * scale);
+                self.summed_allowance += self.h * ONE_STEP_REL_BOUND * scale;
+                // The rate of the step just taken (evaluated at its start or before).
+                self.growth_exponent += self.h * self.bound.growth_margin * previous.growth_rate;
+                // The free-running twin, compared after as many steps as the plant.
+                let t = step as f64 * self.h;
+                let qd_bound = self.summed_allowance * self.growth_exponent.exp();
+                let point = TwinPoint {
+                    step,
+                    time_s: t,
+                    q_diff: max_diff(&self.free.q, q),
+                    qd_diff: max_diff(&self.free.qd, qd),
+                    q_bound: t * qd_bound,
+                    qd_bound,
+                    one_step_rel,
+                    growth_rate_per_s: previous.growth_rate,
+                };
+                self.record(point);
+                previous.q.copy_from_slice(q);
+                previous.qd.copy_from_slice(qd);
+                previous.tau.copy_from_slice(tau);
+                previous.wrench = *wrench;
+                previous.growth_rate = self.growth_rate;
+                self.previous = Some(previous);
+                self.free
+                    .step(self.model, self.h, tau, wrench)
+                    .map(|_| ())?;
+                return Ok(());
+            }
+        }
+        self.previous = Some(Previous {
+            q: q.to_vec(),
+            qd: qd.to_vec(),
+            tau: tau.to_vec(),
+            wrench: *wrench,
+            growth_rate: self.growth_rate,
+        });
+        self.free.step(self.model, self.h, tau, wrench).map(|_| ())
+    }
+
+    fn record(&mut self, point: TwinPoint) {
+        let r = &mut self.report;
+        r.steps = point.step;
+        if point.one_step_rel > r.one_step_rel_max || point.one_step_rel.is_nan() {
+            r.one_step_rel_max = point.one_step_rel;
+            r.one_step_rel_max_step = point.step;
+        }
+        if point.q_diff > r.q_diff_max || point.q_diff.is_nan() {
+            r.q_diff_max = point.q_diff;
+            r.q_diff_max_step = point.step;
+        }
+        if point.qd_diff > r.qd_diff_max || point.qd_diff.is_nan() {
+            r.qd_diff_max = point.qd_diff;
+            r.qd_diff_max_step = point.step;
+        }
+        let ratio = (point.q_diff / point.q_bound).max(point.qd_diff / point.qd_bound);
+        if ratio > r.worst_bound_ratio || ratio.is_nan() {
+            r.worst_bound_ratio = ratio;
+            r.worst_bound_ratio_step = point.step;
+        }
+        // NaN fails too.
+        let within = point.one_step_rel <= ONE_STEP_REL_BOUND
+            && point.q_diff <= point.q_bound
+            && point.qd_diff <= point.qd_bound;
+        if !within && r.first_failure.is_none() {
+            r.first_failure = Some(point.clone());
+            r.pass = false;
+        }
+        if point.step % self.every == 0 {
+            r.series.push(point.clone());
+        }
+        r.last = Some(point);
+    }
+
+    /// The report (the last step joins the series).
+    pub fn finish(mut self) -> TwinReport {
+        if let Some(last) = self.report.last.clone() {
+            if self.report.series.last() != Some(&last) {
+                self.report.series.push(last);
+            }
+        }
+        if self.report.last.is_none() {
+            self.report.pass = false;
+        }
+        self.report
+    }
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0f64, |m, (x, y)| {
+        let d = (x - y).abs();
+        if d.is_nan() {
+            f64::NAN
+        } else {
+            m.max(d)
+        }
+    })
+}
+
+/// The comparison as a sink of the lockstep loop: each record's true state, torques and
+/// wrench go to [`TwinComparison::observe`].
+pub struct TwinSink<'m> {
+    pub comparison: TwinComparison<'m>,
+}
+
+impl StepSink for TwinSink<'_> {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        self.comparison
+            .observe(
+                step.step as u64,
+                step.q,
+                step.qd,
+                step.torque,
+                step.true_wrench,
+            )
+            .map_err(|e| crate::Error::CheckFailed(format!("trajectory twin: {e}")))
+    }
+}
+
+/// Excitation of any robot, for the twin when no scenario drives it: each joint follows
+/// `q_i(t) = q0_i + a_i sin(w_i t)` under computed torque with a critically damped PD
+/// (`w_n` = 20 1/s), `U = RNEA(q, q', q''_d + K_P e + K_D e', W)`, while a turning tip wrench
+/// of about the robot's weight acts (`f = m g (sin 3t, cos 3t, 0.5 sin 2t)`, a moment of 0.05 m times it). Amplitudes 0.3 rad
+/// (revolute) and 0.05 m (prismatic), `w_i = 2 pi (0.5 + 0.25 i)` rad/s.
+pub struct Excitation {
+    q0: Vec<f64>,
+    amplitude: Vec<f64>,
+    omega: Vec<f64>,
+    force_n: f64,
+    dynamics: Dynamics,
+    qdd_cmd: Vec<f64>,
+}
+
+const EXCITATION_NATURAL_FREQUENCY: f64 = 20.0;
+
+impl Excitation {
+    pub fn new(model: &RobotModel, q0: &[f64]) -> Self {
+        let mut amplitude = vec![0.0; model.dof_count()];
+        for body in &model.bodies {
+            if let Some(dof) = body.dof {
+                amplitude[dof] = match body.joint.kind {
+                    JointKind::Prismatic { .. } => 0.05,
+                    _ => 0.3,
+                };
+            }
+        }
+        let omega = (0..model.dof_count())
+            .map(|i| 2.0 * std::f64::consts::PI * (0.5 + 0.25 * i as f64))
+            .collect();
+        Self {
+            q0: q0.to_vec(),
+            amplitude,
+            omega,
+            force_n: model.total_mass() * model.gravity.norm().max(1.0),
+            dynamics: Dynamics::new(model),
+            qdd_cmd: vec![0.0; model.dof_count()],
+        }
+    }
+
+    /// `|f|` of the tip wrench, N.
+    pub fn force_n(&self) -> f64 {
+        self.force_n
+    }
+
+    /// The tip wrench at time `t` (on the robot, at the tool frame, world axes).
+    pub fn wrench(&self, t: f64) -> Wrench {
+        let f =
+            self.force_n * Vector3::new((3.0 * t).sin(), (3.0 * t).cos(), 0.5 * (2.0 * t).sin());
+        Wrench {
+            force: f,
+            moment: 0.05 * Vector3::new(f.y, -f.z, f.x),
+        }
+    }
+
+    /// `U` at `(q, q')` and time `t` with the wrench `wrench` acting, into `tau`.
+    pub fn torques(
+        &mut self,
+        model: &RobotModel,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        wrench: &Wrench,
+        tau: &mut [f64],
+    ) {
+        let (kp, kd) = (
+            EXCITATION_NATURAL_FREQUENCY * EXCITATION_NATURAL_FREQUENCY,
+            2.0 * EXCITATION_NATURAL_FREQUENCY,
+        );
+        for i in 0..q.len() {
+            let (a, w) = (self.amplitude[i], self.omega[i]);
+            let (s, c) = (w * t).sin_cos();
+            let (q_d, qd_d, qdd_d) = (self.q0[i] + a * s, a * w * c, -a * w * w * s);
+            self.qdd_cmd[i] = qdd_d + kp * (q_d - q[i]) + kd * (qd_d - qd[i]);
+        }
+        let u = rnea(
+            model,
+            &mut self.dynamics,
+            q,
+            qd,
+            &self.qdd_cmd,
+            Some(wrench),
+        );
+        tau.copy_from_slice(u);
+    }
+}
+
+/// Runs the plant (loaded from the MJCF emitted from `model`, reduced to rigid-body
+/// dynamics, its timestep set) for `steps` steps under the [`Excitation`] from `q0` at rest,
+/// the twin beside it.
+pub fn run_excitation(
+    model: &RobotModel,
+    plant: &mut MujocoPlant,
+    q0: &[f64],
+    steps: u64,
+    comparison: &mut TwinComparison,
+) -> Result<(), crate::Error> {
+    let n = model.dof_count();
+    let mut excitation = Excitation::new(model, q0);
+    let mut tau = vec![0.0; n];
+    let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
+    plant.reset(q0, &vec![0.0; n])?;
+    // One more step than compared: the state after step k is read at the start of k + 1.
+    for step in 0..=steps {
+        let sensors = plant.begin_step()?;
+        let t = sensors.time;
+        q.copy_from_slice(&sensors.q);
+        qd.copy_from_slice(&sensors.qd);
+        let wrench = excitation.wrench(t);
+        excitation.torques(model, t, &q, &qd, &wrench, &mut tau);
+        comparison
+            .observe(step, &q, &qd, &tau, &wrench)
+            .map_err(|e| crate::Error::CheckFailed(format!("trajectory twin: {e}")))?;
+        if step == steps {
+            break;
+        }
+        match plant.finish_step(&tau, &wrench) {
+            Ok(()) => {}
+            Err(e @ PlantError::Diverged { .. }) => {
+                return Err(crate::Error::CheckFailed(format!(
+                    "trajectory twin: the MuJoCo plant diverged under the excitation: {e}"
+                )))
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
+}
