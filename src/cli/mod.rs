@@ -4,6 +4,7 @@
 mod bench;
 mod check;
 mod crosscheck;
+mod diff;
 mod emit;
 mod forces;
 mod path;
@@ -57,6 +58,8 @@ enum Command {
     Report(report::Args),
     /// What a lockstep step costs, against MuJoCo's bare mj_step and a plain-Python loop.
     Bench(bench::Args),
+    /// Two run logs compared step by step; exit 1 when a field deviates beyond the tolerance.
+    Diff(diff::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -73,6 +76,7 @@ pub fn main() -> ExitCode {
         Command::Path(args) => path::run(args),
         Command::Report(args) => report::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Diff(args) => diff::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

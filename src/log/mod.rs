@@ -23,8 +23,10 @@
 //! (the MJCF, URDF, robot model and scenario files) make a file self-describing.
 //!
 //! [`writer`]: the sink the lockstep loop feeds, encoding on a writer thread. [`read`]: a
-//! file back into messages, metrics and the Fig. 7 series.
+//! file back into messages, metrics and the Fig. 7 series. [`diff`]: two files compared step
+//! by step, streamed.
 
+pub mod diff;
 pub mod read;
 mod scene;
 pub mod schema;
@@ -62,6 +64,13 @@ pub enum LogError {
     },
     #[error("{}: {what}", path.display())]
     Content { path: PathBuf, what: String },
+    /// Two logs that `millsim diff` cannot compare step by step.
+    #[error("cannot compare {} (A) with {} (B): {what}", a.display(), b.display())]
+    NotComparable {
+        a: PathBuf,
+        b: PathBuf,
+        what: String,
+    },
     #[error("step {step} has a non-finite {field} ({value}): it is not logged")]
     NonFinite {
         step: usize,
