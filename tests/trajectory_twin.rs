@@ -60,7 +60,9 @@ fn table1_under_the_papers_torques_stays_within_its_bound_for_10000_steps() {
     assert!(number(last, "qd_diff") > 0.0);
     let rate = number(&r, "growth_rate_max_per_s");
     assert!((1.0..100.0).contains(&rate), "{rate}");
-    assert!(text(&out).contains("PASS"));
+    // 10 000 steps are well inside the horizon where the free-running bound says something.
+    assert_eq!(r["informative_until_step"], 10_000);
+    assert!(text(&out).contains("PASS") && !text(&out).contains("note:"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

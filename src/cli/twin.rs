@@ -5,7 +5,8 @@
 
 use super::run::{interrupt_flag, prepare_scenario, RunParts};
 use crate::crosscheck::twin::{
-    run_excitation, Excitation, TwinComparison, TwinReport, TwinSink, ONE_STEP_REL_BOUND,
+    run_excitation, Excitation, TwinComparison, TwinReport, TwinSink, INFORMATIVE_Q_BOUND,
+    ONE_STEP_REL_BOUND,
 };
 use crate::emit::{self, EmitOptions, Scene};
 use crate::lockstep::{self, Outcome};
@@ -212,5 +213,14 @@ fn print_report(r: &TwinReport) {
         "open-loop growth rate: up to {:.3} 1/s (step {}), allowed {} x that in the bound",
         r.growth_rate_max_per_s, r.growth_rate_max_step, r.free_bound.growth_margin
     );
+    if r.informative_until_step < r.steps {
+        println!(
+            "note: from step {} on the free-running bound on |dq| exceeds {:e}: the open loop \
+             amplifies rounding past what a comparison of trajectories resolves there (the \
+             one-step check still holds); compare shorter runs",
+            r.informative_until_step + 1,
+            INFORMATIVE_Q_BOUND
+        );
+    }
     println!("{}", if r.pass { "PASS" } else { "FAIL" });
 }

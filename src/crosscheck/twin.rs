@@ -16,8 +16,10 @@
 //!   step's disagreement, and the open-loop dynamics carry the earlier ones on: the twin
 //!   replays the torques of a controller that acted on MuJoCo's state, so no feedback pulls
 //!   it back, and a gravity-loaded arm under fixed torques is unstable about its path
-//!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`, a few 1/s). Bound
-//!   [`FreeBound`].
+//!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`: 8 to 10 1/s on the Table
+//!   1 arm along the paper's path). Bound [`FreeBound`]. Over about 4 s the open loop has
+//!   amplified rounding (1e-16) to O(1): a trajectory comparison is meaningful for a second
+//!   or two ([`INFORMATIVE_Q_BOUND`]), the one-step check for any length.
 //!
 //! The comparison is of rigid-body dynamics: the plant must be reduced to it
 //! ([`crate::plant::MujocoPlant::make_rigid_body`]: no joint damping, friction loss,
@@ -41,16 +43,22 @@ pub const ONE_STEP_REL_BOUND: f64 = 1e-10;
 /// Floor of the acceleration scale, rad/s^2 (or m/s^2): near rest `q''` may pass through 0.
 pub const ACCELERATION_FLOOR: f64 = 1.0;
 
-/// Bound of the free-running difference after `k` steps of `h` seconds:
+/// Bound of the free-running difference, step by step (a discrete Gronwall bound):
 ///
-/// `|dq'_k| <= E_k exp(L_k)`,  `|dq_k| <= t_k E_k exp(L_k)`,
+/// `B'_k = B'_{k-1} g_k + 2 d'_k + 4 eps (|q'_k|_inf + h |q''|_inf)`,
+/// `B_k  = B_{k-1} + h B'_k + 2 d_k + 4 eps (|q_k|_inf + h |q'_k|_inf)`,
+/// `g_k = exp(h margin lambda_{k-1})`,
 ///
-/// with `E_k = sum_{j<k} h ONE_STEP_REL_BOUND max(|q''_j|_inf, 1)` (every step's allowed
-/// disagreement, added up with no cancellation), and `L_k = sum_{j<k} h margin lambda_j` the
-/// growth the open-loop dynamics may give it: `lambda_j` is the largest real part of the
+/// for `|dq'_k| <= B'_k` and `|dq_k| <= B_k` (the second follows from the first, as
+/// `q_k = q_{k-1} + h q'_k` on both sides). `d'_k`, `d_k` are the one-step differences of
+/// step k (what the two codes' accelerations disagree by at the same state, each within
+/// [`ONE_STEP_REL_BOUND`]): every step injects that much, and the open-loop dynamics carry
+/// the earlier injections on at most at the rate `lambda`, the largest real part of the
 /// eigenvalues of the linearisation at MuJoCo's state ([`open_loop_growth_rate`], evaluated
-/// every `rate_every_steps` steps and held in between). `|dq|` integrates `dq'` over at most
-/// `t_k`.
+/// every `rate_every_steps` steps and held in between). The factor 2 on the injections: the
+/// free twin rounds at its own, slightly different state, errors of the same size as the
+/// one-step ones but not the same numbers; the 4 ulps cover steps whose one-step difference
+/// happens to be exactly zero.
 #[derive(Clone, Copy, Debug, Serialize, PartialEq)]
 pub struct FreeBound {
     /// Factor on the linearisation's growth rate: the eigenvalues of a time-varying system
@@ -59,7 +67,15 @@ pub struct FreeBound {
     pub rate_every_steps: u64,
 }
 
-/// Default [`FreeBound::growth_margin`]: see docs/twin_and_diff.md for the rates measured.
+/// The factor on the measured one-step injections and the ulps added per step (see
+/// [`FreeBound`]).
+pub const INJECTION_FACTOR: f64 = 2.0;
+pub const ROUNDING_ULPS: f64 = 4.0;
+
+/// Default [`FreeBound::growth_margin`]: the eigenvalues of a time-varying linearisation
+/// bound its growth only approximately, and the rate is held for `rate_every_steps`. On the
+/// paper's path the difference grew at 8.6 to 11.5 1/s over 0.1 s windows where `lambda`
+/// was 8.3 to 10 1/s, up to 1.15 x `lambda`; 1.5 covers that with room.
 pub const DEFAULT_GROWTH_MARGIN: f64 = 1.5;
 /// Default [`FreeBound::rate_every_steps`]: 10 ms at the paper's 0.1 ms step, short against
 /// the path's 1/w ~ 0.1 s of change.
@@ -73,6 +89,13 @@ impl Default for FreeBound {
         }
     }
 }
+
+/// Largest free-running bound on `|dq|` (rad or m) that still says something: beyond it the
+/// linearisation behind [`FreeBound`] no longer describes the difference, and the open loop
+/// has amplified rounding past what a comparison of trajectories resolves (the one-step check
+/// still applies). At ~9 1/s (the Table 1 arm on the paper's path) this is reached after
+/// about 2.5 s.
+pub const INFORMATIVE_Q_BOUND: f64 = 1e-6;
 
 /// Our side: the state and the forward-dynamics workspace.
 #[derive(Clone, Debug)]
@@ -204,6 +227,9 @@ pub struct TwinReport {
     /// Worst ratio of a free-running difference to its bound (<= 1 passes), and its step.
     pub worst_bound_ratio: f64,
     pub worst_bound_ratio_step: u64,
+    /// The last step whose free-running bound on `|dq|` is within [`INFORMATIVE_Q_BOUND`]
+    /// (the comparison of trajectories says little beyond it).
+    pub informative_until_step: u64,
     /// At the last step.
     pub last: Option<TwinPoint>,
     /// The first step where a bound was exceeded, if any.
@@ -234,9 +260,9 @@ pub struct TwinComparison<'m> {
     free: Twin,
     one_step: Twin,
     previous: Option<Previous>,
-    /// `E_k` and `L_k` of [`FreeBound`], and the `lambda` in force.
-    summed_allowance: f64,
-    growth_exponent: f64,
+    /// The bounds `B'_k`, `B_k` of [`FreeBound`] so far, and the `lambda` in force.
+    qd_bound: f64,
+    q_bound: f64,
     growth_rate: f64,
     every: u64,
     report: TwinReport,
@@ -260,8 +286,8 @@ impl<'m> TwinComparison<'m> {
             free: Twin::new(model),
             one_step: Twin::new(model),
             previous: None,
-            summed_allowance: 0.0,
-            growth_exponent: 0.0,
+            qd_bound: 0.0,
+            q_bound: 0.0,
             growth_rate: 0.0,
             every: steps.div_ceil(points.max(1)).max(1),
             report: TwinReport {
@@ -282,6 +308,7 @@ impl<'m> TwinComparison<'m> {
                 qd_diff_max_step: 0,
                 worst_bound_ratio: 0.0,
                 worst_bound_ratio_step: 0,
+                informative_until_step: 0,
                 last: None,
                 first_failure: None,
                 series: Vec::new(),
@@ -317,19 +344,35 @@ impl<'m> TwinComparison<'m> {
                     self.one_step
                         .step(self.model, self.h, &previous.tau, &previous.wrench)?;
                 let scale = qdd.iter().fold(ACCELERATION_FLOOR, |m, a| m.max(a.abs()));
-                let one_step_rel = max_diff(&self.one_step.qd, qd) / (self.h * scale);
-                self.summed_allowance += self.h * ONE_STEP_REL_BOUND * scale;
-                // The rate of the step just taken (evaluated at its start or before).
-                self.growth_exponent += self.h * self.bound.growth_margin * previous.growth_rate;
+                let injected_qd = max_diff(&self.one_step.qd, qd);
+                let injected_q = max_diff(&self.one_step.q, q);
+                let one_step_rel = injected_qd / (self.h * scale);
+                // The bounds, carried on by the rate of the step just taken (evaluated at its
+                // start or before), plus this step's injection.
+                let growth = (self.h * self.bound.growth_margin * previous.growth_rate).exp();
+                let ulps = |x: &[f64], dx: f64| {
+                    ROUNDING_ULPS
+                        * f64::EPSILON
+                        * (x.iter().fold(0.0f64, |m, v| m.max(v.abs())) + dx)
+                };
+                let qd_abs = qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                self.qd_bound = self.qd_bound * growth
+                    + INJECTION_FACTOR * injected_qd
+                    + ulps(qd, self.h * scale);
+                // dq_k = dq_{k-1} + h dq'_k + rounding: B' already carries the growth.
+                self.q_bound = self.q_bound
+                    + self.h * self.qd_bound
+                    + INJECTION_FACTOR * injected_q
+                    + ulps(q, self.h * qd_abs);
+                let (q_bound, qd_bound) = (self.q_bound, self.qd_bound);
                 // The free-running twin, compared after as many steps as the plant.
                 let t = step as f64 * self.h;
-                let qd_bound = self.summed_allowance * self.growth_exponent.exp();
                 let point = TwinPoint {
                     step,
                     time_s: t,
                     q_diff: max_diff(&self.free.q, q),
                     qd_diff: max_diff(&self.free.qd, qd),
-                    q_bound: t * qd_bound,
+                    q_bound,
                     qd_bound,
                     one_step_rel,
                     growth_rate_per_s: previous.growth_rate,
@@ -360,6 +403,9 @@ impl<'m> TwinComparison<'m> {
     fn record(&mut self, point: TwinPoint) {
         let r = &mut self.report;
         r.steps = point.step;
+        if point.q_bound <= INFORMATIVE_Q_BOUND {
+            r.informative_until_step = point.step;
+        }
         if point.one_step_rel > r.one_step_rel_max || point.one_step_rel.is_nan() {
             r.one_step_rel_max = point.one_step_rel;
             r.one_step_rel_max_step = point.step;
