@@ -16,7 +16,7 @@
 //!   step's disagreement, and the open-loop dynamics carry the earlier ones on: the twin
 //!   replays the torques of a controller that acted on MuJoCo's state, so no feedback pulls
 //!   it back, and a gravity-loaded arm under fixed torques is unstable about its path
-//!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`: 8 to 10 1/s on the Table
+//!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`: about 9 1/s on the Table
 //!   1 arm along the paper's path). Bound [`FreeBound`]. Over about 4 s the open loop has
 //!   amplified rounding (1e-16) to O(1): a trajectory comparison is meaningful for a second
 //!   or two ([`INFORMATIVE_Q_BOUND`]), the one-step check for any length.
@@ -74,8 +74,9 @@ pub const ROUNDING_ULPS: f64 = 4.0;
 
 /// Default [`FreeBound::growth_margin`]: the eigenvalues of a time-varying linearisation
 /// bound its growth only approximately, and the rate is held for `rate_every_steps`. On the
-/// paper's path the difference grew at 8.6 to 11.5 1/s over 0.1 s windows where `lambda`
-/// was 8.3 to 10 1/s, up to 1.15 x `lambda`; 1.5 covers that with room.
+/// paper's path (`lambda` 9.0 to 9.2 1/s on average over 0.1 s windows) the difference grew
+/// at up to 1.27 x `lambda` in one window (where it rises out of the rounding floor) and at
+/// 1.04 x `lambda` from 0.3 s to 0.9 s; 1.5 covers that with room.
 pub const DEFAULT_GROWTH_MARGIN: f64 = 1.5;
 /// Default [`FreeBound::rate_every_steps`]: 10 ms at the paper's 0.1 ms step, short against
 /// the path's 1/w ~ 0.1 s of change.
