@@ -35,11 +35,14 @@ fn number(report: &serde_json::Value, key: &str) -> f64 {
 fn table1_under_the_papers_torques_stays_within_its_bound_for_10000_steps() {
     let dir = scratch("twin", "table1");
     let json = dir.join("twin.json");
+    let plot = dir.join("twin.png");
     let out = millsim(&[
         "crosscheck",
         "--trajectory",
         "--json",
         json.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", text(&out));
     let r = report(&json);
@@ -63,6 +66,8 @@ fn table1_under_the_papers_torques_stays_within_its_bound_for_10000_steps() {
     // 10 000 steps are well inside the horizon where the free-running bound says something.
     assert_eq!(r["informative_until_step"], 10_000);
     assert!(text(&out).contains("PASS") && !text(&out).contains("note:"));
+    let png = std::fs::read(&plot).unwrap_or_else(|e| panic!("{}: {e}", plot.display()));
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

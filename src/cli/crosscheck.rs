@@ -49,11 +49,14 @@ pub struct Args {
     #[arg(long)]
     no_pinocchio: bool,
     /// Run the trajectory twin (our forward dynamics beside MuJoCo's steps) instead
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["samples", "seed", "tolerance", "no_pinocchio"])]
     trajectory: bool,
     /// Steps of the trajectory twin
     #[arg(long, default_value_t = 10_000, value_name = "N", requires = "trajectory", value_parser = clap::value_parser!(u64).range(1..))]
     steps: u64,
+    /// Plot of the trajectory twin's differences and bounds (PNG or SVG)
+    #[arg(long, value_name = "FILE", requires = "trajectory")]
+    plot: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
@@ -71,6 +74,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             tool: args.tool.as_deref(),
             steps: args.steps,
             json: args.json.as_deref(),
+            plot: args.plot.as_deref(),
             scratch: scratch.path(),
         });
     }

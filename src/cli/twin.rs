@@ -31,6 +31,7 @@ pub(super) struct TwinArgs<'a> {
     pub tool: Option<&'a str>,
     pub steps: u64,
     pub json: Option<&'a Path>,
+    pub plot: Option<&'a Path>,
     pub scratch: &'a Path,
 }
 
@@ -54,6 +55,13 @@ pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
         let text = serde_json::to_string_pretty(&report)
             .map_err(|e| Error::Usage(format!("cannot encode the twin report as JSON: {e}")))?;
         crate::output::write_file(out, (text + "\n").as_bytes())?;
+    }
+    if let Some(plot) = args.plot {
+        crate::report::twin_plot::plot_twin(&report, plot).map_err(|e| match e {
+            crate::report::ReportError::Output(e) => Error::Output(e),
+            other => Error::Usage(other.to_string()),
+        })?;
+        println!("wrote {}", plot.display());
     }
     if report.pass {
         return Ok(());

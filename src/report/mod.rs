@@ -5,12 +5,14 @@
 //! - [`joint_errors_plot`]: the joint errors of each controller over time, one row per joint
 //!   (convergence and after the transient), in the manner of Fig. 7 of the seed paper.
 //! - [`path_plot`]: the tool path on the workpiece (top view) and the joint reference q_d(t).
+//! - [`twin_plot`]: the trajectory twin's differences and bounds over time.
 //! - [`plot_common`]: fonts, tick labels and axis ranges shared by the plots.
 
 pub mod forces_plot;
 pub mod joint_errors_plot;
 pub mod path_plot;
 pub mod plot_common;
+pub mod twin_plot;
 
 /// Errors of writing a report file.
 #[derive(Debug, thiserror::Error)]
