@@ -486,8 +486,9 @@ impl StepSink for TwinSink<'_> {
 /// Excitation of any robot, for the twin when no scenario drives it: each joint follows
 /// `q_i(t) = q0_i + a_i sin(w_i t)` under computed torque with a critically damped PD
 /// (`w_n` = 20 1/s), `U = RNEA(q, q', q''_d + K_P e + K_D e', W)`, while a turning tip wrench
-/// of about the robot's weight acts (`f = m g (sin 3t, cos 3t, 0.5 sin 2t)`, a moment of 0.05 m times it). Amplitudes 0.3 rad
-/// (revolute) and 0.05 m (prismatic), `w_i = 2 pi (0.5 + 0.25 i)` rad/s.
+/// of about the robot's weight acts (`f = m g (sin 3t, cos 3t, 0.5 sin 2t)`, a moment of
+/// 0.05 m times it). Amplitudes 0.3 rad (revolute) and 0.05 m (prismatic),
+/// `w_i = 2 pi (0.5 + 0.25 i)` rad/s.
 pub struct Excitation {
     q0: Vec<f64>,
     amplitude: Vec<f64>,

@@ -27,7 +27,8 @@ pub enum ForwardError {
     /// its joint axis (dof `dof`, joint `joint`).
     #[error(
         "robot '{robot}': the mass matrix is not positive definite at dof {dof} (joint '{joint}'): \
-         Cholesky pivot {pivot:e}; a moving subtree carries no mass or inertia about that joint's axis"
+         Cholesky pivot {pivot:e}; a moving subtree carries no mass or inertia about that \
+         joint's axis"
     )]
     NotPositiveDefinite {
         robot: String,
