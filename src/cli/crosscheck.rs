@@ -22,7 +22,11 @@ use std::path::{Path, PathBuf};
         reference that refuses the URDF (MuJoCo: moving bodies without mass) is named with \
         its reason and the others are compared.\n\nWith --urdf-dir every *.urdf below DIR is \
         checked: one summary line per file, --json and --junit reports, and a non-zero exit \
-        when any file fails (a file no reference loads is skipped, with the reason)."
+        when any file fails (a file no reference loads is skipped, with the reason).\n\n\
+        With --trajectory: the trajectory twin instead, our forward dynamics integrated with \
+        MuJoCo's semi-implicit Euler beside MuJoCo for --steps steps under the same torques and \
+        tip wrench (the Table 1 robot: the paper's IDPD-HC run; --model or --urdf: an \
+        excitation), failing above the stated bound (docs/twin_and_diff.md)."
 )]
 pub struct Args {
     /// Robot file (TOML) to check [default: the built-in Table 1 robot]
@@ -55,6 +59,15 @@ pub struct Args {
     /// Skip Pinocchio even when it is installed
     #[arg(long)]
     no_pinocchio: bool,
+    /// Run the trajectory twin (our forward dynamics beside MuJoCo's steps) instead
+    #[arg(long, conflicts_with_all = ["samples", "seed", "tolerance", "no_pinocchio"])]
+    trajectory: bool,
+    /// Steps of the trajectory twin
+    #[arg(long, default_value_t = 10_000, value_name = "N", requires = "trajectory", value_parser = clap::value_parser!(u64).range(1..))]
+    steps: u64,
+    /// Plot of the trajectory twin's differences and bounds (PNG or SVG)
+    #[arg(long, value_name = "FILE", requires = "trajectory")]
+    plot: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
@@ -63,6 +76,18 @@ pub fn run(args: Args) -> Result<(), Error> {
             "--tolerance {} must be a positive number (for example 1e-10)",
             args.tolerance
         )));
+    }
+    if args.trajectory {
+        let scratch = ScratchDir::new()?;
+        return super::twin::run(super::twin::TwinArgs {
+            model: args.model.as_deref(),
+            urdf: args.urdf.as_deref(),
+            tool: args.tool.as_deref(),
+            steps: args.steps,
+            json: args.json.as_deref(),
+            plot: args.plot.as_deref(),
+            scratch: scratch.path(),
+        });
     }
     let use_pinocchio = !args.no_pinocchio && pinocchio_available();
     if let Some(dir) = &args.urdf_dir {

@@ -19,6 +19,7 @@ pub mod api;
 pub mod compare;
 pub mod reference;
 pub mod sampling;
+pub mod twin;
 pub mod urdf;
 
 use crate::dynamics::{bias_forces, gravity_forces, mass_matrix, rnea, Dynamics};
