@@ -140,6 +140,15 @@ fn excitation_twin(model: &RobotModel, source: &str, args: &TwinArgs) -> Result<
             body.name = format!("{}_", emit::URDF_ROOT_LINK);
         }
     }
+    // The URDF import keeps every link as a named frame, also the links that are bodies of
+    // their own; the emitter wants one name per element, so such a frame's site is renamed
+    // (the tool frame is emitted as the tool site whatever its name).
+    let body_names: Vec<String> = emitted.bodies.iter().map(|b| b.name.clone()).collect();
+    for frame in &mut emitted.frames {
+        if body_names.contains(&frame.name) || frame.name == emit::URDF_ROOT_LINK {
+            frame.name = format!("{}_frame", frame.name);
+        }
+    }
     let text = emit::mjcf::to_string(&emitted, &Scene::default(), &options, source)?;
     std::fs::create_dir_all(args.scratch)
         .map_err(|e| Error::io(format!("cannot create {}", args.scratch.display()), e))?;

@@ -109,6 +109,7 @@ pub fn from_urdf(
 }
 
 /// Where a URDF link ended up: the body it belongs to and its frame in that body.
+#[derive(Clone)]
 struct LinkPlace {
     body: usize,
     body_from_link: Isometry3<f64>,
@@ -192,52 +193,64 @@ pub fn import(
     // Links in depth-first order from the root, children in file order: parents always
     // precede children, and the dof order follows the URDF's joint order along each chain.
     let mut links: Vec<(&urdf_rs::Link, LinkPlace, usize)> = Vec::with_capacity(robot.links.len());
-    let mut stack: Vec<(&str, LinkPlace, usize)> = vec![(
-        root,
-        LinkPlace {
-            body: 0,
-            body_from_link: Isometry3::identity(),
-        },
-        0,
-    )];
-    while let Some((link_name, place, depth)) = stack.pop() {
+    // A link's body is made when the link is visited (not when its parent lists it), so
+    // bodies are numbered depth first, as MuJoCo numbers them.
+    type Entry<'u> = (
+        &'u str,
+        Option<(&'u urdf_rs::Joint, JointKind, LinkPlace)>,
+        usize,
+    );
+    let mut stack: Vec<Entry> = vec![(root, None, 0)];
+    while let Some((link_name, via, depth)) = stack.pop() {
         let link = link_by_name[link_name];
+        let place = match via {
+            None => LinkPlace {
+                body: 0,
+                body_from_link: Isometry3::identity(),
+            },
+            Some((joint, kind, parent)) => {
+                let joint_in_body = parent.body_from_link * pose_from_urdf(&joint.origin);
+                if kind == JointKind::Fixed && fixed == FixedLinks::Merge {
+                    LinkPlace {
+                        body: parent.body,
+                        body_from_link: joint_in_body,
+                    }
+                } else {
+                    let passive = joint
+                        .dynamics
+                        .as_ref()
+                        .map_or_else(JointPassive::default, |d| JointPassive {
+                            damping: d.damping,
+                            friction: d.friction,
+                            armature: 0.0,
+                        });
+                    bodies.push(Body {
+                        name: joint.child.link.clone(),
+                        parent: Some(parent.body),
+                        parent_from_joint: joint_in_body,
+                        joint: Joint {
+                            name: joint.name.clone(),
+                            kind,
+                            passive,
+                        },
+                        inertia: RigidInertia::zero(),
+                        dof: None,
+                    });
+                    LinkPlace {
+                        body: bodies.len() - 1,
+                        body_from_link: Isometry3::identity(),
+                    }
+                }
+            }
+        };
         let mut pushed = Vec::new();
         for joint in children.get(link_name).into_iter().flatten() {
             let kind = joint_kind(joint, path)?;
-            let joint_in_body = place.body_from_link * pose_from_urdf(&joint.origin);
-            let child_place = if kind == JointKind::Fixed && fixed == FixedLinks::Merge {
-                LinkPlace {
-                    body: place.body,
-                    body_from_link: joint_in_body,
-                }
-            } else {
-                let passive = joint
-                    .dynamics
-                    .as_ref()
-                    .map_or_else(JointPassive::default, |d| JointPassive {
-                        damping: d.damping,
-                        friction: d.friction,
-                        armature: 0.0,
-                    });
-                bodies.push(Body {
-                    name: joint.child.link.clone(),
-                    parent: Some(place.body),
-                    parent_from_joint: joint_in_body,
-                    joint: Joint {
-                        name: joint.name.clone(),
-                        kind,
-                        passive,
-                    },
-                    inertia: RigidInertia::zero(),
-                    dof: None,
-                });
-                LinkPlace {
-                    body: bodies.len() - 1,
-                    body_from_link: Isometry3::identity(),
-                }
-            };
-            pushed.push((joint.child.link.as_str(), child_place, depth + 1));
+            pushed.push((
+                joint.child.link.as_str(),
+                Some((*joint, kind, place.clone())),
+                depth + 1,
+            ));
         }
         // Reversed onto the stack: the first child in the file is visited first.
         stack.extend(pushed.into_iter().rev());
