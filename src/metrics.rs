@@ -170,6 +170,7 @@ impl MetricsAccumulator {
 }
 
 /// The run's identity, given to [`MetricsAccumulator::finish`].
+#[derive(Clone)]
 pub struct RunHeader {
     pub controller: String,
     pub plant_dt_s: f64,

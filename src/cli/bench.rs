@@ -353,9 +353,30 @@ fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
         steps,
         Some((&log, LogCompression::default())),
     )?;
-    let _ = std::fs::remove_file(&log);
+    // The log stays for the parent to time `report` on (see `report_peak_rss`).
     println!("{RSS_PREFIX} {}", bench::peak_rss_kib()?);
     Ok(())
+}
+
+/// Peak RSS, KiB, of `millsim report --no-plot` on the log the memory probe of `steps`
+/// steps left (removed after).
+fn report_peak_rss(steps: usize, out: &Path) -> Result<u64, Error> {
+    let exe =
+        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
+    let log = out.join(format!("rss-{steps}")).join("rss-probe.mcap");
+    let (status, kib) = bench::child_max_rss_kib(
+        std::process::Command::new(&exe)
+            .args(["report", "--no-plot"])
+            .arg(&log),
+    )?;
+    let _ = std::fs::remove_file(&log);
+    if !status.success() {
+        return Err(Error::CheckFailed(format!(
+            "`millsim report --no-plot {}` failed ({status}); run it by hand to see why",
+            log.display()
+        )));
+    }
+    Ok(kib)
 }
 
 /// Runs `millsim bench --rss-probe --steps <steps>` and returns its peak RSS, KiB.
@@ -520,7 +541,10 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         progress("peak RSS of a short and a ten times longer run");
         let short = child_peak_rss(args, args.memory_steps, out)?;
         let long = child_peak_rss(args, 10 * args.memory_steps, out)?;
-        Some((short, long))
+        progress("peak RSS of `report` on the logs of those runs");
+        let report_short = report_peak_rss(args.memory_steps, out)?;
+        let report_long = report_peak_rss(10 * args.memory_steps, out)?;
+        Some((short, long, report_short, report_long))
     } else {
         None
     };
@@ -609,7 +633,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     }
     println!();
     print_kernels(&kernels, args.calls);
-    if let Some((short, long)) = memory {
+    if let Some((short, long, report_short, report_long)) = memory {
         println!();
         println!(
             "peak RSS (VmHWM of a child process: one run, direct bridge, IDPD-HC, metrics and MCAP log)"
@@ -625,6 +649,21 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
             long as f64 / 1024.0,
             (long as f64 - short as f64) / 1024.0,
             long as f64 / short as f64
+        );
+        println!(
+            "peak RSS of `millsim report --no-plot` on the logs of those runs (a child process)"
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB",
+            args.memory_steps,
+            report_short as f64 / 1024.0
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB  ({:+.1} MiB, x{:.3})",
+            10 * args.memory_steps,
+            report_long as f64 / 1024.0,
+            (report_long as f64 - report_short as f64) / 1024.0,
+            report_long as f64 / report_short as f64
         );
     }
     println!();
@@ -678,11 +717,16 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         "    the same, from the medians of the ratios to the adjacent bare runs: {realistic_paired:.2} (at most 1.1: {})",
         verdict(realistic_paired <= 1.1)
     );
-    if let Some((short, long)) = memory {
+    if let Some((short, long, report_short, report_long)) = memory {
         let ratio = long as f64 / short as f64;
         println!(
             "  peak RSS, ten times the steps / the steps:                  {ratio:.3} (at most 1.1: {})",
             verdict(ratio <= 1.1)
+        );
+        let ratio = report_long as f64 / report_short as f64;
+        println!(
+            "  report's peak RSS, a ten times longer log / the log:        {ratio:.3} (at most 1.2: {})",
+            verdict(ratio <= 1.2)
         );
     }
     Ok(())

@@ -60,6 +60,7 @@ enum Command {
 
 pub fn main() -> ExitCode {
     crate::output::ignore_file_size_signal();
+    crate::output::default_broken_pipe_signal();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Crosscheck(args) => crosscheck::run(args),

@@ -1,8 +1,11 @@
 //! `millsim report LOG.mcap...`: the metrics table and the Fig. 7 plot recomputed from run
 //! logs alone. On the two logs `compare` writes it prints the very table `compare` printed.
+//! Each log is read in one streaming pass ([`crate::log::digest`]); an unfinished log (a
+//! killed run) gives the metrics of its complete chunks, with a note saying what is missing.
 
-use super::run::{draw_fig7, print_comparison, print_run};
-use crate::log::read_log;
+use super::run::{draw_fig7, print_comparison, print_run, PLOT_POINTS};
+use crate::log::digest::UNFINISHED;
+use crate::log::{digest_log, LogDigest};
 use crate::metrics::RunMetrics;
 use crate::output::OutputDirs;
 use crate::Error;
@@ -44,30 +47,22 @@ pub fn run(args: Args) -> Result<(), Error> {
         outputs.claim_parent_of(plot, "--plot")?;
     }
     let mut logs = Vec::new();
-    let mut metrics: Vec<RunMetrics> = Vec::new();
     for path in &args.logs {
-        let log = read_log(path)?;
-        let status = log.outcome()?;
-        if status.outcome != "completed" {
-            eprintln!(
-                "note: {} records a run that ended '{}' after {} of {} steps: {}",
-                path.display(),
-                status.outcome,
-                status.steps,
-                status.planned_steps,
-                status.detail
-            );
-        }
-        metrics.push(log.metrics()?);
+        // One streaming pass per log: memory does not grow with its length.
+        let log = digest_log(path, PLOT_POINTS)?;
+        describe(&log);
         logs.push(log);
     }
+    let metrics: Vec<&RunMetrics> = logs.iter().map(|l| &l.metrics).collect();
     match metrics.as_slice() {
         [single] => print_run(single),
-        all => print_comparison(&logs[0].scenario()?, &all.iter().collect::<Vec<_>>()),
+        all => print_comparison(&logs[0].info.scenario()?, all),
     }
     if let Some(json) = &args.json {
-        let runs: BTreeMap<&str, &RunMetrics> =
-            metrics.iter().map(|m| (m.controller.as_str(), m)).collect();
+        let runs: BTreeMap<&str, &RunMetrics> = metrics
+            .iter()
+            .map(|m| (m.controller.as_str(), *m))
+            .collect();
         let text = serde_json::to_string_pretty(&serde_json::json!({ "runs": runs }))
             .map_err(|e| Error::Usage(format!("cannot encode the metrics: {e}")))?;
         crate::output::write_file(json, (text + "\n").as_bytes())?;
@@ -78,4 +73,54 @@ pub fn run(args: Args) -> Result<(), Error> {
         println!("wrote {}", plot.display());
     }
     Ok(())
+}
+
+/// Notes on stderr for what the metrics are not: of a run that did not complete, of an
+/// unfinished log (what was recovered and from when data is missing), of decimated steps.
+fn describe(log: &LogDigest) {
+    let info = &log.info;
+    let path = info.path.display();
+    if let Some(why) = info.unfinished() {
+        let planned = info
+            .planned_steps()
+            .map_or("?".to_string(), |n| n.to_string());
+        let (recovered, missing) = match info.last_step {
+            Some((step, time)) => {
+                let dt: f64 = info.meta_parse("plant_dt_s").unwrap_or(f64::NAN);
+                let every = info.log_every().unwrap_or(1);
+                (
+                    format!("steps 0 to {step} (t = 0 to {time:.6} s)"),
+                    format!(
+                        "the data from step {} (t = {:.6} s) on is missing",
+                        step + every,
+                        time + every as f64 * dt
+                    ),
+                )
+            }
+            None => ("no step".into(), "every step is missing".into()),
+        };
+        eprintln!(
+            "note: {path} is an unfinished log: {why}. Recovered {} of {planned} planned \
+             steps' messages from its complete chunks: {recovered}; {missing}. The metrics \
+             below are of the recovered steps (outcome '{UNFINISHED}').",
+            info.steps
+        );
+    } else if let Ok(status) = info.outcome() {
+        if status.outcome != "completed" {
+            eprintln!(
+                "note: {path} records a run that ended '{}' after {} of {} steps: {}",
+                status.outcome, status.steps, status.planned_steps, status.detail
+            );
+        }
+    }
+    if let Ok(every) = info.log_every() {
+        if every > 1 {
+            eprintln!(
+                "note: {path} logs every {every}th step (--log-every {every}): the metrics \
+                 below are of those {} steps, not of every step of the run (they equal, bit \
+                 for bit, the run's metrics over the same steps)",
+                info.steps
+            );
+        }
+    }
 }

@@ -6,7 +6,8 @@ use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
 use crate::lockstep::{self, Outcome, RunSetup, StepSink};
 use crate::log::{
-    read_log, LogAttachment, LogCompression, LogSettings, LoggedRun, McapLog, RunEnd, WrittenLog,
+    digest_log, LogAttachment, LogCompression, LogDigest, LogFields, LogSettings, McapLog, RunEnd,
+    WrittenLog,
 };
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::model::process::{process_from_table, MillingProcess};
@@ -94,11 +95,41 @@ pub struct LogOptions {
     /// Chunk compression of the MCAP log: lz4, zstd (smaller, slower) or none (fastest)
     #[arg(long, value_name = "KIND", default_value = "lz4", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
     log_compression: String,
+    /// Log one step in N on /step (and /tf at its rate among them), from step 0; stated in
+    /// the log's metadata. `report` then gives the metrics of the logged steps, and says so
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    log_every: u64,
+    /// What /step holds: full (every field) or lean (q, e, U, estimated and true load, tool
+    /// error; about a third of the bytes)
+    #[arg(long, value_name = "FIELDS", default_value = "full", value_parser = clap::builder::PossibleValuesParser::new(LogFields::NAMES))]
+    log_fields: String,
 }
 
 impl LogOptions {
-    fn compression(&self) -> LogCompression {
-        LogCompression::from_name(&self.log_compression).unwrap_or_default()
+    fn format(&self) -> LogFormat {
+        LogFormat {
+            compression: LogCompression::from_name(&self.log_compression).unwrap_or_default(),
+            every: self.log_every,
+            fields: LogFields::from_name(&self.log_fields).unwrap_or_default(),
+        }
+    }
+}
+
+/// How a run's log is written: `--log-compression`, `--log-every`, `--log-fields`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LogFormat {
+    pub compression: LogCompression,
+    pub every: u64,
+    pub fields: LogFields,
+}
+
+impl Default for LogFormat {
+    fn default() -> Self {
+        Self {
+            compression: LogCompression::default(),
+            every: 1,
+            fields: LogFields::Full,
+        }
     }
 }
 
@@ -294,6 +325,9 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
 /// One controller's run: its metrics, how it ended and its log.
 pub(super) struct Finished {
     pub metrics: RunMetrics,
+    /// With `--log-every` N > 1: the metrics of the logged steps only (what the log
+    /// reproduces).
+    pub logged_metrics: Option<RunMetrics>,
     pub outcome: Outcome,
     pub log: Option<WrittenLog>,
     /// Wall-clock time of the loop (the log finished), s: printed, never written to a file.
@@ -306,7 +340,7 @@ pub(super) fn run_controller(
     name: &str,
     interrupt: &AtomicBool,
 ) -> Result<Finished, Error> {
-    run_controller_logged(prepared, name, interrupt, None, LogCompression::default())
+    run_controller_logged(prepared, name, interrupt, None, LogFormat::default())
 }
 
 /// A run, every step logged to `log` when given. The log is finished however the run ends
@@ -317,9 +351,9 @@ pub(super) fn run_controller_logged(
     name: &str,
     interrupt: &AtomicBool,
     log: Option<&Path>,
-    compression: LogCompression,
+    format: LogFormat,
 ) -> Result<Finished, Error> {
-    let finished = run_controller_to_end(prepared, name, interrupt, log, compression)?;
+    let finished = run_controller_to_end(prepared, name, interrupt, log, format)?;
     match diverged(&finished) {
         Some(message) => Err(Error::CheckFailed(message)),
         None => Ok(finished),
@@ -351,7 +385,7 @@ pub(super) fn run_controller_to_end(
     name: &str,
     interrupt: &AtomicBool,
     log: Option<&Path>,
-    compression: LogCompression,
+    format: LogFormat,
 ) -> Result<Finished, Error> {
     let s = &prepared.scenario;
     let model = &prepared.file.robot;
@@ -370,16 +404,29 @@ pub(super) fn run_controller_to_end(
     let mut logger = match log {
         Some(path) => {
             let mut settings = log_settings(prepared, name, &plant, path);
-            settings.compression = compression;
+            settings.compression = format.compression;
+            settings.every = format.every;
+            settings.fields = format.fields;
             Some(McapLog::start(settings)?)
         }
         None => None,
     };
+    // A decimated log reproduces the metrics of the steps it holds: those, accumulated here
+    // from the same records, are what `compare` checks it against.
+    let mut logged_metrics = (logger.is_some() && format.every > 1).then(|| {
+        Decimated::new(
+            format.every,
+            MetricsSink::new(model.dof_count(), s.timing.transient_s),
+        )
+    });
     let started = std::time::Instant::now();
     let result = {
         let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics, &mut progress];
         if let Some(logger) = logger.as_mut() {
             sinks.push(logger);
+        }
+        if let Some(logged) = logged_metrics.as_mut() {
+            sinks.push(logged);
         }
         lockstep::run(
             &setup,
@@ -414,14 +461,16 @@ pub(super) fn run_controller_to_end(
     let loop_wall_s = started.elapsed().as_secs_f64();
     let outcome = result?;
     let written = written?;
+    let header = RunHeader {
+        controller: name.to_string(),
+        plant_dt_s: s.timing.plant_dt_s,
+        control_period_steps: s.timing.control_period_steps,
+        duration_s: s.timing.duration_s,
+        outcome: outcome.label().to_string(),
+    };
     Ok(Finished {
-        metrics: metrics.accumulator.finish(RunHeader {
-            controller: name.to_string(),
-            plant_dt_s: s.timing.plant_dt_s,
-            control_period_steps: s.timing.control_period_steps,
-            duration_s: s.timing.duration_s,
-            outcome: outcome.label().to_string(),
-        }),
+        logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header.clone())),
+        metrics: metrics.accumulator.finish(header),
         outcome,
         log: written,
         loop_wall_s,
@@ -515,6 +564,33 @@ pub(super) fn log_settings(
         metadata,
         attachments,
         compression: LogCompression::default(),
+        every: 1,
+        fields: LogFields::Full,
+    }
+}
+
+/// A sink that hands on every `every`-th step only, from step 0: what a `--log-every` log
+/// holds.
+struct Decimated<S> {
+    every: u64,
+    inner: S,
+}
+
+impl<S> Decimated<S> {
+    fn new(every: u64, inner: S) -> Self {
+        Self {
+            every: every.max(1),
+            inner,
+        }
+    }
+}
+
+impl<S: StepSink> StepSink for Decimated<S> {
+    fn record(&mut self, step: &lockstep::StepRecord) -> Result<(), Error> {
+        if step.step as u64 % self.every == 0 {
+            self.inner.record(step)?;
+        }
+        Ok(())
     }
 }
 
@@ -752,7 +828,7 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
         &args.controller,
         interrupt_flag(),
         log.as_deref(),
-        args.log_options.compression(),
+        args.log_options.format(),
     )?;
     print_run(&finished.metrics);
     let path = write_metrics(&prepared, &[&finished], &BTreeMap::new())?;
@@ -797,7 +873,7 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
             name,
             interrupt_flag(),
             Some(&log),
-            args.log_options.compression(),
+            args.log_options.format(),
         )?;
         if let Some(message) = diverged(&finished) {
             eprintln!("millsim: {message}");
@@ -823,8 +899,9 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
         print_timing(run);
         if let Some(log) = &run.log {
             print_log(log);
-            let logged = read_log(&log.path)?;
-            check_log_reproduces(&logged, &run.metrics)?;
+            // One streaming pass for the check and the plot.
+            let logged = digest_log(&log.path, PLOT_POINTS)?;
+            check_log_reproduces(&logged, run.logged_metrics.as_ref().unwrap_or(&run.metrics))?;
             logs.push(logged);
         }
     }
@@ -843,17 +920,24 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// Fails unless the metrics recomputed from the log are the run's, bit for bit.
-fn check_log_reproduces(logged: &LoggedRun, metrics: &RunMetrics) -> Result<(), Error> {
-    let from_log = logged.metrics()?;
+/// Fails unless the log is finished and the metrics recomputed from it are the run's (of
+/// the logged steps, for a decimated log), bit for bit.
+fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<(), Error> {
+    if let Some(why) = logged.info.unfinished() {
+        return Err(Error::CheckFailed(format!(
+            "the log {} was not finished: {why}",
+            logged.info.path.display()
+        )));
+    }
+    let from_log = &logged.metrics;
     // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
     let text = |m: &RunMetrics| serde_json::to_string(m).unwrap_or_default();
-    if text(&from_log) != text(metrics) {
+    if text(from_log) != text(metrics) {
         return Err(Error::CheckFailed(format!(
             "the log {} does not reproduce the run's metrics:\n  run: {}\n  log: {}",
-            logged.path.display(),
+            logged.info.path.display(),
             text(metrics),
-            text(&from_log)
+            text(from_log)
         )));
     }
     Ok(())
@@ -869,15 +953,18 @@ fn names_in_words(names: &[&str]) -> String {
 }
 
 /// The paper's Fig. 7 from logs: every log's joint errors, the scenario of the first.
-pub(super) fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
+pub(super) fn draw_fig7(logs: &[LogDigest], plot: &Path) -> Result<(), Error> {
     let Some(first) = logs.first() else {
         return Err(Error::Usage("no log to draw".into()));
     };
-    let s = first.scenario()?;
+    let s = first.info.scenario()?;
     let mut series_data = Vec::new();
     for log in logs {
-        let (time_s, errors) = log.error_series(PLOT_POINTS)?;
-        series_data.push((log.controller()?.to_uppercase(), time_s, errors));
+        series_data.push((
+            log.info.controller()?.to_uppercase(),
+            &log.plot_time_s,
+            &log.plot_errors,
+        ));
     }
     let figure = JointErrorsFigure {
         title: format!(
@@ -893,7 +980,7 @@ pub(super) fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
             s.controller.kp_per_s2,
             s.controller.kd_per_s
         ),
-        joint_names: first.joint_names()?,
+        joint_names: first.info.joint_names()?,
         series: series_data
             .iter()
             .map(|(label, time_s, errors)| ErrorSeries {

@@ -22,16 +22,23 @@
 //! (`millsim`: versions, controller, scenario; `outcome`: how the run ended) and attachments
 //! (the MJCF, URDF, robot model and scenario files) make a file self-describing.
 //!
-//! [`writer`]: the sink the lockstep loop feeds, encoding on a writer thread. [`read`]: a
-//! file back into messages, metrics and the Fig. 7 series.
+//! [`writer`]: the sink the lockstep loop feeds, encoding on a writer thread. [`stream`]: a
+//! file read front to back in bounded memory, finished or not; [`digest`]: from that the
+//! metrics and the Fig. 7 series; [`read`]: every message kept, for tests.
 
+pub mod digest;
 pub mod read;
 mod scene;
 pub mod schema;
+pub mod stream;
 pub mod writer;
 
+pub use digest::{digest_log, LogDigest};
 pub use read::{read_log, LoggedRun};
-pub use writer::{LogAttachment, LogCompression, LogSettings, McapLog, RunEnd, WrittenLog};
+pub use stream::{stream_log, LogEnd, LogInfo};
+pub use writer::{
+    LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WrittenLog,
+};
 
 use std::path::{Path, PathBuf};
 

@@ -27,6 +27,10 @@ pub const STATUS_SCHEMA: &str = "millsim.RunStatus";
 /// Metadata record names.
 pub const METADATA_RUN: &str = "millsim";
 pub const METADATA_OUTCOME: &str = "outcome";
+/// Keys of the `millsim` metadata saying what `/step` holds: one message every this many
+/// plant steps (`--log-every`), and which fields (`--log-fields`, `full` or `lean`).
+pub const META_LOG_EVERY: &str = "log_every";
+pub const META_LOG_FIELDS: &str = "log_fields";
 
 /// The root of the frame tree on `/tf` and `/scene`: the robot's base (the URDF's root link).
 pub const ROOT_FRAME: &str = "base_link";

@@ -109,6 +109,39 @@ impl LogCompression {
     }
 }
 
+/// Which fields of a step `/step` holds (`--log-fields`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LogFields {
+    /// Every field of `proto/millsim/log.proto`.
+    #[default]
+    Full,
+    /// What the metrics and the Fig. 7 plot need, and the controller's output: q, e, U, the
+    /// estimated and true load (Q_hat, W_hat, Q, W), IDPD-HC's self-check and the tool
+    /// error (vector and norm, position and orientation). Left out: q', q'', e', the
+    /// measured state, the reference, the spindle angle, the wrench in tool axes, the tool
+    /// poses, the identified coefficients (the groups stay, with fewer fields).
+    Lean,
+}
+
+impl LogFields {
+    pub const NAMES: [&'static str; 2] = ["full", "lean"];
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "full" => Some(Self::Full),
+            "lean" => Some(Self::Lean),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Full => "full",
+            Self::Lean => "lean",
+        }
+    }
+}
+
 /// What a log file is made from besides the steps.
 pub struct LogSettings {
     /// The finished log (written as [`output::incomplete_path`] of it until then).
@@ -125,6 +158,9 @@ pub struct LogSettings {
     pub metadata: BTreeMap<String, String>,
     pub attachments: Vec<LogAttachment>,
     pub compression: LogCompression,
+    /// One `/step` message every this many plant steps (1: every step), from step 0.
+    pub every: u64,
+    pub fields: LogFields,
 }
 
 /// A file attached to the log (log and create time 0: no wall clock in the file).
@@ -361,6 +397,8 @@ enum ToWriter {
 /// finishes the file and renames it, recording the outcome "error".
 pub struct McapLog {
     path: PathBuf,
+    /// Steps not a multiple of this are not logged (`LogSettings::every`).
+    every: u64,
     current: Batch,
     to_writer: mpsc::Sender<ToWriter>,
     free: Receiver<Batch>,
@@ -376,6 +414,7 @@ impl McapLog {
         let batch_steps =
             ((BATCH_MAX_SIM_S * steps_per_second).floor() as usize).clamp(1, BATCH_MAX_STEPS);
         let incomplete = output::incomplete_path(&settings.path);
+        let every = settings.every.max(1);
         let encoder = Encoder::create(settings).inspect_err(|_| {
             // A log that could not even start holds nothing of the run.
             let _ = std::fs::remove_file(&incomplete);
@@ -401,6 +440,7 @@ impl McapLog {
             })?;
         Ok(Self {
             path,
+            every,
             current: new_batch(),
             to_writer,
             free,
@@ -481,6 +521,10 @@ impl Drop for McapLog {
 
 impl StepSink for McapLog {
     fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        // Decimated here, before the copy: a skipped step costs the loop nothing more.
+        if step.step as u64 % self.every != 0 {
+            return Ok(());
+        }
         let batch = &mut self.current;
         batch.samples[batch.len].fill(step)?;
         batch.len += 1;
@@ -513,6 +557,10 @@ struct Encoder {
     names: FrameNames,
     scene: Option<foxglove::schemas::SceneUpdate>,
     display_every: u64,
+    /// The first step at or after which the next `/tf` goes out: with `--log-every` the
+    /// logged steps need not fall on multiples of `display_every`.
+    next_display: u64,
+    fields: LogFields,
     planned_steps: usize,
     steps: u64,
     messages_written: u64,
@@ -715,6 +763,16 @@ impl Encoder {
             .create(BufWriter::with_capacity(1 << 16, file))
             .map_err(mcap_error("cannot start the file"))?;
 
+        // What `/step` holds, for the readers (`report` says when the steps are decimated).
+        let mut metadata = settings.metadata;
+        metadata.insert(
+            schema::META_LOG_EVERY.into(),
+            settings.every.max(1).to_string(),
+        );
+        metadata.insert(
+            schema::META_LOG_FIELDS.into(),
+            settings.fields.name().into(),
+        );
         let millsim_schema = |writer: &mut Writer<_>, name: &str| {
             writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
         };
@@ -755,7 +813,7 @@ impl Encoder {
         writer
             .write_metadata(&Metadata {
                 name: schema::METADATA_RUN.into(),
-                metadata: settings.metadata,
+                metadata,
             })
             .map_err(mcap_error("cannot write the metadata"))?;
         for a in &settings.attachments {
@@ -812,6 +870,8 @@ impl Encoder {
             names,
             scene: Some(scene_message),
             display_every,
+            next_display: 0,
+            fields: settings.fields,
             planned_steps: settings.planned_steps,
             steps: 0,
             messages_written: 0,
@@ -965,79 +1025,16 @@ impl Encoder {
         let m = &mut self.messages.step;
         m.time = s.time;
         m.step = s.step;
-
-        if let Some(j) = m.joints.as_mut() {
-            fill(&mut j.position, s.block(Block::Q));
-            fill(&mut j.velocity, s.block(Block::Qd));
-            fill(&mut j.acceleration, s.block(Block::Qdd));
-            j.error.clear();
-            j.error.extend(
-                s.block(Block::QDesired)
-                    .iter()
-                    .zip(s.block(Block::Q))
-                    .map(|(d, q)| d - q),
-            );
-            j.error_rate.clear();
-            j.error_rate.extend(
-                s.block(Block::QdDesired)
-                    .iter()
-                    .zip(s.block(Block::Qd))
-                    .map(|(d, v)| d - v),
-            );
-            if s.has_measured {
-                let n = s.dof();
-                fill(&mut j.measured_position, &s.measured[..n]);
-                fill(&mut j.measured_velocity, &s.measured[n..2 * n]);
-                fill(&mut j.measured_acceleration, &s.measured[2 * n..]);
-            } else {
-                j.measured_position.clear();
-                j.measured_velocity.clear();
-                j.measured_acceleration.clear();
-            }
-        }
-        if let Some(r) = m.reference.as_mut() {
-            fill(&mut r.position, s.block(Block::QDesired));
-            fill(&mut r.velocity, s.block(Block::QdDesired));
-            fill(&mut r.acceleration, s.block(Block::QddDesired));
-        }
-        if let Some(c) = m.control.as_mut() {
-            fill(&mut c.torque, s.block(Block::Torque));
-            fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
-            c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
-            c.reconstructed = s.reconstructed;
-            c.reconstruction_rel_error = s.reconstruction_rel_error;
-            if s.has_identified {
-                fill(&mut c.identified_coefficients, &s.identified);
-            } else {
-                c.identified_coefficients.clear();
-            }
-        }
-        if let Some(k) = m.cutting.as_mut() {
-            k.spindle_angle = s.spindle_angle;
-            let [force, moment] = &s.true_wrench;
-            k.wrench_base = wrench(force, moment);
-            // Tool axes of the actual tool pose; still about the tip (the same point).
-            let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
-            k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
-            fill(&mut k.load, s.block(Block::TrueLoad));
-        }
-        if let Some(t) = m.tool.as_mut() {
-            t.actual = pose(&s.tool_actual);
-            t.desired = pose(&s.tool_desired);
-            let (position_error, orientation_error) =
-                tool_pose_errors(&s.tool_actual, &s.tool_desired);
-            t.position_error =
-                vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
-            t.position_error_norm = position_error;
-            t.orientation_error =
-                vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
-            t.orientation_error_angle = orientation_error;
+        match self.fields {
+            LogFields::Full => full_step(m, s),
+            LogFields::Lean => lean_step(m, s),
         }
         Self::encode(&mut self.buf, &self.messages.step);
         self.put(self.channels.step, SEQ_STEP, log_time)?;
         self.step_messages += 1;
 
-        if s.step % self.display_every == 0 {
+        if s.step >= self.next_display {
+            self.next_display = (s.step / self.display_every + 1) * self.display_every;
             if let Some(mut scene) = self.scene.take() {
                 let stamp = super::scene::timestamp(log_time);
                 for entity in &mut scene.entities {
@@ -1097,6 +1094,114 @@ impl Encoder {
             })?;
         self.note_complete_chunks(chunk_end);
         Ok(())
+    }
+}
+
+/// Every field of the step into the reused message `m` (`LogFields::Full`).
+fn full_step(m: &mut proto::Step, s: &StepSample) {
+    if let Some(j) = m.joints.as_mut() {
+        fill(&mut j.position, s.block(Block::Q));
+        fill(&mut j.velocity, s.block(Block::Qd));
+        fill(&mut j.acceleration, s.block(Block::Qdd));
+        j.error.clear();
+        j.error.extend(
+            s.block(Block::QDesired)
+                .iter()
+                .zip(s.block(Block::Q))
+                .map(|(d, q)| d - q),
+        );
+        j.error_rate.clear();
+        j.error_rate.extend(
+            s.block(Block::QdDesired)
+                .iter()
+                .zip(s.block(Block::Qd))
+                .map(|(d, v)| d - v),
+        );
+        if s.has_measured {
+            let n = s.dof();
+            fill(&mut j.measured_position, &s.measured[..n]);
+            fill(&mut j.measured_velocity, &s.measured[n..2 * n]);
+            fill(&mut j.measured_acceleration, &s.measured[2 * n..]);
+        } else {
+            j.measured_position.clear();
+            j.measured_velocity.clear();
+            j.measured_acceleration.clear();
+        }
+    }
+    if let Some(r) = m.reference.as_mut() {
+        fill(&mut r.position, s.block(Block::QDesired));
+        fill(&mut r.velocity, s.block(Block::QdDesired));
+        fill(&mut r.acceleration, s.block(Block::QddDesired));
+    }
+    if let Some(c) = m.control.as_mut() {
+        fill(&mut c.torque, s.block(Block::Torque));
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        c.reconstructed = s.reconstructed;
+        c.reconstruction_rel_error = s.reconstruction_rel_error;
+        if s.has_identified {
+            fill(&mut c.identified_coefficients, &s.identified);
+        } else {
+            c.identified_coefficients.clear();
+        }
+    }
+    if let Some(k) = m.cutting.as_mut() {
+        k.spindle_angle = s.spindle_angle;
+        let [force, moment] = &s.true_wrench;
+        k.wrench_base = wrench(force, moment);
+        // Tool axes of the actual tool pose; still about the tip (the same point).
+        let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
+        k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
+        fill(&mut k.load, s.block(Block::TrueLoad));
+    }
+    if let Some(t) = m.tool.as_mut() {
+        t.actual = pose(&s.tool_actual);
+        t.desired = pose(&s.tool_desired);
+        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+        t.position_error =
+            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+        t.position_error_norm = position_error;
+        t.orientation_error =
+            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+        t.orientation_error_angle = orientation_error;
+    }
+}
+
+/// The lean record into `m` (`LogFields::Lean`): the fields the metrics and the plot read,
+/// and the controller's output. The other fields are never filled in a lean log's reused
+/// message, so they stay empty.
+fn lean_step(m: &mut proto::Step, s: &StepSample) {
+    if let Some(j) = m.joints.as_mut() {
+        fill(&mut j.position, s.block(Block::Q));
+        j.error.clear();
+        j.error.extend(
+            s.block(Block::QDesired)
+                .iter()
+                .zip(s.block(Block::Q))
+                .map(|(d, q)| d - q),
+        );
+    }
+    if let Some(c) = m.control.as_mut() {
+        fill(&mut c.torque, s.block(Block::Torque));
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        c.reconstructed = s.reconstructed;
+        c.reconstruction_rel_error = s.reconstruction_rel_error;
+    }
+    if let Some(k) = m.cutting.as_mut() {
+        let [force, moment] = &s.true_wrench;
+        k.wrench_base = wrench(force, moment);
+        fill(&mut k.load, s.block(Block::TrueLoad));
+    }
+    if let Some(t) = m.tool.as_mut() {
+        // The same numbers `full_step` writes, from the same function.
+        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+        t.position_error =
+            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+        t.position_error_norm = position_error;
+        t.orientation_error =
+            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+        t.orientation_error_angle = orientation_error;
     }
 }
 
@@ -1213,6 +1318,8 @@ pub(super) mod tests {
                 .ok()
                 .and_then(|name| LogCompression::from_name(&name))
                 .unwrap_or_default(),
+            every: 1,
+            fields: LogFields::Full,
         }
     }
 

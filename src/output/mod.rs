@@ -77,3 +77,13 @@ pub fn ignore_file_size_signal() {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
 }
+
+/// A closed stdout (`millsim report LOG | head`) ends the process quietly, as it ends any
+/// Unix tool, instead of a panic with a backtrace from `println!` (Rust ignores SIGPIPE).
+/// Files being written then keep their temporary names, never the final one.
+pub fn default_broken_pipe_signal() {
+    // SAFETY: restores the default disposition; no handler code, no precondition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
