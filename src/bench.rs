@@ -380,37 +380,6 @@ pub fn peak_rss_kib() -> Result<u64, crate::Error> {
         .ok_or_else(|| crate::Error::CheckFailed("/proc/self/status has no VmHWM line".to_string()))
 }
 
-/// Runs `command` (its stdout and stderr discarded) and returns its exit status and peak
-/// resident set, KiB (`ru_maxrss` of that child, from `wait4`: what `/usr/bin/time` reports).
-pub fn child_max_rss_kib(
-    command: &mut std::process::Command,
-) -> Result<(std::process::ExitStatus, u64), crate::Error> {
-    use std::os::unix::process::ExitStatusExt;
-    let child = command
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .map_err(|e| crate::Error::io(format!("cannot run {command:?}"), e))?;
-    let pid = child.id() as libc::pid_t;
-    let mut status: libc::c_int = 0;
-    // SAFETY: an all-zero rusage is a valid value of the plain C struct.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: waits for our own child; both pointers are to live locals. `child` is not
-    // waited for again (dropping a `Child` does not wait).
-    let waited = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-    if waited != pid {
-        return Err(crate::Error::io(
-            format!("cannot wait for {command:?}"),
-            std::io::Error::last_os_error(),
-        ));
-    }
-    // Linux gives ru_maxrss in KiB.
-    Ok((
-        std::process::ExitStatus::from_raw(status),
-        usage.ru_maxrss.max(0) as u64,
-    ))
-}
-
 /// The `VmHWM:  123 kB` line of a `/proc/<pid>/status` text, KiB.
 pub fn parse_vmhwm_kib(status: &str) -> Option<u64> {
     status.lines().find_map(|line| {

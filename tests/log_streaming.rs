@@ -208,15 +208,19 @@ fn reports_peak_rss_does_not_grow_with_the_log() {
     let dir = scratch("streaming", "rss");
     let short_log = logged_run(&dir, "2");
     let long_log = logged_run(&dir, "20");
-    let rss = |log: &Path| {
-        let (status, kib) = millsim::bench::child_max_rss_kib(
-            Command::new(env!("CARGO_BIN_EXE_millsim"))
-                .args(["report", "--no-plot"])
-                .arg(log),
-        )
-        .unwrap();
-        assert!(status.success(), "report {}", log.display());
-        kib
+    // VmHWM as the child reads it itself: a child's `ru_maxrss` would count its parent's.
+    let rss = |log: &Path| -> u64 {
+        let report = millsim(&[
+            "report",
+            "--no-plot",
+            "--print-peak-rss",
+            log.to_str().unwrap(),
+        ]);
+        assert!(report.status.success(), "{}", text(&report));
+        String::from_utf8_lossy(&report.stdout)
+            .lines()
+            .find_map(|l| l.strip_prefix("vmhwm_kib ")?.parse().ok())
+            .unwrap_or_else(|| panic!("no vmhwm_kib line: {}", text(&report)))
     };
     let (short, long) = (rss(&short_log), rss(&long_log));
     println!("report peak RSS: {short} KiB (20000 steps), {long} KiB (200000 steps)");

@@ -127,7 +127,8 @@ def test_every_channel_decodes_with_one_message_per_step(decoded, metrics):
         topics = {c.topic for c in summary.channels.values()}
         assert topics == {STEP_TOPIC, "/run/status", "/tf", "/scene"}
         assert len(summary.chunk_indexes) > 1
-        assert all(c.compression == "lz4" for c in summary.chunk_indexes)
+        # The default: uncompressed chunks (see docs/benchmarks.md).
+        assert all(c.compression == "" for c in summary.chunk_indexes)
         assert summary.statistics.message_count == sum(
             len(v) for v in log["messages"].values()
         )

@@ -7,11 +7,12 @@
 //! - (a) `mj_step` alone through the C entry point, in one loop, zero ctrl: the floor; with
 //!   the profiling timer off (as the direct bridge runs) and on (as `import mujoco` leaves it);
 //! - (b) the lockstep loop (`lockstep::run`) with IDPD-HC, the cutting model on the plant,
-//!   the load reconstruction and the MCAP log (`crate::log`), per bridge;
-//! - (b') the same with the log's chunks uncompressed (what lz4 costs);
+//!   the load reconstruction and the MCAP log (`crate::log`) at its default settings
+//!   (chunks uncompressed), per bridge;
+//! - (b') the same with the log's chunks lz4-compressed (what lz4 costs);
 //! - (c) the same without the log;
 //! - (e) the realistic loop: encoder sensing (2^20 counts, gear 100), q' through the
-//!   low-pass filter, `idpd-dob`, the lz4 log; its target is at most 1.1 times (b);
+//!   low-pass filter, `idpd-dob`, the default log; its target is at most 1.1 times (b);
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
 
@@ -209,7 +210,7 @@ enum Row {
         bridge: Bridge,
         log: Option<LogCompression>,
     },
-    /// (e): encoder, low-pass, IDPD-DOB, lz4 log, direct bridge.
+    /// (e): encoder, low-pass, IDPD-DOB, the default log, direct bridge.
     Realistic,
 }
 
@@ -228,6 +229,9 @@ fn realistic_sensing() -> crate::sensing::SensingSection {
     }
 }
 
+/// The compression of the (b) rows: the default ([`LogCompression::None`]).
+const DEFAULT_LOG: LogCompression = LogCompression::None;
+
 /// (a): the floor every ratio is taken against.
 const BARE: Row = Row::Bare { timer: false };
 
@@ -236,15 +240,15 @@ const ROWS: [Row; 8] = [
     Row::Bare { timer: true },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     },
     Row::Lockstep {
         bridge: Bridge::Python,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::None),
+        log: Some(LogCompression::Lz4),
     },
     Row::Lockstep {
         bridge: Bridge::Direct,
@@ -267,19 +271,19 @@ impl Row {
             ),
             Row::Lockstep {
                 bridge,
-                log: Some(LogCompression::None),
-            } => format!("(b') lockstep, {bridge} bridge: the same, log chunks uncompressed"),
+                log: Some(LogCompression::Lz4),
+            } => format!("(b') lockstep, {bridge} bridge: the same, log chunks lz4-compressed"),
             Row::Lockstep {
                 bridge,
                 log: Some(_),
-            } => {
-                format!("(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log (lz4)")
-            }
+            } => format!(
+                "(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log (default)"
+            ),
             Row::Lockstep { bridge, log: None } => {
                 format!("(c)  lockstep, {bridge} bridge: the same, no log")
             }
             Row::Realistic => {
-                "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (lz4)".into()
+                "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (default)".into()
             }
         }
     }
@@ -333,7 +337,7 @@ impl Plants {
                     &mut self.direct,
                     REALISTIC_CONTROLLER,
                     steps,
-                    Some((log, LogCompression::Lz4)),
+                    Some((log, DEFAULT_LOG)),
                 );
                 let _ = std::fs::remove_file(log);
                 result
@@ -364,18 +368,25 @@ fn report_peak_rss(steps: usize, out: &Path) -> Result<u64, Error> {
     let exe =
         std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
     let log = out.join(format!("rss-{steps}")).join("rss-probe.mcap");
-    let (status, kib) = bench::child_max_rss_kib(
-        std::process::Command::new(&exe)
-            .args(["report", "--no-plot"])
-            .arg(&log),
-    )?;
+    let output = std::process::Command::new(&exe)
+        .args(["report", "--no-plot", "--print-peak-rss"])
+        .arg(&log)
+        .output()
+        .map_err(|e| Error::io(format!("cannot run {}", exe.display()), e))?;
     let _ = std::fs::remove_file(&log);
-    if !status.success() {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let kib = stdout.lines().find_map(|line| {
+        line.strip_prefix(RSS_PREFIX)
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    });
+    let Some(kib) = kib.filter(|_| output.status.success()) else {
         return Err(Error::CheckFailed(format!(
-            "`millsim report --no-plot {}` failed ({status}); run it by hand to see why",
-            log.display()
+            "`millsim report --no-plot {}` failed ({}): {}",
+            log.display(),
+            output.status,
+            String::from_utf8_lossy(&output.stderr)
         )));
-    }
+    };
     Ok(kib)
 }
 
@@ -572,7 +583,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let bare = row_timing(BARE);
     let direct_all_row = Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     };
     let direct_all = row_timing(direct_all_row);
     let direct_all_paired = ROWS
@@ -680,6 +691,19 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let speedup = python_wall / direct_all.wall.median_us;
     let speedup_cpu = python_cpu / direct_all.cpu.median_us;
     println!("targets (figures of this run; CPU-time ratios in brackets):");
+    // The writer runs on the other core: its CPU per step at the default settings must not
+    // exceed the physics' (issue 14), or the writer, not the plant, sets the pace.
+    let default_writer = ROWS
+        .iter()
+        .position(|r| *r == direct_all_row)
+        .and_then(|i| writer_cpu[i])
+        .unwrap_or(f64::NAN);
+    println!(
+        "  MCAP writer CPU per step of (b), direct / (a) CPU per step:  {default_writer:.3} / {:.3} µs = {:.2} (at most 1: {})",
+        bare.cpu.median_us,
+        default_writer / bare.cpu.median_us,
+        verdict(default_writer <= bare.cpu.median_us)
+    );
     println!(
         "  direct lockstep, everything on / mj_step alone (timer off): {over_bare:.2} [{over_bare_cpu:.2}] (at most 1.5: {})",
         verdict(over_bare <= 1.5)

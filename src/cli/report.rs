@@ -26,6 +26,10 @@ pub struct Args {
     /// Also write the metrics as JSON: {"runs": {controller: metrics}} (as in metrics.json)
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Print `vmhwm_kib <peak RSS>` at the end (for `bench` and the memory test: a child's
+    /// `ru_maxrss` counts its parent's peak, since `exec` records the replaced memory's)
+    #[arg(long, hide = true)]
+    print_peak_rss: bool,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
@@ -71,6 +75,9 @@ pub fn run(args: Args) -> Result<(), Error> {
     if let Some(plot) = &plot {
         draw_fig7(&logs, plot)?;
         println!("wrote {}", plot.display());
+    }
+    if args.print_peak_rss {
+        println!("vmhwm_kib {}", crate::bench::peak_rss_kib()?);
     }
     Ok(())
 }

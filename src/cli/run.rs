@@ -92,8 +92,9 @@ pub struct RunArgs {
 /// How the MCAP logs are written.
 #[derive(clap::Args, Debug, Clone)]
 pub struct LogOptions {
-    /// Chunk compression of the MCAP log: lz4, zstd (smaller, slower) or none (fastest)
-    #[arg(long, value_name = "KIND", default_value = "lz4", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
+    /// Chunk compression of the MCAP log: none (the fastest; the logged doubles hardly
+    /// compress), lz4 (12% smaller, 2-3x the writer's CPU) or zstd (20% smaller, 3x)
+    #[arg(long, value_name = "KIND", default_value = "none", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
     log_compression: String,
     /// Log one step in N on /step (and /tf at its rate among them), from step 0; stated in
     /// the log's metadata. `report` then gives the metrics of the logged steps, and says so
@@ -566,6 +567,7 @@ pub(super) fn log_settings(
         compression: LogCompression::default(),
         every: 1,
         fields: LogFields::Full,
+        tuning: Default::default(),
     }
 }
 

@@ -37,7 +37,8 @@ pub use digest::{digest_log, LogDigest};
 pub use read::{read_log, LoggedRun};
 pub use stream::{stream_log, LogEnd, LogInfo};
 pub use writer::{
-    LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WrittenLog,
+    LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WriterTuning,
+    WrittenLog,
 };
 
 use std::path::{Path, PathBuf};

@@ -74,17 +74,17 @@ pub const DISPLAY_RATE_HZ: f64 = 50.0;
 pub const ZSTD_LEVEL: u32 = 1;
 
 /// How chunks are compressed. The logged doubles hardly compress (lz4 keeps 88% of the
-/// bytes, zstd 80%), and compression is most of the writer thread's work: see
-/// [`LogCompression::Lz4`], the default.
+/// bytes, zstd 80%), and compression is most of the writer thread's work, so the default is
+/// none: the only choice whose writer CPU per step stays under a bare `mj_step` (about 1.7-2
+/// us of CPU here). Measured per step of the paper's run (`writer_options` below, and
+/// `millsim bench`; figures and commands in docs/benchmarks.md): none 997 bytes, 1.3-1.5 us;
+/// lz4 873 bytes, 3.3-5.4 us; zstd level 1 798 bytes, ~4.2 us; level 3 749 bytes, ~6.9 us.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LogCompression {
-    /// The default: about 875 bytes and 3.4-4.9 us of writer-thread time per step of the
-    /// paper's run on the project's 2-core machine (zstd: 800 bytes, ~7 us; none: 1000
-    /// bytes, 1.2-1.8 us; `writer_throughput` below measures it, the spread is the machine's
-    /// from one sitting to the next).
-    #[default]
     Lz4,
     Zstd,
+    /// The default.
+    #[default]
     None,
 }
 
@@ -161,6 +161,27 @@ pub struct LogSettings {
     /// One `/step` message every this many plant steps (1: every step), from step 0.
     pub every: u64,
     pub fields: LogFields,
+    /// Chunk size and zstd level: the defaults except where the writer's options are
+    /// measured (`writer_options` below).
+    pub tuning: WriterTuning,
+}
+
+/// The knobs of the MCAP writer that the command line does not offer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WriterTuning {
+    /// Uncompressed chunk size, at most, bytes.
+    pub chunk_max_bytes: u64,
+    /// zstd level, when zstd is chosen (1 to 19 in the mcap crate).
+    pub zstd_level: u32,
+}
+
+impl Default for WriterTuning {
+    fn default() -> Self {
+        Self {
+            chunk_max_bytes: CHUNK_MAX_BYTES,
+            zstd_level: ZSTD_LEVEL,
+        }
+    }
 }
 
 /// A file attached to the log (log and create time 0: no wall clock in the file).
@@ -749,9 +770,9 @@ impl Encoder {
         let steps_per_second = 1.0 / settings.plant_dt_s;
         let chunk = ((estimated_bytes_per_step(dof) as f64 * steps_per_second * CHUNK_MAX_SIM_S)
             as u64)
-            .clamp(4096, CHUNK_MAX_BYTES);
+            .clamp(4096, settings.tuning.chunk_max_bytes.max(4096));
         let level = match settings.compression {
-            LogCompression::Zstd => ZSTD_LEVEL,
+            LogCompression::Zstd => settings.tuning.zstd_level,
             _ => 0, // lz4: its default, fastest level
         };
         let mut writer = WriteOptions::new()
@@ -1320,6 +1341,7 @@ pub(super) mod tests {
                 .unwrap_or_default(),
             every: 1,
             fields: LogFields::Full,
+            tuning: WriterTuning::default(),
         }
     }
 
@@ -1396,29 +1418,172 @@ pub(super) mod tests {
     }
 
     /// Writer-thread cost per step (run with `--ignored --nocapture`), on the steps of the
-    /// log `MILLSIM_BENCH_LOG` when set, else on synthetic ones; compression
-    /// `MILLSIM_BENCH_COMPRESSION` (lz4, zstd, none; default lz4).
+    /// log `MILLSIM_BENCH_LOG` when set, else on synthetic ones, for each writer option:
+    /// compression (and zstd level), chunk size, fields. The CPU time of this thread (which
+    /// does all of the writer thread's work here) from the first step to the finished file,
+    /// per step, the median of `MILLSIM_BENCH_REPEATS` (default 5) passes; bytes per step
+    /// of the file (the attachments of a real log are not in these files).
     #[test]
     #[ignore]
-    fn writer_throughput() {
+    fn writer_options() {
         let dir = std::env::temp_dir().join(format!("millsim-writer-{}", std::process::id()));
         let samples: Vec<StepSample> = match std::env::var_os("MILLSIM_BENCH_LOG") {
             Some(path) => samples_from_log(Path::new(&path)),
             None => (0..20_000).map(sample).collect(),
         };
-        let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
-        let start = std::time::Instant::now();
-        for s in &samples {
-            encoder.write_step(s).unwrap();
+        let repeats: usize = std::env::var("MILLSIM_BENCH_REPEATS")
+            .ok()
+            .and_then(|r| r.parse().ok())
+            .unwrap_or(5);
+        let mib = 1u64 << 20;
+        let options: Vec<(&str, LogCompression, u32, u64, LogFields)> = vec![
+            (
+                "lz4, 1 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "lz4, 4 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 1, 1 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 1, 4 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 3, 1 MiB chunks",
+                LogCompression::Zstd,
+                3,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 9, 1 MiB chunks",
+                LogCompression::Zstd,
+                9,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 1 MiB chunks",
+                LogCompression::None,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 4 MiB chunks",
+                LogCompression::None,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 16 MiB chunks",
+                LogCompression::None,
+                1,
+                16 * mib,
+                LogFields::Full,
+            ),
+            (
+                "lean, lz4, 1 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, zstd 1, 1 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, none, 1 MiB chunks",
+                LogCompression::None,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, none, 4 MiB chunks",
+                LogCompression::None,
+                1,
+                4 * mib,
+                LogFields::Lean,
+            ),
+        ];
+        println!("{} steps, median of {repeats}", samples.len());
+        // A warm-up pass: the first file written otherwise pays for the page cache's and
+        // the allocator's first touches.
+        {
+            let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
+            for s in &samples {
+                encoder.write_step(s).unwrap();
+            }
+            encoder.writer.finish().unwrap();
+            encoder.publish(0.0).unwrap();
         }
-        encoder.writer.finish().unwrap();
-        let elapsed = start.elapsed().as_secs_f64();
-        let bytes = encoder.publish(0.0).unwrap().bytes;
         println!(
-            "{} steps: {:.2} us/step, {:.0} bytes/step",
-            samples.len(),
-            1e6 * elapsed / samples.len() as f64,
-            bytes as f64 / samples.len() as f64
+            "{:<28} {:>12} {:>12}",
+            "option", "µs CPU/step", "bytes/step"
+        );
+        for (name, compression, zstd_level, chunk_max_bytes, fields) in options {
+            let mut cpu = Vec::new();
+            let mut bytes = 0;
+            for _ in 0..repeats {
+                let mut settings = settings(dir.join("bench.mcap"));
+                settings.compression = compression;
+                settings.fields = fields;
+                settings.tuning = WriterTuning {
+                    chunk_max_bytes,
+                    zstd_level,
+                };
+                let mut encoder = Encoder::create(settings).unwrap();
+                let start = crate::bench::thread_cpu_seconds();
+                for s in &samples {
+                    encoder.write_step(s).unwrap();
+                }
+                encoder.writer.finish().unwrap();
+                cpu.push(crate::bench::thread_cpu_seconds() - start);
+                bytes = encoder.publish(0.0).unwrap().bytes;
+            }
+            cpu.sort_by(f64::total_cmp);
+            println!(
+                "{name:<28} {:>12.3} {:>12.0}",
+                1e6 * cpu[cpu.len() / 2] / samples.len() as f64,
+                bytes as f64 / samples.len() as f64
+            );
+        }
+        // What encoding alone costs (prost, into one reused buffer): the floor under every
+        // option above.
+        let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
+        let start = crate::bench::thread_cpu_seconds();
+        for s in &samples {
+            full_step(&mut encoder.messages.step, s);
+            Encoder::encode(&mut encoder.buf, &encoder.messages.step);
+        }
+        let encode = crate::bench::thread_cpu_seconds() - start;
+        println!(
+            "{:<28} {:>12.3}",
+            "protobuf encoding only",
+            1e6 * encode / samples.len() as f64
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }
