@@ -29,8 +29,14 @@ pub enum Error {
     /// A check the user asked for did not pass (the report has been printed).
     #[error("{0}")]
     CheckFailed(String),
+    /// The command line asked for something that cannot be done (a flag's value refused by
+    /// a check, a plot format we do not draw): exit 2, as for a flag that does not parse.
     #[error("{0}")]
     Usage(String),
+    /// An input that cannot be used (a file's content, a directory without what it
+    /// should hold), or an output that cannot be encoded: exit 1.
+    #[error("{0}")]
+    Input(String),
     /// The run was stopped by Ctrl-C or SIGTERM; what it had is written (the message says
     /// where).
     #[error("{0}")]

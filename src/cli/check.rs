@@ -144,7 +144,7 @@ pub fn run(args: Args) -> Result<(), Error> {
         )
     })?;
     let mut baseline: MetricsFile = serde_json::from_str(&text).map_err(|e| {
-        Error::Usage(format!(
+        Error::Input(format!(
             "{} is not a millsim metrics file: {e}",
             args.baseline.display()
         ))

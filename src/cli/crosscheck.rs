@@ -78,7 +78,7 @@ pub fn run(args: Args) -> Result<(), Error> {
     }
     if let Some(out) = &args.json {
         let text = serde_json::to_string_pretty(&report)
-            .map_err(|e| Error::Usage(format!("cannot encode the report as JSON: {e}")))?;
+            .map_err(|e| Error::Input(format!("cannot encode the report as JSON: {e}")))?;
         crate::output::write_file(out, (text + "\n").as_bytes())?;
     }
     if report.pass {

@@ -81,6 +81,11 @@ pub fn main() -> ExitCode {
             eprintln!("millsim: {message}");
             ExitCode::from(130)
         }
+        // A request the command line cannot make: clap's exit code for a bad flag.
+        Err(crate::Error::Usage(message)) => {
+            eprintln!("error: {message}");
+            ExitCode::from(2)
+        }
         Err(error) => {
             // Every message already carries its cause (file, key, value, fix).
             eprintln!("error: {error}");

@@ -54,6 +54,13 @@ pub fn run(args: Args) -> Result<(), Error> {
     for path in &args.logs {
         // One streaming pass per log: memory does not grow with its length.
         let log = digest_log(path, PLOT_POINTS)?;
+        if let (Some(why), 0) = (log.info.unfinished(), log.info.steps) {
+            return Err(Error::Input(format!(
+                "{}: an unfinished log without one complete chunk of steps ({why}): nothing \
+                 to report",
+                path.display()
+            )));
+        }
         describe(&log);
         logs.push(log);
     }
@@ -68,7 +75,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             .map(|m| (m.controller.as_str(), *m))
             .collect();
         let text = serde_json::to_string_pretty(&serde_json::json!({ "runs": runs }))
-            .map_err(|e| Error::Usage(format!("cannot encode the metrics: {e}")))?;
+            .map_err(|e| Error::Input(format!("cannot encode the metrics: {e}")))?;
         crate::output::write_file(json, (text + "\n").as_bytes())?;
         println!("wrote {}", json.display());
     }

@@ -270,18 +270,25 @@ pub(super) fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepa
     let model_text = model_path.display().to_string();
     let file = robot_file::load(&model_path)?;
     if scenario.start.initial_offset_rad.len() != file.robot.dof_count() {
-        return Err(Error::Usage(format!(
+        return Err(Error::Input(format!(
             "start.initial_offset_rad has {} values, the robot {} joints",
             scenario.start.initial_offset_rad.len(),
             file.robot.dof_count()
         )));
     }
     let process = process_from_table(&file.table, &model_text)?;
-    for case in [
-        scenario.plant.cutting_case,
-        scenario.controller.cutting_case,
+    for (key, case) in [
+        ("plant.cutting_case", scenario.plant.cutting_case),
+        ("controller.cutting_case", scenario.controller.cutting_case),
     ] {
-        CuttingModel::new(&process, case)?;
+        // Named by the scenario key and the model file: the case is the scenario's, the
+        // table the model's.
+        CuttingModel::new(&process, case).map_err(|e| crate::model::ModelError::BadValue {
+            path: format!("the scenario (model {model_text})"),
+            key: key.into(),
+            value: case.to_string(),
+            reason: e.to_string(),
+        })?;
     }
     let spec = PathSpec::from_file(&file, &model_text)?;
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
@@ -638,7 +645,7 @@ fn write_metrics(
     };
     let path = prepared.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&file)
-        .map_err(|e| Error::Usage(format!("cannot encode the metrics: {e}")))?;
+        .map_err(|e| Error::Input(format!("cannot encode the metrics: {e}")))?;
     crate::output::write_file(&path, (text + "\n").as_bytes())?;
     Ok(path)
 }
@@ -957,7 +964,7 @@ fn names_in_words(names: &[&str]) -> String {
 /// The paper's Fig. 7 from logs: every log's joint errors, the scenario of the first.
 pub(super) fn draw_fig7(logs: &[LogDigest], plot: &Path) -> Result<(), Error> {
     let Some(first) = logs.first() else {
-        return Err(Error::Usage("no log to draw".into()));
+        return Err(Error::Input("no log to draw".into()));
     };
     let s = first.info.scenario()?;
     let mut series_data = Vec::new();
@@ -993,5 +1000,8 @@ pub(super) fn draw_fig7(logs: &[LogDigest], plot: &Path) -> Result<(), Error> {
             .collect(),
         transient_s: s.timing.transient_s,
     };
-    plot_joint_errors(plot, &figure).map_err(|e| Error::Usage(e.to_string()))
+    plot_joint_errors(plot, &figure).map_err(|e| match e {
+        crate::report::ReportError::UnsupportedFormat { .. } => Error::Usage(e.to_string()),
+        _ => Error::Input(e.to_string()),
+    })
 }

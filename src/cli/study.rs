@@ -98,7 +98,7 @@ fn scenario_files(dir: &Path) -> Result<Vec<PathBuf>, Error> {
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(Error::Usage(format!(
+        return Err(Error::Input(format!(
             "{} holds no scenario files (*.toml)",
             dir.display()
         )));
@@ -157,7 +157,7 @@ pub fn run(args: Args) -> Result<(), Error> {
     let markdown = tables(&conditions, &args.controllers);
     println!("{markdown}");
     let json = serde_json::to_string_pretty(&conditions)
-        .map_err(|e| Error::Usage(format!("cannot encode the study: {e}")))?;
+        .map_err(|e| Error::Input(format!("cannot encode the study: {e}")))?;
     let json_path = out.join("study.json");
     crate::output::atomic::write_file(&json_path, (json + "\n").as_bytes())?;
     println!("wrote {}", json_path.display());

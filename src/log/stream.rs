@@ -175,8 +175,10 @@ struct ChannelInfo {
 ///
 /// Errors: a file that cannot be opened, is not MCAP, or breaks off before the first
 /// `/step` message or the run's metadata; a message that does not decode; whatever
-/// `on_step` returns. A file that breaks off later is not an error: the read stops at the
-/// end of the last complete chunk and [`LogInfo::end`] says why.
+/// `on_step` returns; a damaged record or chunk (a CRC that does not match, a length past
+/// its record). A file that breaks off (ends inside its last chunk, or ends without a
+/// footer or `/run/status`) is not an error: the read stops at the end of the last complete
+/// chunk and [`LogInfo::end`] says why.
 pub fn stream_log<F>(path: &Path, mut on_step: F) -> Result<LogInfo, LogError>
 where
     F: FnMut(&LogInfo, proto::Step) -> Result<(), LogError>,
@@ -328,9 +330,15 @@ where
                     .into(),
             }
         }
-        Some((e, at)) => LogEnd::Unfinished {
-            why: format!("it is unreadable near byte {at}: {e}"),
-        },
+        // Anything else is damage, not a run cut short: refused, rather than metrics of
+        // part of a run from a file that looks whole.
+        Some((e, at)) => {
+            return Err(info.content(format!(
+                "the file is damaged ({e}; found within its first {at} bytes, after {} \
+                 steps): rerun the scenario, or copy the readable part with `mcap recover`",
+                info.steps
+            )))
+        }
     });
     Ok(info)
 }

@@ -217,3 +217,27 @@ pub enum ModelError {
     #[error("model structure: {0}")]
     Structure(String),
 }
+
+/// A TOML error of `text` as one line: where (line, column), the line itself (which names
+/// the key and the value), and what is wrong; the toml crate's own text spans several lines
+/// (a snippet with a caret under it).
+pub fn toml_error(error: &toml::de::Error, text: &str) -> String {
+    let message = error.message().trim().replace('\n', "; ");
+    let Some(span) = error.span() else {
+        return message;
+    };
+    let start = span.start.min(text.len());
+    let before = &text.as_bytes()[..start];
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |i| i + 1);
+    let column = start - line_start + 1;
+    let source_line = text[line_start..].lines().next().unwrap_or("").trim();
+    if source_line.is_empty() {
+        format!("line {line}, column {column}: {message}")
+    } else {
+        format!("line {line}, column {column}, `{source_line}`: {message}")
+    }
+}

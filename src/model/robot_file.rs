@@ -138,7 +138,7 @@ pub fn read_model_text(path: &Path) -> Result<(String, String), ModelError> {
 pub fn parse_table(text: &str, path: &str) -> Result<toml::Table, ModelError> {
     toml::from_str(text).map_err(|e| ModelError::Syntax {
         path: path.to_string(),
-        message: e.to_string(),
+        message: super::toml_error(&e, text),
     })
 }
 
@@ -157,7 +157,7 @@ pub fn parse(text: &str, path: &str) -> Result<RobotFile, ModelError> {
     // Deserialising the text itself (not the table) keeps line and column in the messages.
     let sections: RobotSections = toml::from_str(text).map_err(|e| ModelError::Syntax {
         path: path.to_string(),
-        message: e.to_string(),
+        message: super::toml_error(&e, text),
     })?;
     let RobotSections {
         robot,

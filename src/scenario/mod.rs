@@ -149,7 +149,7 @@ impl Scenario {
         })?;
         let mut scenario: Scenario = toml::from_str(&text).map_err(|e| ModelError::Syntax {
             path: path_text.clone(),
-            message: e.to_string(),
+            message: crate::model::toml_error(&e, &text),
         })?;
         scenario.base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         scenario.validate(&path_text)?;
