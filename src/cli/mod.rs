@@ -83,12 +83,18 @@ pub fn main() -> ExitCode {
         }
         // A request the command line cannot make: clap's exit code for a bad flag.
         Err(crate::Error::Usage(message)) => {
-            eprintln!("error: {message}");
+            eprintln!("error: {}", crate::model::one_line(&message));
             ExitCode::from(2)
         }
-        Err(error) => {
-            // Every message already carries its cause (file, key, value, fix).
+        // A failed check prints its report, over several lines on purpose.
+        Err(error @ crate::Error::CheckFailed(_)) => {
             eprintln!("error: {error}");
+            ExitCode::FAILURE
+        }
+        Err(error) => {
+            // Every message already carries its cause (file, key, value, fix), on one line
+            // (a value it echoes may hold a line break).
+            eprintln!("error: {}", crate::model::one_line(&error.to_string()));
             ExitCode::FAILURE
         }
     }

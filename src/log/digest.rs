@@ -6,7 +6,7 @@
 //! plot's points (at most `points` of them), whatever the log's length.
 
 use super::schema::{self, proto};
-use super::stream::{stream_log, LogInfo};
+use super::stream::{stream_reader, LogInfo};
 use super::LogError;
 use crate::metrics::{MetricsAccumulator, RunHeader, RunMetrics, StepErrors};
 use crate::report::joint_errors_plot::JOINTS;
@@ -32,9 +32,23 @@ pub struct LogDigest {
 /// An unfinished log gives the metrics of its complete chunks (outcome [`UNFINISHED`]);
 /// `info.unfinished()` says why it stops.
 pub fn digest_log(path: &Path, points: usize) -> Result<LogDigest, LogError> {
+    let file = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        context: "cannot open the log",
+        source,
+    })?;
+    digest_reader(path, file, points)
+}
+
+/// As [`digest_log`], from any reader; `path` labels the messages.
+pub fn digest_reader(
+    path: &Path,
+    reader: impl std::io::Read,
+    points: usize,
+) -> Result<LogDigest, LogError> {
     let mut state: Option<(StepMetrics, u64)> = None;
     let (mut plot_time_s, mut plot_errors) = (Vec::new(), Vec::new());
-    let info = stream_log(path, |info, step| {
+    let info = stream_reader(path, reader, |info, step| {
         let (metrics, every) = match &mut state {
             Some(s) => s,
             None => state.insert((StepMetrics::new(info)?, plot_every(info, points)?)),

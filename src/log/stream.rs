@@ -179,15 +179,24 @@ struct ChannelInfo {
 /// its record). A file that breaks off (ends inside its last chunk, or ends without a
 /// footer or `/run/status`) is not an error: the read stops at the end of the last complete
 /// chunk and [`LogInfo::end`] says why.
-pub fn stream_log<F>(path: &Path, mut on_step: F) -> Result<LogInfo, LogError>
+pub fn stream_log<F>(path: &Path, on_step: F) -> Result<LogInfo, LogError>
 where
     F: FnMut(&LogInfo, proto::Step) -> Result<(), LogError>,
 {
-    let mut file = File::open(path).map_err(|source| LogError::Io {
+    let file = File::open(path).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
         context: "cannot open the log",
         source,
     })?;
+    stream_reader(path, file, on_step)
+}
+
+/// As [`stream_log`], from any reader; `path` labels the messages.
+pub fn stream_reader<R, F>(path: &Path, mut file: R, mut on_step: F) -> Result<LogInfo, LogError>
+where
+    R: Read,
+    F: FnMut(&LogInfo, proto::Step) -> Result<(), LogError>,
+{
     let mut info = LogInfo {
         path: path.to_path_buf(),
         ..Default::default()

@@ -203,18 +203,20 @@ pub enum ModelError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
+    // Fields that echo the user's text go through `one_line`: a message is one line even
+    // when a name or a value in the file holds a line break.
+    #[error("{path}: {}", one_line(.message))]
     Syntax { path: String, message: String },
-    #[error("{path}: `{key}` = {value}: {reason}")]
+    #[error("{path}: `{}` = {}: {}", one_line(.key), one_line(.value), one_line(.reason))]
     BadValue {
         path: String,
         key: String,
         value: String,
         reason: String,
     },
-    #[error("{path}: {message}")]
+    #[error("{path}: {}", one_line(.message))]
     Urdf { path: String, message: String },
-    #[error("model structure: {0}")]
+    #[error("model structure: {}", one_line(.0))]
     Structure(String),
 }
 
@@ -222,7 +224,7 @@ pub enum ModelError {
 /// the key and the value), and what is wrong; the toml crate's own text spans several lines
 /// (a snippet with a caret under it).
 pub fn toml_error(error: &toml::de::Error, text: &str) -> String {
-    let message = error.message().trim().replace('\n', "; ");
+    let message = one_line(error.message().trim());
     let Some(span) = error.span() else {
         return message;
     };
@@ -240,4 +242,18 @@ pub fn toml_error(error: &toml::de::Error, text: &str) -> String {
     } else {
         format!("line {line}, column {column}, `{source_line}`: {message}")
     }
+}
+
+/// `text` on one line: line breaks and other control characters escaped as Rust writes
+/// them (`\n`, `\u{1b}`), so that a message echoing a value stays one line.
+pub fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }

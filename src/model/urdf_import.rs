@@ -33,11 +33,16 @@ pub fn load(path: &Path, tool_link: Option<&str>) -> Result<RobotModel, ModelErr
         path: path_text.clone(),
         source,
     })?;
-    let robot = urdf_rs::read_from_string(&text).map_err(|e| ModelError::Urdf {
-        path: path_text.clone(),
+    parse(&text, &path_text, tool_link)
+}
+
+/// A URDF's text into our model; `path` only labels messages.
+pub fn parse(text: &str, path: &str, tool_link: Option<&str>) -> Result<RobotModel, ModelError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Urdf {
+        path: path.to_string(),
         message: e.to_string(),
     })?;
-    from_urdf(&robot, &path_text, tool_link)
+    from_urdf(&robot, path, tool_link)
 }
 
 /// Converts a parsed URDF; `path` only labels messages.

@@ -147,12 +147,18 @@ impl Scenario {
             path: path_text.clone(),
             source,
         })?;
-        let mut scenario: Scenario = toml::from_str(&text).map_err(|e| ModelError::Syntax {
-            path: path_text.clone(),
-            message: crate::model::toml_error(&e, &text),
+        Self::parse(&text, &path_text, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// A scenario file's text, parsed and validated; `path` labels the messages, `base_dir`
+    /// is where its relative paths start.
+    pub fn parse(text: &str, path: &str, base_dir: &Path) -> Result<Self, ModelError> {
+        let mut scenario: Scenario = toml::from_str(text).map_err(|e| ModelError::Syntax {
+            path: path.to_string(),
+            message: crate::model::toml_error(&e, text),
         })?;
-        scenario.base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        scenario.validate(&path_text)?;
+        scenario.base_dir = base_dir.to_path_buf();
+        scenario.validate(path)?;
         Ok(scenario)
     }
 

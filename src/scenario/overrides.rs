@@ -19,6 +19,14 @@ impl std::str::FromStr for Setting {
     type Err = String;
 
     fn from_str(text: &str) -> Result<Self, Self::Err> {
+        // One line, as it came from one shell word: a line break or another control
+        // character would otherwise be echoed into the (one-line) error messages.
+        if let Some(c) = text.chars().find(|c| c.is_control()) {
+            return Err(format!(
+                "{text:?} holds the control character {c:?}: a --set is one KEY=VALUE on one \
+                 line"
+            ));
+        }
         let Some((key, value)) = text.split_once('=') else {
             return Err(format!(
                 "'{text}' is not KEY=VALUE (for example --set sensing.mode=encoder)"
@@ -58,8 +66,14 @@ pub fn apply(
     let bad = |setting: &Setting, reason: String| ModelError::BadValue {
         path: format!("{origin} with --set"),
         key: setting.key.clone(),
-        value: setting.value.to_string(),
-        reason,
+        // As written (one line): TOML would print a string holding "\n" as a multi-line
+        // literal.
+        value: setting
+            .text
+            .split_once('=')
+            .map_or(String::new(), |(_, v)| v.trim().to_string()),
+        // serde echoes a refused string as it is ("unknown variant `a<LF>b`").
+        reason: crate::model::one_line(&reason),
     };
     let text = toml::to_string(scenario).map_err(|e| ModelError::Syntax {
         path: origin.to_string(),
