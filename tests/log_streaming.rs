@@ -81,7 +81,7 @@ fn a_killed_runs_log_is_reported_with_its_recovered_steps() {
         incomplete.to_str().unwrap(),
         "is an unfinished log",
         "its last chunk is torn or was never finished",
-        &format!("Recovered {n} of 50000 planned steps' messages"),
+        &format!("Recovered {n} of 50000 planned /step messages"),
         &format!("steps 0 to {}", n - 1),
         &format!(
             "the data from step {n} (t = {:.6} s) on is missing",

@@ -95,9 +95,11 @@ fn describe(log: &LogDigest) {
     let info = &log.info;
     let path = info.path.display();
     if let Some(why) = info.unfinished() {
-        let planned = info
-            .planned_steps()
-            .map_or("?".to_string(), |n| n.to_string());
+        // Messages on /step the run would have written (one in `log_every` plant steps).
+        let planned = match (info.planned_steps(), info.log_every()) {
+            (Ok(n), Ok(every)) => n.div_ceil(every as usize).to_string(),
+            _ => "?".to_string(),
+        };
         let (recovered, missing) = match info.last_step {
             Some((step, time)) => {
                 let dt: f64 = info.meta_parse("plant_dt_s").unwrap_or(f64::NAN);
@@ -114,9 +116,9 @@ fn describe(log: &LogDigest) {
             None => ("no step".into(), "every step is missing".into()),
         };
         eprintln!(
-            "note: {path} is an unfinished log: {why}. Recovered {} of {planned} planned \
-             steps' messages from its complete chunks: {recovered}; {missing}. The metrics \
-             below are of the recovered steps (outcome '{UNFINISHED}').",
+            "note: {path} is an unfinished log: {why}. Recovered {} of {planned} planned /step \
+             messages from its complete chunks: {recovered}; {missing}. The metrics below are \
+             of the recovered steps (outcome '{UNFINISHED}').",
             info.steps
         );
     } else if let Ok(status) = info.outcome() {

@@ -1261,6 +1261,13 @@ pub(super) mod tests {
         for k in 0..100 {
             encoder.write_step(&sample(k)).unwrap();
         }
+        // As `write_all` ends a log: a finished log holds /run/status (readers check).
+        encoder
+            .write_end(&RunEnd {
+                outcome: "completed".into(),
+                detail: String::new(),
+            })
+            .unwrap();
         encoder.writer.finish().unwrap();
         let written = encoder.publish(0.0).unwrap();
         assert_eq!(written.path, dir.join("run.mcap"));
