@@ -88,12 +88,17 @@ fn mass_matrix_equals_rnea_columns() {
                     .map(|(a, b)| a - b)
                     .collect();
                 let crba: Vec<f64> = m.column(j).iter().copied().collect();
+                // The RNEA column is a difference of two RNEA results that both carry the
+                // bias psi + G: its rounding scales with |bias|, which can exceed the column
+                // (on the light tree arm, 4.6e-15 against a column of 3.6e-3), so the bias
+                // is part of the scale.
+                let bias = offset.iter().fold(1e-300, |m: f64, v| m.max(v.abs()));
                 assert_close(
                     &format!("{} M column {j}", model.name),
                     &crba,
                     &column,
                     1e-12,
-                    1e-300,
+                    bias,
                 );
             }
             assert_eq!(m, m.transpose(), "mass matrix must be exactly symmetric");

@@ -101,8 +101,9 @@ fn fields_select_what_is_compared() {
     assert!(!out.contains("joints.position"), "{out}");
     let (code, out) = diff(&[&a, &b, "--fields", "joints.*", "--tolerance", "1e-3"]);
     assert_eq!(code, 1, "{out}");
+    // A pattern that matches no field is a usage error of the command line: exit 2.
     let (code, out) = diff(&[&a, &b, "--fields", "nothing*"]);
-    assert_eq!(code, 1, "{out}");
+    assert_eq!(code, 2, "{out}");
     assert!(
         out.contains("--fields 'nothing*' matches no field") && out.contains("control.torque"),
         "{out}"

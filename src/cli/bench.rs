@@ -7,11 +7,12 @@
 //! - (a) `mj_step` alone through the C entry point, in one loop, zero ctrl: the floor; with
 //!   the profiling timer off (as the direct bridge runs) and on (as `import mujoco` leaves it);
 //! - (b) the lockstep loop (`lockstep::run`) with IDPD-HC, the cutting model on the plant,
-//!   the load reconstruction and the MCAP log (`crate::log`), per bridge;
-//! - (b') the same with the log's chunks uncompressed (what lz4 costs);
+//!   the load reconstruction and the MCAP log (`crate::log`) at its default settings
+//!   (chunks uncompressed), per bridge;
+//! - (b') the same with the log's chunks lz4-compressed (what lz4 costs);
 //! - (c) the same without the log;
 //! - (e) the realistic loop: encoder sensing (2^20 counts, gear 100), q' through the
-//!   low-pass filter, `idpd-dob`, the lz4 log; its target is at most 1.1 times (b);
+//!   low-pass filter, `idpd-dob`, the default log; its target is at most 1.1 times (b);
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
 //!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
 
@@ -209,7 +210,7 @@ enum Row {
         bridge: Bridge,
         log: Option<LogCompression>,
     },
-    /// (e): encoder, low-pass, IDPD-DOB, lz4 log, direct bridge.
+    /// (e): encoder, low-pass, IDPD-DOB, the default log, direct bridge.
     Realistic,
 }
 
@@ -228,6 +229,9 @@ fn realistic_sensing() -> crate::sensing::SensingSection {
     }
 }
 
+/// The compression of the (b) rows: the default ([`LogCompression::None`]).
+const DEFAULT_LOG: LogCompression = LogCompression::None;
+
 /// (a): the floor every ratio is taken against.
 const BARE: Row = Row::Bare { timer: false };
 
@@ -236,15 +240,15 @@ const ROWS: [Row; 8] = [
     Row::Bare { timer: true },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     },
     Row::Lockstep {
         bridge: Bridge::Python,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     },
     Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::None),
+        log: Some(LogCompression::Lz4),
     },
     Row::Lockstep {
         bridge: Bridge::Direct,
@@ -267,19 +271,19 @@ impl Row {
             ),
             Row::Lockstep {
                 bridge,
-                log: Some(LogCompression::None),
-            } => format!("(b') lockstep, {bridge} bridge: the same, log chunks uncompressed"),
+                log: Some(LogCompression::Lz4),
+            } => format!("(b') lockstep, {bridge} bridge: the same, log chunks lz4-compressed"),
             Row::Lockstep {
                 bridge,
                 log: Some(_),
-            } => {
-                format!("(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log (lz4)")
-            }
+            } => format!(
+                "(b)  lockstep, {bridge} bridge: IDPD-HC + cutting + HC + MCAP log (default)"
+            ),
             Row::Lockstep { bridge, log: None } => {
                 format!("(c)  lockstep, {bridge} bridge: the same, no log")
             }
             Row::Realistic => {
-                "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (lz4)".into()
+                "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (default)".into()
             }
         }
     }
@@ -333,7 +337,7 @@ impl Plants {
                     &mut self.direct,
                     REALISTIC_CONTROLLER,
                     steps,
-                    Some((log, LogCompression::Lz4)),
+                    Some((log, DEFAULT_LOG)),
                 );
                 let _ = std::fs::remove_file(log);
                 result
@@ -353,9 +357,37 @@ fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
         steps,
         Some((&log, LogCompression::default())),
     )?;
-    let _ = std::fs::remove_file(&log);
+    // The log stays for the parent to time `report` on (see `report_peak_rss`).
     println!("{RSS_PREFIX} {}", bench::peak_rss_kib()?);
     Ok(())
+}
+
+/// Peak RSS, KiB, of `millsim report --no-plot` on the log the memory probe of `steps`
+/// steps left (removed after).
+fn report_peak_rss(steps: usize, out: &Path) -> Result<u64, Error> {
+    let exe =
+        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
+    let log = out.join(format!("rss-{steps}")).join("rss-probe.mcap");
+    let output = std::process::Command::new(&exe)
+        .args(["report", "--no-plot", "--print-peak-rss"])
+        .arg(&log)
+        .output()
+        .map_err(|e| Error::io(format!("cannot run {}", exe.display()), e))?;
+    let _ = std::fs::remove_file(&log);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let kib = stdout.lines().find_map(|line| {
+        line.strip_prefix(RSS_PREFIX)
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    });
+    let Some(kib) = kib.filter(|_| output.status.success()) else {
+        return Err(Error::CheckFailed(format!(
+            "`millsim report --no-plot {}` failed ({}): {}",
+            log.display(),
+            output.status,
+            String::from_utf8_lossy(&output.stderr)
+        )));
+    };
+    Ok(kib)
 }
 
 /// Runs `millsim bench --rss-probe --steps <steps>` and returns its peak RSS, KiB.
@@ -520,7 +552,10 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         progress("peak RSS of a short and a ten times longer run");
         let short = child_peak_rss(args, args.memory_steps, out)?;
         let long = child_peak_rss(args, 10 * args.memory_steps, out)?;
-        Some((short, long))
+        progress("peak RSS of `report` on the logs of those runs");
+        let report_short = report_peak_rss(args.memory_steps, out)?;
+        let report_long = report_peak_rss(10 * args.memory_steps, out)?;
+        Some((short, long, report_short, report_long))
     } else {
         None
     };
@@ -548,7 +583,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let bare = row_timing(BARE);
     let direct_all_row = Row::Lockstep {
         bridge: Bridge::Direct,
-        log: Some(LogCompression::Lz4),
+        log: Some(DEFAULT_LOG),
     };
     let direct_all = row_timing(direct_all_row);
     let direct_all_paired = ROWS
@@ -609,7 +644,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     }
     println!();
     print_kernels(&kernels, args.calls);
-    if let Some((short, long)) = memory {
+    if let Some((short, long, report_short, report_long)) = memory {
         println!();
         println!(
             "peak RSS (VmHWM of a child process: one run, direct bridge, IDPD-HC, metrics and MCAP log)"
@@ -626,6 +661,21 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
             (long as f64 - short as f64) / 1024.0,
             long as f64 / short as f64
         );
+        println!(
+            "peak RSS of `millsim report --no-plot` on the logs of those runs (a child process)"
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB",
+            args.memory_steps,
+            report_short as f64 / 1024.0
+        );
+        println!(
+            "  {:>8} steps: {:>9.1} MiB  ({:+.1} MiB, x{:.3})",
+            10 * args.memory_steps,
+            report_long as f64 / 1024.0,
+            (report_long as f64 - report_short as f64) / 1024.0,
+            report_long as f64 / report_short as f64
+        );
     }
     println!();
     let rnea = kernels
@@ -641,6 +691,19 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     let speedup = python_wall / direct_all.wall.median_us;
     let speedup_cpu = python_cpu / direct_all.cpu.median_us;
     println!("targets (figures of this run; CPU-time ratios in brackets):");
+    // The writer runs on the other core: its CPU per step at the default settings must not
+    // exceed the physics' (issue 14), or the writer, not the plant, sets the pace.
+    let default_writer = ROWS
+        .iter()
+        .position(|r| *r == direct_all_row)
+        .and_then(|i| writer_cpu[i])
+        .unwrap_or(f64::NAN);
+    println!(
+        "  MCAP writer CPU per step of (b), direct / (a) CPU per step:  {default_writer:.3} / {:.3} µs = {:.2} (at most 1: {})",
+        bare.cpu.median_us,
+        default_writer / bare.cpu.median_us,
+        verdict(default_writer <= bare.cpu.median_us)
+    );
     println!(
         "  direct lockstep, everything on / mj_step alone (timer off): {over_bare:.2} [{over_bare_cpu:.2}] (at most 1.5: {})",
         verdict(over_bare <= 1.5)
@@ -678,11 +741,16 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         "    the same, from the medians of the ratios to the adjacent bare runs: {realistic_paired:.2} (at most 1.1: {})",
         verdict(realistic_paired <= 1.1)
     );
-    if let Some((short, long)) = memory {
+    if let Some((short, long, report_short, report_long)) = memory {
         let ratio = long as f64 / short as f64;
         println!(
             "  peak RSS, ten times the steps / the steps:                  {ratio:.3} (at most 1.1: {})",
             verdict(ratio <= 1.1)
+        );
+        let ratio = report_long as f64 / report_short as f64;
+        println!(
+            "  report's peak RSS, a ten times longer log / the log:        {ratio:.3} (at most 1.2: {})",
+            verdict(ratio <= 1.2)
         );
     }
     Ok(())

@@ -71,6 +71,7 @@ enum Command {
 
 pub fn main() -> ExitCode {
     crate::output::ignore_file_size_signal();
+    crate::output::default_broken_pipe_signal();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Crosscheck(args) => crosscheck::run(args),
@@ -94,9 +95,20 @@ pub fn main() -> ExitCode {
             eprintln!("millsim: {message}");
             ExitCode::from(130)
         }
-        Err(error) => {
-            // Every message already carries its cause (file, key, value, fix).
+        // A request the command line cannot make: clap's exit code for a bad flag.
+        Err(crate::Error::Usage(message)) => {
+            eprintln!("error: {}", crate::model::one_line(&message));
+            ExitCode::from(2)
+        }
+        // A failed check prints its report, over several lines on purpose.
+        Err(error @ crate::Error::CheckFailed(_)) => {
             eprintln!("error: {error}");
+            ExitCode::FAILURE
+        }
+        Err(error) => {
+            // Every message already carries its cause (file, key, value, fix), on one line
+            // (a value it echoes may hold a line break).
+            eprintln!("error: {}", crate::model::one_line(&error.to_string()));
             ExitCode::FAILURE
         }
     }

@@ -4,9 +4,10 @@
 use crate::control::factory::DEFAULT_COMPARISON;
 use crate::control::CONTROLLER_NAMES;
 use crate::lockstep::Outcome;
-use crate::log::{LogCompression, WrittenLog};
+use crate::log::{LogCompression, LogFields, WrittenLog};
 use crate::metrics::RunMetrics;
 use crate::plant::Bridge;
+use crate::run::LogFormat;
 use crate::run::{
     execute, Finished, Logs, OnDivergence, RunReport, RunRequest, ScenarioSource, TimingOverrides,
 };
@@ -74,14 +75,27 @@ pub struct RunArgs {
 /// How the MCAP logs are written.
 #[derive(clap::Args, Debug, Clone)]
 pub struct LogOptions {
-    /// Chunk compression of the MCAP log: lz4, zstd (smaller, slower) or none (fastest)
-    #[arg(long, value_name = "KIND", default_value = "lz4", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
+    /// Chunk compression of the MCAP log: none (the fastest; the logged doubles hardly
+    /// compress), lz4 (12% smaller, 2-3x the writer's CPU) or zstd (20% smaller, 3x)
+    #[arg(long, value_name = "KIND", default_value = "none", value_parser = clap::builder::PossibleValuesParser::new(LogCompression::NAMES))]
     log_compression: String,
+    /// Log one step in N on /step (and /tf at its rate among them), from step 0; stated in
+    /// the log's metadata. `report` then gives the metrics of the logged steps, and says so
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    log_every: u64,
+    /// What /step holds: full (every field) or lean (q, e, U, estimated and true load, tool
+    /// error; about a third of the bytes)
+    #[arg(long, value_name = "FIELDS", default_value = "full", value_parser = clap::builder::PossibleValuesParser::new(LogFields::NAMES))]
+    log_fields: String,
 }
 
 impl LogOptions {
-    fn compression(&self) -> LogCompression {
-        LogCompression::from_name(&self.log_compression).unwrap_or_default()
+    fn format(&self) -> LogFormat {
+        LogFormat {
+            compression: LogCompression::from_name(&self.log_compression).unwrap_or_default(),
+            every: self.log_every,
+            fields: LogFields::from_name(&self.log_fields).unwrap_or_default(),
+        }
     }
 }
 
@@ -259,7 +273,7 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
             (Some(path), false) => Logs::File(path.clone()),
             (None, false) => Logs::InOut,
         },
-        compression: args.log_options.compression(),
+        log_format: args.log_options.format(),
         on_divergence: OnDivergence::Fail,
         ..args.scenario.request()?
     };
@@ -283,7 +297,7 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
     let mut request = RunRequest {
         controllers: args.controllers.clone(),
         logs: Logs::InOut,
-        compression: args.log_options.compression(),
+        log_format: args.log_options.format(),
         on_divergence: OnDivergence::Record,
         ..args.scenario.request()?
     };

@@ -74,17 +74,17 @@ pub const DISPLAY_RATE_HZ: f64 = 50.0;
 pub const ZSTD_LEVEL: u32 = 1;
 
 /// How chunks are compressed. The logged doubles hardly compress (lz4 keeps 88% of the
-/// bytes, zstd 80%), and compression is most of the writer thread's work: see
-/// [`LogCompression::Lz4`], the default.
+/// bytes, zstd 80%), and compression is most of the writer thread's work, so the default is
+/// none: the only choice whose writer CPU per step stays under a bare `mj_step` (about 1.7-2
+/// us of CPU here). Measured per step of the paper's run (`writer_options` below, and
+/// `millsim bench`; figures and commands in docs/benchmarks.md): none 997 bytes, 1.3-1.5 us;
+/// lz4 873 bytes, 3.3-5.4 us; zstd level 1 798 bytes, ~4.2 us; level 3 749 bytes, ~6.9 us.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LogCompression {
-    /// The default: about 875 bytes and 3.4-4.9 us of writer-thread time per step of the
-    /// paper's run on the project's 2-core machine (zstd: 800 bytes, ~7 us; none: 1000
-    /// bytes, 1.2-1.8 us; `writer_throughput` below measures it, the spread is the machine's
-    /// from one sitting to the next).
-    #[default]
     Lz4,
     Zstd,
+    /// The default.
+    #[default]
     None,
 }
 
@@ -109,6 +109,39 @@ impl LogCompression {
     }
 }
 
+/// Which fields of a step `/step` holds (`--log-fields`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LogFields {
+    /// Every field of `proto/millsim/log.proto`.
+    #[default]
+    Full,
+    /// What the metrics and the Fig. 7 plot need, and the controller's output: q, e, U, the
+    /// estimated and true load (Q_hat, W_hat, Q, W), IDPD-HC's self-check and the tool
+    /// error (vector and norm, position and orientation). Left out: q', q'', e', the
+    /// measured state, the reference, the spindle angle, the wrench in tool axes, the tool
+    /// poses, the identified coefficients (the groups stay, with fewer fields).
+    Lean,
+}
+
+impl LogFields {
+    pub const NAMES: [&'static str; 2] = ["full", "lean"];
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "full" => Some(Self::Full),
+            "lean" => Some(Self::Lean),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Full => "full",
+            Self::Lean => "lean",
+        }
+    }
+}
+
 /// What a log file is made from besides the steps.
 pub struct LogSettings {
     /// The finished log (written as [`output::incomplete_path`] of it until then).
@@ -125,6 +158,30 @@ pub struct LogSettings {
     pub metadata: BTreeMap<String, String>,
     pub attachments: Vec<LogAttachment>,
     pub compression: LogCompression,
+    /// One `/step` message every this many plant steps (1: every step), from step 0.
+    pub every: u64,
+    pub fields: LogFields,
+    /// Chunk size and zstd level: the defaults except where the writer's options are
+    /// measured (`writer_options` below).
+    pub tuning: WriterTuning,
+}
+
+/// The knobs of the MCAP writer that the command line does not offer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WriterTuning {
+    /// Uncompressed chunk size, at most, bytes.
+    pub chunk_max_bytes: u64,
+    /// zstd level, when zstd is chosen (1 to 19 in the mcap crate).
+    pub zstd_level: u32,
+}
+
+impl Default for WriterTuning {
+    fn default() -> Self {
+        Self {
+            chunk_max_bytes: CHUNK_MAX_BYTES,
+            zstd_level: ZSTD_LEVEL,
+        }
+    }
 }
 
 /// A file attached to the log (log and create time 0: no wall clock in the file).
@@ -361,6 +418,8 @@ enum ToWriter {
 /// finishes the file and renames it, recording the outcome "error".
 pub struct McapLog {
     path: PathBuf,
+    /// Steps not a multiple of this are not logged (`LogSettings::every`).
+    every: u64,
     current: Batch,
     to_writer: mpsc::Sender<ToWriter>,
     free: Receiver<Batch>,
@@ -376,6 +435,7 @@ impl McapLog {
         let batch_steps =
             ((BATCH_MAX_SIM_S * steps_per_second).floor() as usize).clamp(1, BATCH_MAX_STEPS);
         let incomplete = output::incomplete_path(&settings.path);
+        let every = settings.every.max(1);
         let encoder = Encoder::create(settings).inspect_err(|_| {
             // A log that could not even start holds nothing of the run.
             let _ = std::fs::remove_file(&incomplete);
@@ -401,6 +461,7 @@ impl McapLog {
             })?;
         Ok(Self {
             path,
+            every,
             current: new_batch(),
             to_writer,
             free,
@@ -481,6 +542,10 @@ impl Drop for McapLog {
 
 impl StepSink for McapLog {
     fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        // Decimated here, before the copy: a skipped step costs the loop nothing more.
+        if step.step as u64 % self.every != 0 {
+            return Ok(());
+        }
         let batch = &mut self.current;
         batch.samples[batch.len].fill(step)?;
         batch.len += 1;
@@ -513,6 +578,10 @@ struct Encoder {
     names: FrameNames,
     scene: Option<foxglove::schemas::SceneUpdate>,
     display_every: u64,
+    /// The first step at or after which the next `/tf` goes out: with `--log-every` the
+    /// logged steps need not fall on multiples of `display_every`.
+    next_display: u64,
+    fields: LogFields,
     planned_steps: usize,
     steps: u64,
     messages_written: u64,
@@ -701,9 +770,9 @@ impl Encoder {
         let steps_per_second = 1.0 / settings.plant_dt_s;
         let chunk = ((estimated_bytes_per_step(dof) as f64 * steps_per_second * CHUNK_MAX_SIM_S)
             as u64)
-            .clamp(4096, CHUNK_MAX_BYTES);
+            .clamp(4096, settings.tuning.chunk_max_bytes.max(4096));
         let level = match settings.compression {
-            LogCompression::Zstd => ZSTD_LEVEL,
+            LogCompression::Zstd => settings.tuning.zstd_level,
             _ => 0, // lz4: its default, fastest level
         };
         let mut writer = WriteOptions::new()
@@ -715,6 +784,16 @@ impl Encoder {
             .create(BufWriter::with_capacity(1 << 16, file))
             .map_err(mcap_error("cannot start the file"))?;
 
+        // What `/step` holds, for the readers (`report` says when the steps are decimated).
+        let mut metadata = settings.metadata;
+        metadata.insert(
+            schema::META_LOG_EVERY.into(),
+            settings.every.max(1).to_string(),
+        );
+        metadata.insert(
+            schema::META_LOG_FIELDS.into(),
+            settings.fields.name().into(),
+        );
         let millsim_schema = |writer: &mut Writer<_>, name: &str| {
             writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
         };
@@ -755,7 +834,7 @@ impl Encoder {
         writer
             .write_metadata(&Metadata {
                 name: schema::METADATA_RUN.into(),
-                metadata: settings.metadata,
+                metadata,
             })
             .map_err(mcap_error("cannot write the metadata"))?;
         for a in &settings.attachments {
@@ -812,6 +891,8 @@ impl Encoder {
             names,
             scene: Some(scene_message),
             display_every,
+            next_display: 0,
+            fields: settings.fields,
             planned_steps: settings.planned_steps,
             steps: 0,
             messages_written: 0,
@@ -965,79 +1046,16 @@ impl Encoder {
         let m = &mut self.messages.step;
         m.time = s.time;
         m.step = s.step;
-
-        if let Some(j) = m.joints.as_mut() {
-            fill(&mut j.position, s.block(Block::Q));
-            fill(&mut j.velocity, s.block(Block::Qd));
-            fill(&mut j.acceleration, s.block(Block::Qdd));
-            j.error.clear();
-            j.error.extend(
-                s.block(Block::QDesired)
-                    .iter()
-                    .zip(s.block(Block::Q))
-                    .map(|(d, q)| d - q),
-            );
-            j.error_rate.clear();
-            j.error_rate.extend(
-                s.block(Block::QdDesired)
-                    .iter()
-                    .zip(s.block(Block::Qd))
-                    .map(|(d, v)| d - v),
-            );
-            if s.has_measured {
-                let n = s.dof();
-                fill(&mut j.measured_position, &s.measured[..n]);
-                fill(&mut j.measured_velocity, &s.measured[n..2 * n]);
-                fill(&mut j.measured_acceleration, &s.measured[2 * n..]);
-            } else {
-                j.measured_position.clear();
-                j.measured_velocity.clear();
-                j.measured_acceleration.clear();
-            }
-        }
-        if let Some(r) = m.reference.as_mut() {
-            fill(&mut r.position, s.block(Block::QDesired));
-            fill(&mut r.velocity, s.block(Block::QdDesired));
-            fill(&mut r.acceleration, s.block(Block::QddDesired));
-        }
-        if let Some(c) = m.control.as_mut() {
-            fill(&mut c.torque, s.block(Block::Torque));
-            fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
-            c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
-            c.reconstructed = s.reconstructed;
-            c.reconstruction_rel_error = s.reconstruction_rel_error;
-            if s.has_identified {
-                fill(&mut c.identified_coefficients, &s.identified);
-            } else {
-                c.identified_coefficients.clear();
-            }
-        }
-        if let Some(k) = m.cutting.as_mut() {
-            k.spindle_angle = s.spindle_angle;
-            let [force, moment] = &s.true_wrench;
-            k.wrench_base = wrench(force, moment);
-            // Tool axes of the actual tool pose; still about the tip (the same point).
-            let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
-            k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
-            fill(&mut k.load, s.block(Block::TrueLoad));
-        }
-        if let Some(t) = m.tool.as_mut() {
-            t.actual = pose(&s.tool_actual);
-            t.desired = pose(&s.tool_desired);
-            let (position_error, orientation_error) =
-                tool_pose_errors(&s.tool_actual, &s.tool_desired);
-            t.position_error =
-                vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
-            t.position_error_norm = position_error;
-            t.orientation_error =
-                vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
-            t.orientation_error_angle = orientation_error;
+        match self.fields {
+            LogFields::Full => full_step(m, s),
+            LogFields::Lean => lean_step(m, s),
         }
         Self::encode(&mut self.buf, &self.messages.step);
         self.put(self.channels.step, SEQ_STEP, log_time)?;
         self.step_messages += 1;
 
-        if s.step % self.display_every == 0 {
+        if s.step >= self.next_display {
+            self.next_display = (s.step / self.display_every + 1) * self.display_every;
             if let Some(mut scene) = self.scene.take() {
                 let stamp = super::scene::timestamp(log_time);
                 for entity in &mut scene.entities {
@@ -1100,6 +1118,114 @@ impl Encoder {
     }
 }
 
+/// Every field of the step into the reused message `m` (`LogFields::Full`).
+fn full_step(m: &mut proto::Step, s: &StepSample) {
+    if let Some(j) = m.joints.as_mut() {
+        fill(&mut j.position, s.block(Block::Q));
+        fill(&mut j.velocity, s.block(Block::Qd));
+        fill(&mut j.acceleration, s.block(Block::Qdd));
+        j.error.clear();
+        j.error.extend(
+            s.block(Block::QDesired)
+                .iter()
+                .zip(s.block(Block::Q))
+                .map(|(d, q)| d - q),
+        );
+        j.error_rate.clear();
+        j.error_rate.extend(
+            s.block(Block::QdDesired)
+                .iter()
+                .zip(s.block(Block::Qd))
+                .map(|(d, v)| d - v),
+        );
+        if s.has_measured {
+            let n = s.dof();
+            fill(&mut j.measured_position, &s.measured[..n]);
+            fill(&mut j.measured_velocity, &s.measured[n..2 * n]);
+            fill(&mut j.measured_acceleration, &s.measured[2 * n..]);
+        } else {
+            j.measured_position.clear();
+            j.measured_velocity.clear();
+            j.measured_acceleration.clear();
+        }
+    }
+    if let Some(r) = m.reference.as_mut() {
+        fill(&mut r.position, s.block(Block::QDesired));
+        fill(&mut r.velocity, s.block(Block::QdDesired));
+        fill(&mut r.acceleration, s.block(Block::QddDesired));
+    }
+    if let Some(c) = m.control.as_mut() {
+        fill(&mut c.torque, s.block(Block::Torque));
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        c.reconstructed = s.reconstructed;
+        c.reconstruction_rel_error = s.reconstruction_rel_error;
+        if s.has_identified {
+            fill(&mut c.identified_coefficients, &s.identified);
+        } else {
+            c.identified_coefficients.clear();
+        }
+    }
+    if let Some(k) = m.cutting.as_mut() {
+        k.spindle_angle = s.spindle_angle;
+        let [force, moment] = &s.true_wrench;
+        k.wrench_base = wrench(force, moment);
+        // Tool axes of the actual tool pose; still about the tip (the same point).
+        let to_tool = |v: &Vector3<f64>| s.tool_actual.rotation.inverse_transform_vector(v);
+        k.wrench_tool = wrench(&to_tool(force), &to_tool(moment));
+        fill(&mut k.load, s.block(Block::TrueLoad));
+    }
+    if let Some(t) = m.tool.as_mut() {
+        t.actual = pose(&s.tool_actual);
+        t.desired = pose(&s.tool_desired);
+        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+        t.position_error =
+            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+        t.position_error_norm = position_error;
+        t.orientation_error =
+            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+        t.orientation_error_angle = orientation_error;
+    }
+}
+
+/// The lean record into `m` (`LogFields::Lean`): the fields the metrics and the plot read,
+/// and the controller's output. The other fields are never filled in a lean log's reused
+/// message, so they stay empty.
+fn lean_step(m: &mut proto::Step, s: &StepSample) {
+    if let Some(j) = m.joints.as_mut() {
+        fill(&mut j.position, s.block(Block::Q));
+        j.error.clear();
+        j.error.extend(
+            s.block(Block::QDesired)
+                .iter()
+                .zip(s.block(Block::Q))
+                .map(|(d, q)| d - q),
+        );
+    }
+    if let Some(c) = m.control.as_mut() {
+        fill(&mut c.torque, s.block(Block::Torque));
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        c.reconstructed = s.reconstructed;
+        c.reconstruction_rel_error = s.reconstruction_rel_error;
+    }
+    if let Some(k) = m.cutting.as_mut() {
+        let [force, moment] = &s.true_wrench;
+        k.wrench_base = wrench(force, moment);
+        fill(&mut k.load, s.block(Block::TrueLoad));
+    }
+    if let Some(t) = m.tool.as_mut() {
+        // The same numbers `full_step` writes, from the same function.
+        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+        t.position_error =
+            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+        t.position_error_norm = position_error;
+        t.orientation_error =
+            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+        t.orientation_error_angle = orientation_error;
+    }
+}
+
 /// Uncompressed bytes of one step on /step, about: ~11 doubles per joint and ~60 more,
 /// their protobuf tags, and the message's 31-byte record header.
 fn estimated_bytes_per_step(dof: usize) -> usize {
@@ -1135,6 +1261,13 @@ pub(super) mod tests {
         for k in 0..100 {
             encoder.write_step(&sample(k)).unwrap();
         }
+        // As `write_all` ends a log: a finished log holds /run/status (readers check).
+        encoder
+            .write_end(&RunEnd {
+                outcome: "completed".into(),
+                detail: String::new(),
+            })
+            .unwrap();
         encoder.writer.finish().unwrap();
         let written = encoder.publish(0.0).unwrap();
         assert_eq!(written.path, dir.join("run.mcap"));
@@ -1213,6 +1346,9 @@ pub(super) mod tests {
                 .ok()
                 .and_then(|name| LogCompression::from_name(&name))
                 .unwrap_or_default(),
+            every: 1,
+            fields: LogFields::Full,
+            tuning: WriterTuning::default(),
         }
     }
 
@@ -1289,29 +1425,172 @@ pub(super) mod tests {
     }
 
     /// Writer-thread cost per step (run with `--ignored --nocapture`), on the steps of the
-    /// log `MILLSIM_BENCH_LOG` when set, else on synthetic ones; compression
-    /// `MILLSIM_BENCH_COMPRESSION` (lz4, zstd, none; default lz4).
+    /// log `MILLSIM_BENCH_LOG` when set, else on synthetic ones, for each writer option:
+    /// compression (and zstd level), chunk size, fields. The CPU time of this thread (which
+    /// does all of the writer thread's work here) from the first step to the finished file,
+    /// per step, the median of `MILLSIM_BENCH_REPEATS` (default 5) passes; bytes per step
+    /// of the file (the attachments of a real log are not in these files).
     #[test]
     #[ignore]
-    fn writer_throughput() {
+    fn writer_options() {
         let dir = std::env::temp_dir().join(format!("millsim-writer-{}", std::process::id()));
         let samples: Vec<StepSample> = match std::env::var_os("MILLSIM_BENCH_LOG") {
             Some(path) => samples_from_log(Path::new(&path)),
             None => (0..20_000).map(sample).collect(),
         };
-        let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
-        let start = std::time::Instant::now();
-        for s in &samples {
-            encoder.write_step(s).unwrap();
+        let repeats: usize = std::env::var("MILLSIM_BENCH_REPEATS")
+            .ok()
+            .and_then(|r| r.parse().ok())
+            .unwrap_or(5);
+        let mib = 1u64 << 20;
+        let options: Vec<(&str, LogCompression, u32, u64, LogFields)> = vec![
+            (
+                "lz4, 1 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "lz4, 4 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 1, 1 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 1, 4 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 3, 1 MiB chunks",
+                LogCompression::Zstd,
+                3,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "zstd 9, 1 MiB chunks",
+                LogCompression::Zstd,
+                9,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 1 MiB chunks",
+                LogCompression::None,
+                1,
+                mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 4 MiB chunks",
+                LogCompression::None,
+                1,
+                4 * mib,
+                LogFields::Full,
+            ),
+            (
+                "none, 16 MiB chunks",
+                LogCompression::None,
+                1,
+                16 * mib,
+                LogFields::Full,
+            ),
+            (
+                "lean, lz4, 1 MiB chunks",
+                LogCompression::Lz4,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, zstd 1, 1 MiB chunks",
+                LogCompression::Zstd,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, none, 1 MiB chunks",
+                LogCompression::None,
+                1,
+                mib,
+                LogFields::Lean,
+            ),
+            (
+                "lean, none, 4 MiB chunks",
+                LogCompression::None,
+                1,
+                4 * mib,
+                LogFields::Lean,
+            ),
+        ];
+        println!("{} steps, median of {repeats}", samples.len());
+        // A warm-up pass: the first file written otherwise pays for the page cache's and
+        // the allocator's first touches.
+        {
+            let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
+            for s in &samples {
+                encoder.write_step(s).unwrap();
+            }
+            encoder.writer.finish().unwrap();
+            encoder.publish(0.0).unwrap();
         }
-        encoder.writer.finish().unwrap();
-        let elapsed = start.elapsed().as_secs_f64();
-        let bytes = encoder.publish(0.0).unwrap().bytes;
         println!(
-            "{} steps: {:.2} us/step, {:.0} bytes/step",
-            samples.len(),
-            1e6 * elapsed / samples.len() as f64,
-            bytes as f64 / samples.len() as f64
+            "{:<28} {:>12} {:>12}",
+            "option", "µs CPU/step", "bytes/step"
+        );
+        for (name, compression, zstd_level, chunk_max_bytes, fields) in options {
+            let mut cpu = Vec::new();
+            let mut bytes = 0;
+            for _ in 0..repeats {
+                let mut settings = settings(dir.join("bench.mcap"));
+                settings.compression = compression;
+                settings.fields = fields;
+                settings.tuning = WriterTuning {
+                    chunk_max_bytes,
+                    zstd_level,
+                };
+                let mut encoder = Encoder::create(settings).unwrap();
+                let start = crate::bench::thread_cpu_seconds();
+                for s in &samples {
+                    encoder.write_step(s).unwrap();
+                }
+                encoder.writer.finish().unwrap();
+                cpu.push(crate::bench::thread_cpu_seconds() - start);
+                bytes = encoder.publish(0.0).unwrap().bytes;
+            }
+            cpu.sort_by(f64::total_cmp);
+            println!(
+                "{name:<28} {:>12.3} {:>12.0}",
+                1e6 * cpu[cpu.len() / 2] / samples.len() as f64,
+                bytes as f64 / samples.len() as f64
+            );
+        }
+        // What encoding alone costs (prost, into one reused buffer): the floor under every
+        // option above.
+        let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
+        let start = crate::bench::thread_cpu_seconds();
+        for s in &samples {
+            full_step(&mut encoder.messages.step, s);
+            Encoder::encode(&mut encoder.buf, &encoder.messages.step);
+        }
+        let encode = crate::bench::thread_cpu_seconds() - start;
+        println!(
+            "{:<28} {:>12.3}",
+            "protobuf encoding only",
+            1e6 * encode / samples.len() as f64
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }

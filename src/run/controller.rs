@@ -4,7 +4,9 @@
 use super::prepare::{Prepared, RunParts};
 use super::series::{RunSeries, SeriesSink};
 use crate::lockstep::{self, Outcome, StepSink};
-use crate::log::{LogAttachment, LogCompression, LogSettings, McapLog, RunEnd, WrittenLog};
+use crate::log::{
+    LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WrittenLog,
+};
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::plant::MujocoPlant;
 use crate::scenario::Scenario;
@@ -26,6 +28,44 @@ pub struct Finished {
     pub loop_wall_s: f64,
     /// The decimated time series, when [`RunOptions::series_every`] asked for them.
     pub series: Option<RunSeries>,
+    /// With a log of one step in N (N > 1): the metrics of the logged steps only, what the
+    /// log reproduces.
+    pub logged_metrics: Option<RunMetrics>,
+}
+
+/// How a run's log is written: `--log-compression`, `--log-every`, `--log-fields`.
+#[derive(Clone, Copy, Debug)]
+pub struct LogFormat {
+    pub compression: LogCompression,
+    /// One `/step` message per `every` plant steps, from step 0.
+    pub every: u64,
+    pub fields: LogFields,
+}
+
+impl Default for LogFormat {
+    fn default() -> Self {
+        Self {
+            compression: LogCompression::default(),
+            every: 1,
+            fields: LogFields::Full,
+        }
+    }
+}
+
+/// A sink that hands on every `every`-th step only, from step 0: what a `--log-every` log
+/// holds.
+struct Decimated<S> {
+    every: u64,
+    inner: S,
+}
+
+impl<S: StepSink> StepSink for Decimated<S> {
+    fn record(&mut self, step: &crate::lockstep::StepRecord) -> Result<(), Error> {
+        if step.step as u64 % self.every == 0 {
+            self.inner.record(step)?;
+        }
+        Ok(())
+    }
 }
 
 /// How one controller's run is watched, besides its metrics.
@@ -33,7 +73,7 @@ pub struct Finished {
 pub struct RunOptions<'a> {
     /// The MCAP log of every step, when given.
     pub log: Option<&'a Path>,
-    pub compression: LogCompression,
+    pub format: LogFormat,
     /// Keep every N-th step of the time series ([`RunSeries`]; 1: every step).
     pub series_every: Option<usize>,
     /// A progress bar on stderr (off in sweep workers, whose parent draws its own).
@@ -44,7 +84,7 @@ impl Default for RunOptions<'_> {
     fn default() -> Self {
         Self {
             log: None,
-            compression: LogCompression::default(),
+            format: LogFormat::default(),
             series_every: None,
             progress: true,
         }
@@ -57,7 +97,7 @@ pub fn run_controller(
     name: &str,
     interrupt: &AtomicBool,
 ) -> Result<Finished, Error> {
-    run_controller_logged(prepared, name, interrupt, None, LogCompression::default())
+    run_controller_logged(prepared, name, interrupt, None, LogFormat::default())
 }
 
 /// A run, every step logged to `log` when given. The log is finished however the run ends
@@ -68,9 +108,9 @@ pub fn run_controller_logged(
     name: &str,
     interrupt: &AtomicBool,
     log: Option<&Path>,
-    compression: LogCompression,
+    format: LogFormat,
 ) -> Result<Finished, Error> {
-    let finished = run_controller_to_end(prepared, name, interrupt, log, compression)?;
+    let finished = run_controller_to_end(prepared, name, interrupt, log, format)?;
     match diverged(&finished) {
         Some(message) => Err(Error::CheckFailed(message)),
         None => Ok(finished),
@@ -102,11 +142,11 @@ pub fn run_controller_to_end(
     name: &str,
     interrupt: &AtomicBool,
     log: Option<&Path>,
-    compression: LogCompression,
+    format: LogFormat,
 ) -> Result<Finished, Error> {
     let options = RunOptions {
         log,
-        compression,
+        format,
         ..RunOptions::default()
     };
     run_controller_with(prepared, name, interrupt, &options)
@@ -139,11 +179,19 @@ pub fn run_controller_with(
     let mut logger = match options.log {
         Some(path) => {
             let mut settings = log_settings(prepared, name, &plant, path);
-            settings.compression = options.compression;
+            settings.compression = options.format.compression;
+            settings.every = options.format.every;
+            settings.fields = options.format.fields;
             Some(McapLog::start(settings)?)
         }
         None => None,
     };
+    // A decimated log reproduces the metrics of the steps it holds: those, accumulated here
+    // from the same records, are what `compare` checks it against.
+    let mut logged_metrics = (logger.is_some() && options.format.every > 1).then(|| Decimated {
+        every: options.format.every,
+        inner: MetricsSink::new(model.dof_count(), s.timing.transient_s),
+    });
     let started = std::time::Instant::now();
     let result = {
         let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics];
@@ -155,6 +203,9 @@ pub fn run_controller_with(
         }
         if let Some(logger) = logger.as_mut() {
             sinks.push(logger);
+        }
+        if let Some(logged) = logged_metrics.as_mut() {
+            sinks.push(logged);
         }
         lockstep::run(
             &setup,
@@ -191,14 +242,16 @@ pub fn run_controller_with(
     let loop_wall_s = started.elapsed().as_secs_f64();
     let outcome = result?;
     let written = written?;
+    let header = RunHeader {
+        controller: name.to_string(),
+        plant_dt_s: s.timing.plant_dt_s,
+        control_period_steps: s.timing.control_period_steps,
+        duration_s: s.timing.duration_s,
+        outcome: outcome.label().to_string(),
+    };
     Ok(Finished {
-        metrics: metrics.accumulator.finish(RunHeader {
-            controller: name.to_string(),
-            plant_dt_s: s.timing.plant_dt_s,
-            control_period_steps: s.timing.control_period_steps,
-            duration_s: s.timing.duration_s,
-            outcome: outcome.label().to_string(),
-        }),
+        logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header.clone())),
+        metrics: metrics.accumulator.finish(header),
         outcome,
         log: written,
         loop_wall_s,
@@ -293,6 +346,9 @@ pub fn log_settings(
         metadata,
         attachments,
         compression: LogCompression::default(),
+        every: 1,
+        fields: LogFields::Full,
+        tuning: Default::default(),
     }
 }
 

@@ -3,7 +3,7 @@
 
 use super::controller::Finished;
 use super::prepare::Prepared;
-use crate::log::LoggedRun;
+use crate::log::LogDigest;
 use crate::metrics::RunMetrics;
 use crate::report::joint_errors_plot::{plot_joint_errors, ErrorSeries, JointErrorsFigure};
 use crate::scenario::Scenario;
@@ -59,17 +59,24 @@ pub fn write_metrics(
     Ok(path)
 }
 
-/// Fails unless the metrics recomputed from the log are the run's, bit for bit.
-pub fn check_log_reproduces(logged: &LoggedRun, metrics: &RunMetrics) -> Result<(), Error> {
-    let from_log = logged.metrics()?;
+/// Fails unless the log is finished and the metrics recomputed from it are the run's (of
+/// the logged steps, for a decimated log), bit for bit.
+pub fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<(), Error> {
+    if let Some(why) = logged.info.unfinished() {
+        return Err(Error::CheckFailed(format!(
+            "the log {} was not finished: {why}",
+            logged.info.path.display()
+        )));
+    }
+    let from_log = &logged.metrics;
     // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
     let text = |m: &RunMetrics| serde_json::to_string(m).unwrap_or_default();
-    if text(&from_log) != text(metrics) {
+    if text(from_log) != text(metrics) {
         return Err(Error::CheckFailed(format!(
             "the log {} does not reproduce the run's metrics:\n  run: {}\n  log: {}",
-            logged.path.display(),
+            logged.info.path.display(),
             text(metrics),
-            text(&from_log)
+            text(from_log)
         )));
     }
     Ok(())
@@ -85,15 +92,18 @@ fn names_in_words(names: &[&str]) -> String {
 }
 
 /// The paper's Fig. 7 from logs: every log's joint errors, the scenario of the first.
-pub fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
+pub fn draw_fig7(logs: &[LogDigest], plot: &Path) -> Result<(), Error> {
     let Some(first) = logs.first() else {
-        return Err(Error::Usage("no log to draw".into()));
+        return Err(Error::Input("no log to draw".into()));
     };
-    let s = first.scenario()?;
+    let s = first.info.scenario()?;
     let mut series_data = Vec::new();
     for log in logs {
-        let (time_s, errors) = log.error_series(PLOT_POINTS)?;
-        series_data.push((log.controller()?.to_uppercase(), time_s, errors));
+        series_data.push((
+            log.info.controller()?.to_uppercase(),
+            &log.plot_time_s,
+            &log.plot_errors,
+        ));
     }
     let figure = JointErrorsFigure {
         title: format!(
@@ -109,7 +119,7 @@ pub fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
             s.controller.kp_per_s2,
             s.controller.kd_per_s
         ),
-        joint_names: first.joint_names()?,
+        joint_names: first.info.joint_names()?,
         series: series_data
             .iter()
             .map(|(label, time_s, errors)| ErrorSeries {
@@ -120,5 +130,8 @@ pub fn draw_fig7(logs: &[LoggedRun], plot: &Path) -> Result<(), Error> {
             .collect(),
         transient_s: s.timing.transient_s,
     };
-    plot_joint_errors(plot, &figure).map_err(|e| Error::Usage(e.to_string()))
+    plot_joint_errors(plot, &figure).map_err(|e| match e {
+        crate::report::ReportError::UnsupportedFormat { .. } => Error::Usage(e.to_string()),
+        _ => Error::Input(e.to_string()),
+    })
 }

@@ -22,7 +22,7 @@ mod signals;
 
 pub use controller::{
     diverged, log_settings, run_controller, run_controller_logged, run_controller_to_end,
-    run_controller_with, Finished, RunOptions,
+    run_controller_with, Finished, LogFormat, RunOptions,
 };
 pub use files::{
     check_log_reproduces, draw_fig7, metrics_text, write_metrics, MetricsFile, PLOT_POINTS,

@@ -112,11 +112,18 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
         )));
     }
     let process = process_from_table(&file.table, &model_text)?;
-    for case in [
-        scenario.plant.cutting_case,
-        scenario.controller.cutting_case,
+    for (key, case) in [
+        ("plant.cutting_case", scenario.plant.cutting_case),
+        ("controller.cutting_case", scenario.controller.cutting_case),
     ] {
-        CuttingModel::new(&process, case)?;
+        // Named by the scenario key and the model file: the case is the scenario's, the
+        // table the model's.
+        CuttingModel::new(&process, case).map_err(|e| crate::model::ModelError::BadValue {
+            path: format!("the scenario (model {model_text})"),
+            key: key.into(),
+            value: case.to_string(),
+            reason: e.to_string(),
+        })?;
     }
     let spec = PathSpec::from_file(&file, &model_text)?;
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;

@@ -1,13 +1,13 @@
 //! [`RunRequest`] in, [`RunReport`] out: what `millsim run` and `millsim compare` do, for
 //! every front end.
 
-use super::controller::{diverged, run_controller_with, Finished, RunOptions};
-use super::files::{check_log_reproduces, draw_fig7, metrics_text};
+use super::controller::{diverged, run_controller_with, Finished, LogFormat, RunOptions};
+use super::files::{check_log_reproduces, draw_fig7, metrics_text, PLOT_POINTS};
 use super::prepare::{prepare_scenario, Prepared};
 use super::signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};
 use crate::control::CONTROLLER_NAMES;
 use crate::lockstep::Outcome;
-use crate::log::{read_log, LogCompression};
+use crate::log::digest_log;
 use crate::metrics::RunMetrics;
 use crate::plant::Bridge;
 use crate::scenario::overrides::{self, Setting};
@@ -81,7 +81,8 @@ pub struct RunRequest {
     /// The output directory; `None`: `logs/<scenario name>` in the checkout.
     pub out: Option<PathBuf>,
     pub logs: Logs,
-    pub compression: LogCompression,
+    /// How the logs are written (compression, one step in N, fields).
+    pub log_format: LogFormat,
     pub bridge: Bridge,
     pub on_divergence: OnDivergence,
     /// The Fig. 7 plot, drawn from the logs (with [`Logs::InOut`]) after they are shown to
@@ -105,7 +106,7 @@ impl Default for RunRequest {
             controllers: vec!["idpd-hc".into()],
             out: None,
             logs: Logs::None,
-            compression: LogCompression::default(),
+            log_format: LogFormat::default(),
             bridge: Bridge::Direct,
             on_divergence: OnDivergence::Fail,
             plot: None,
@@ -243,7 +244,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         };
         let options = RunOptions {
             log: log.as_deref(),
-            compression: request.compression,
+            format: request.log_format,
             series_every: request.series_every,
             progress: request.progress,
         };
@@ -293,8 +294,9 @@ fn check_logs_and_draw(runs: &[Finished], plot: Option<&Path>) -> Result<Option<
     let mut logs = Vec::new();
     for run in runs {
         if let Some(log) = &run.log {
-            let logged = read_log(&log.path)?;
-            check_log_reproduces(&logged, &run.metrics)?;
+            // One streaming pass for the check and the plot.
+            let logged = digest_log(&log.path, PLOT_POINTS)?;
+            check_log_reproduces(&logged, run.logged_metrics.as_ref().unwrap_or(&run.metrics))?;
             logs.push(logged);
         }
     }
