@@ -1,11 +1,10 @@
 //! `millsim crosscheck`: our dynamics against MuJoCo (and Pinocchio when installed).
 
-use crate::crosscheck::reference::{MujocoReference, PinocchioReference, Reference};
+use crate::crosscheck::api::{model_references, ScratchDir};
 use crate::crosscheck::urdf::{self as batch, BatchOptions, Verdict};
 use crate::crosscheck::{format_table, run as run_check, sampling, Refusal, DEFAULT_TOLERANCE};
-use crate::emit::{self, EmitOptions};
-use crate::model::{robot_file, urdf_import, RobotModel};
-use crate::plant::{pinocchio_available, MujocoPlant};
+use crate::model::urdf_import;
+use crate::plant::pinocchio_available;
 use crate::Error;
 use std::path::{Path, PathBuf};
 
@@ -150,8 +149,6 @@ pub fn run(args: Args) -> Result<(), Error> {
     }
 }
 
-type References = Vec<Box<dyn Reference>>;
-
 /// No reference loads `urdf`: one refusal is reported as the reference's own error (one
 /// line naming the file and the element), several in one line.
 fn no_reference(urdf: &Path, refused: &[Refusal]) -> Error {
@@ -221,48 +218,5 @@ fn run_batch(args: &Args, dir: &Path, use_pinocchio: bool) -> Result<(), Error> 
             results.len(),
             failed.join(", ")
         )))
-    }
-}
-
-fn model_references(
-    path: &Path,
-    scratch: &Path,
-    use_pinocchio: bool,
-) -> Result<(RobotModel, References), Error> {
-    let file = robot_file::load(path)?;
-    let path_text = path.display().to_string();
-    let scene = emit::scene_from_file(&file, &path_text)?;
-    let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &path_text)?;
-    let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, scratch)?;
-    let model = file.robot;
-    let mujoco =
-        MujocoReference::new(&model, MujocoPlant::load_mjcf(&mjcf)?, Some(emit::TOOL_TIP))?;
-    let mut references: References = vec![Box::new(mujoco)];
-    if use_pinocchio {
-        let layout = MujocoPlant::load_urdf(&urdf)?.info().clone();
-        references.push(Box::new(PinocchioReference::new(&model, urdf, layout)?));
-    }
-    Ok((model, references))
-}
-
-/// A temporary directory removed when dropped.
-struct ScratchDir(PathBuf);
-
-impl ScratchDir {
-    fn new() -> Result<Self, Error> {
-        let path = std::env::temp_dir().join(format!("millsim-crosscheck-{}", std::process::id()));
-        std::fs::create_dir_all(&path)
-            .map_err(|e| Error::io(format!("cannot create {}", path.display()), e))?;
-        Ok(Self(path))
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for ScratchDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }

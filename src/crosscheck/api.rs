@@ -62,7 +62,8 @@ pub fn crosscheck(request: &CrosscheckRequest) -> Result<(Report, bool), Error> 
     Ok((report, use_pinocchio))
 }
 
-type References = Vec<Box<dyn Reference>>;
+/// The references of one robot, MuJoCo first.
+pub type References = Vec<Box<dyn Reference>>;
 
 /// The built-in model: the Table 1 robot of the seed paper.
 pub const DEFAULT_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
@@ -89,7 +90,8 @@ fn urdf_references(
     Ok((model, references))
 }
 
-fn model_references(
+/// A robot file emitted to MJCF and URDF in `scratch`, and the references that load those.
+pub fn model_references(
     path: &Path,
     scratch: &Path,
     use_pinocchio: bool,
@@ -111,17 +113,17 @@ fn model_references(
 }
 
 /// A temporary directory removed when dropped.
-struct ScratchDir(PathBuf);
+pub struct ScratchDir(PathBuf);
 
 impl ScratchDir {
-    fn new() -> Result<Self, Error> {
+    pub fn new() -> Result<Self, Error> {
         let path = std::env::temp_dir().join(format!("millsim-crosscheck-{}", std::process::id()));
         std::fs::create_dir_all(&path)
             .map_err(|e| Error::io(format!("cannot create {}", path.display()), e))?;
         Ok(Self(path))
     }
 
-    fn path(&self) -> &Path {
+    pub fn path(&self) -> &Path {
         &self.0
     }
 }
