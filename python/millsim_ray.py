@@ -19,6 +19,8 @@ import sys
 import threading
 
 RESULT_PREFIX = "MILLSIM-RESULT "
+# How long ray.init may take to join or start a cluster before the driver gives up.
+CONNECT_TIMEOUT_S = 60.0
 
 
 def main() -> int:
@@ -34,11 +36,31 @@ def main() -> int:
     # The tasks run in Ray's worker processes, started from this interpreter (the venv);
     # OpenBLAS's spinning threads would take the cores from the runs (see src/run/signals.rs).
     env = {"OPENBLAS_NUM_THREADS": "1"}
-    if args.address:
-        ray.init(address=args.address, runtime_env={"env_vars": env}, log_to_driver=False)
-    else:
-        ray.init(num_cpus=args.jobs, include_dashboard=False, runtime_env={"env_vars": env},
-                 log_to_driver=False)
+    where = f"join the Ray cluster at {args.address!r}" if args.address else "start a local Ray"
+    # Ray retries an address that does not answer for minutes, in silence: give up sooner.
+    connected = threading.Event()
+
+    def give_up() -> None:
+        if not connected.wait(CONNECT_TIMEOUT_S):
+            print(f"millsim_ray: cannot {where}: no answer within {CONNECT_TIMEOUT_S:.0f} s "
+                  "(is the address right? `.venv/bin/ray status` on the head node prints it)",
+                  file=sys.stderr, flush=True)
+            os._exit(1)
+
+    threading.Thread(target=give_up, daemon=True).start()
+    try:
+        if args.address:
+            ray.init(address=args.address, runtime_env={"env_vars": env}, log_to_driver=False)
+        else:
+            ray.init(num_cpus=args.jobs, include_dashboard=False,
+                     runtime_env={"env_vars": env}, log_to_driver=False)
+    except Exception as error:  # one line for the parent's error, not a traceback
+        first = str(error).splitlines()[0] if str(error) else ""
+        fix = " (start one with `.venv/bin/ray start --head`)" if args.address else ""
+        print(f"millsim_ray: cannot {where}: {type(error).__name__}: {first}{fix}",
+              file=sys.stderr, flush=True)
+        return 1
+    connected.set()
 
     @ray.remote(num_cpus=1, max_retries=0)
     def run_task(task: str) -> str:

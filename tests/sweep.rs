@@ -220,3 +220,180 @@ fn failing_points_are_rows_and_the_sweep_goes_on() {
         "the refusal names the key: {csv}"
     );
 }
+
+/// Starts a sweep of `spec` into `out` on `jobs` workers and waits until its table holds at
+/// least `rows_wanted` rows.
+fn sweep_until(spec: &Path, out: &Path, jobs: &str, rows_wanted: usize) -> std::process::Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args([
+            "sweep",
+            spec.to_str().unwrap(),
+            "--jobs",
+            jobs,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !(out.join("results.csv").is_file() && rows(out).len() >= rows_wanted) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "fewer than {rows_wanted} rows after 120 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child
+}
+
+/// The pids of the processes whose parent is `parent` and whose command line holds `word`.
+fn children_running(parent: u32, word: &str) -> Vec<i32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(status) = std::fs::read_to_string(entry.path().join("status")) else {
+            continue;
+        };
+        let ppid = status
+            .lines()
+            .find_map(|l| l.strip_prefix("PPid:"))
+            .and_then(|v| v.trim().parse::<u32>().ok());
+        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+        if ppid == Some(parent) && String::from_utf8_lossy(&cmdline).contains(word) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// Every row of the table is a finished point: its `result.json` and `metrics.json` are
+/// there, the row has every column, and the table holds every point with a result.
+fn assert_consistent(out: &Path) {
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let columns = csv.lines().next().unwrap().split(',').count();
+    let table = rows(out);
+    for row in &table {
+        assert_eq!(row.len(), columns, "row of {} is cut: {csv}", row[0]);
+        let point = out.join("points").join(&row[0]);
+        assert!(
+            point.join("result.json").is_file(),
+            "row {} without result",
+            row[0]
+        );
+        assert!(
+            point.join("metrics.json").is_file(),
+            "row {} without metrics",
+            row[0]
+        );
+    }
+    let results = std::fs::read_dir(out.join("points"))
+        .unwrap()
+        .flatten()
+        .filter(|p| p.path().join("result.json").is_file())
+        .count();
+    assert_eq!(results, table.len(), "every finished point is a row: {csv}");
+}
+
+#[test]
+fn ctrl_c_leaves_a_consistent_table_and_a_rerun_finishes_it() {
+    let dir = scratch("sweep", "ctrl-c");
+    let spec = spec(&dir, "1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12", "");
+    let out = dir.join("out");
+    let child = sweep_until(&spec, &out, "2", 3);
+    // SAFETY: kill(2) on the child this test started and has not reaped.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    let stopped = child.wait_with_output().unwrap();
+    let said = text(&stopped);
+    assert_eq!(stopped.status.code(), Some(130), "{said}");
+    let before = rows(&out);
+    assert!(before.len() < 24, "stopped before the end: {said}");
+    assert!(
+        said.contains(&format!(
+            "interrupted: {} of 24 runs finished",
+            before.len()
+        )),
+        "{said}"
+    );
+    assert!(before.iter().all(|r| r[4] == "completed"), "{before:?}");
+    assert_consistent(&out);
+    let rerun = millsim(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(rerun.status.success(), "{}", text(&rerun));
+    let expected = format!(
+        "24 runs, {} computed now, {} finished before",
+        24 - before.len(),
+        before.len()
+    );
+    assert!(
+        text(&rerun).contains(&expected),
+        "want '{expected}': {}",
+        text(&rerun)
+    );
+    let after = rows(&out);
+    for row in &before {
+        assert!(after.contains(row), "row of {} changed", row[0]);
+    }
+    assert_consistent(&out);
+}
+
+#[test]
+fn a_killed_worker_is_a_crashed_row_is_replaced_and_is_computed_again() {
+    let dir = scratch("sweep", "worker-killed");
+    let spec = spec(&dir, "1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12", "");
+    let out = dir.join("out");
+    let child = sweep_until(&spec, &out, "1", 2);
+    let workers = children_running(child.id(), "sweep-worker");
+    assert_eq!(workers.len(), 1, "one worker: {workers:?}");
+    // SAFETY: kill(2) on a process of this test's sweep.
+    unsafe {
+        libc::kill(workers[0], libc::SIGKILL);
+    }
+    let finished = child.wait_with_output().unwrap();
+    assert!(
+        finished.status.success(),
+        "the sweep goes on: {}",
+        text(&finished)
+    );
+    let table = rows(&out);
+    assert_eq!(table.len(), 24, "every point is a row");
+    let crashed: Vec<&Vec<String>> = table.iter().filter(|r| r[4] == "crashed").collect();
+    // The worker holds a task but for the instant between answering one and reading the next.
+    assert!(crashed.len() <= 1, "{table:?}");
+    eprintln!("crashed rows: {}", crashed.len());
+    assert!(table
+        .iter()
+        .all(|r| r[4] == "completed" || r[4] == "crashed"));
+    if let Some(row) = crashed.first() {
+        assert!(row[5].contains("a new worker took its place"), "{row:?}");
+    }
+    let rerun = millsim(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(rerun.status.success(), "{}", text(&rerun));
+    let expected = format!(
+        "24 runs, {} computed now, {} finished before",
+        crashed.len(),
+        24 - crashed.len()
+    );
+    assert!(
+        text(&rerun).contains(&expected),
+        "want '{expected}': {}",
+        text(&rerun)
+    );
+    assert!(rows(&out).iter().all(|r| r[4] == "completed"));
+}

@@ -8,7 +8,9 @@ test command runs first)."""
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +92,64 @@ def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
         tables[engine] = (out / "results.csv").read_text()
     assert tables["ray"] == tables["local"]
     assert len(tables["local"].splitlines()) == 5
+
+
+def grid_spec(tmp_path: Path, periods: str) -> Path:
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        f'[sweep]\nscenario = "{REPO / "models/paper_scenario.toml"}"\ncontrollers = ["idpd", "idpd-hc"]\n'
+        "[set]\ntiming.duration_s = 0.2\ntiming.transient_s = 0.05\n"
+        f"[grid]\ntiming.control_period_steps = [{periods}]\n"
+    )
+    return spec
+
+
+def test_a_ray_sweep_that_cannot_join_its_cluster_says_so_in_one_line(tmp_path):
+    pytest.importorskip("ray")
+    spec = grid_spec(tmp_path, "1, 5")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    done = subprocess.run(
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--address", "auto",
+         "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 1, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert "cannot join the Ray cluster at 'auto'" in lines[0]
+    assert "4 runs unfinished" in lines[0]
+    # Nothing was recorded: the same sweep on the local pool computes every point.
+    local = cli("sweep", str(spec), "--out", str(tmp_path / "out"))
+    assert local.returncode == 0, local.stdout + local.stderr
+    assert "4 computed now, 0 finished before" in local.stdout
+
+
+def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
+    pytest.importorskip("ray")
+    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 41)))
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while not (table.is_file() and len(table.read_text().splitlines()) >= 4):
+        assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
+        time.sleep(0.02)
+    sweep.send_signal(signal.SIGINT)
+    stdout, stderr = sweep.communicate(timeout=120)
+    assert sweep.returncode == 130, stdout + stderr
+    rows = table.read_text().splitlines()[1:]
+    assert 3 <= len(rows) < 80, stderr
+    finished = [p for p in (out / "points").iterdir() if (p / "result.json").is_file()]
+    assert len(finished) == len(rows)
+    for row in rows:
+        point = out / "points" / row.split(",")[0]
+        assert (point / "metrics.json").is_file(), row
+        assert ",completed," in row
+    # The local pool computes the rest, and the whole table is a fresh local sweep's.
+    rest = cli("sweep", str(spec), "--out", str(out))
+    assert rest.returncode == 0, rest.stdout + rest.stderr
+    assert f"{80 - len(rows)} computed now, {len(rows)} finished before" in rest.stdout
+    fresh = cli("sweep", str(spec), "--out", str(tmp_path / "fresh"))
+    assert fresh.returncode == 0, fresh.stdout + fresh.stderr
+    assert table.read_text() == (tmp_path / "fresh" / "results.csv").read_text()

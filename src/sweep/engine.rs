@@ -11,6 +11,10 @@
 //! Each child runs in its own process group: a Ctrl-C at the terminal reaches the parent
 //! only, which forwards one SIGINT to each child, so that a run in progress stops at its
 //! next step and its result comes back as "interrupted" (not finished, rerun next time).
+//!
+//! A child can die at any moment (a crash in a run, a Ray cluster that cannot be reached).
+//! While the pool lives SIGPIPE is ignored, so that handing a task to a dead child is an
+//! error the pool handles (the task goes back to the queue) and not the parent's death.
 
 use super::task::{Task, TaskResult, RESULT_PREFIX};
 use crate::Error;
@@ -40,6 +44,16 @@ pub enum Event {
     Gone(usize),
 }
 
+/// What the death of a child means for the tasks it held.
+pub enum Loss {
+    /// A local worker died during its task: that run crashed it (a row, `crashed`).
+    /// `replaced`: a new worker took its place (it had finished tasks before, so it starts).
+    Worker { tasks: Vec<Task>, replaced: bool },
+    /// The Ray driver exited: the engine is gone, its tasks say nothing about their points
+    /// (not recorded; a rerun computes them). `why`: the last line of its log.
+    Engine { tasks: Vec<Task>, why: String },
+}
+
 struct Worker {
     child: Child,
     stdin: Option<ChildStdin>,
@@ -47,13 +61,39 @@ struct Worker {
     in_flight: HashMap<String, Task>,
     capacity: usize,
     alive: bool,
+    /// Tasks it answered: a worker that answered one has shown that it starts.
+    answered: usize,
+    log: PathBuf,
 }
 
 /// The running children of an engine.
 pub struct Pool {
+    engine: Engine,
     workers: Vec<Worker>,
     events: Receiver<Event>,
     sender: Sender<Event>,
+    /// SIGPIPE's disposition before the pool, restored when it ends.
+    broken_pipe_before: libc::sighandler_t,
+}
+
+/// The last non-empty line of a child's log (why it exited, as it said it).
+pub fn last_line(log: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .map(str::to_string)
+}
+
+fn local_worker(index: usize, dir: &Path, sender: &Sender<Event>) -> Result<Worker, Error> {
+    let exe =
+        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim binary", e))?;
+    let mut command = Command::new(&exe);
+    command.arg("sweep-worker");
+    let log = dir.join(format!("worker-{index}.log"));
+    let child = spawn(command, index, &log, sender)?;
+    Ok(Worker::new(child, 1, log))
 }
 
 fn spawn(
@@ -100,16 +140,13 @@ impl Pool {
     /// Starts the engine's children; their stderr goes to `DIR/worker-<k>.log`.
     pub fn start(engine: &Engine, dir: &Path) -> Result<Self, Error> {
         let (sender, events) = channel();
+        // SAFETY: SIG_IGN installs no handler code; restored by Drop.
+        let broken_pipe_before = unsafe { libc::signal(libc::SIGPIPE, libc::SIG_IGN) };
         let mut workers = Vec::new();
         match engine {
             Engine::Local { jobs } => {
-                let exe = std::env::current_exe()
-                    .map_err(|e| Error::io("cannot find the millsim binary", e))?;
                 for k in 0..*jobs {
-                    let mut command = Command::new(&exe);
-                    command.arg("sweep-worker");
-                    let child = spawn(command, k, &dir.join(format!("worker-{k}.log")), &sender)?;
-                    workers.push(Worker::new(child, 1));
+                    workers.push(local_worker(k, dir, &sender)?);
                 }
             }
             Engine::Ray { address, jobs } => {
@@ -120,15 +157,18 @@ impl Pool {
                 if let Some(address) = address {
                     command.arg("--address").arg(address);
                 }
-                let child = spawn(command, 0, &dir.join("ray-driver.log"), &sender)?;
+                let log = dir.join("ray-driver.log");
+                let child = spawn(command, 0, &log, &sender)?;
                 // Ray schedules: the driver holds every task at once.
-                workers.push(Worker::new(child, usize::MAX));
+                workers.push(Worker::new(child, usize::MAX, log));
             }
         }
         Ok(Self {
+            engine: engine.clone(),
             workers,
             events,
             sender,
+            broken_pipe_before,
         })
     }
 
@@ -136,7 +176,7 @@ impl Pool {
     pub fn free(&self) -> Option<usize> {
         self.workers
             .iter()
-            .position(|w| w.alive && w.in_flight.len() < w.capacity)
+            .position(|w| w.alive && w.stdin.is_some() && w.in_flight.len() < w.capacity)
     }
 
     pub fn in_flight(&self) -> usize {
@@ -147,18 +187,22 @@ impl Pool {
         self.workers.iter().any(|w| w.alive)
     }
 
-    pub fn send(&mut self, index: usize, task: Task) -> Result<(), Error> {
+    /// Hands `task` to worker `index`; false: the worker could not take it (it has exited,
+    /// its `Gone` event follows) and the task is still to run.
+    pub fn send(&mut self, index: usize, task: &Task) -> bool {
         let worker = &mut self.workers[index];
-        let text = serde_json::to_string(&task)
-            .map_err(|e| Error::Usage(format!("cannot encode a task: {e}")))?;
-        let Some(stdin) = worker.stdin.as_mut() else {
-            return Err(Error::Usage("the worker's stdin is closed".into()));
+        let (Ok(text), Some(stdin)) = (serde_json::to_string(task), worker.stdin.as_mut()) else {
+            return false;
         };
-        writeln!(stdin, "{text}")
+        if writeln!(stdin, "{text}")
             .and_then(|_| stdin.flush())
-            .map_err(|e| Error::io("cannot hand a task to a sweep worker", e))?;
-        worker.in_flight.insert(task.id.clone(), task);
-        Ok(())
+            .is_err()
+        {
+            worker.stdin = None;
+            return false;
+        }
+        worker.in_flight.insert(task.id.clone(), task.clone());
+        true
     }
 
     /// The next event, or `None` after `timeout`.
@@ -168,16 +212,55 @@ impl Pool {
 
     /// Bookkeeping of a result: the task is no longer in flight.
     pub fn answered(&mut self, index: usize, id: &str) -> Option<Task> {
-        self.workers[index].in_flight.remove(id)
+        let worker = &mut self.workers[index];
+        worker.answered += 1;
+        worker.in_flight.remove(id)
     }
 
-    /// A worker is gone: its tasks in flight, which it will never answer.
-    pub fn gone(&mut self, index: usize) -> Vec<Task> {
+    /// A child is gone: what becomes of the tasks it held, which it will never answer. A
+    /// local worker that had answered tasks before is replaced unless `replace` is false (an
+    /// interrupted sweep); one that never answered may not start at all, and is not.
+    pub fn gone(&mut self, index: usize, dir: &Path, replace: bool) -> Loss {
         let worker = &mut self.workers[index];
         worker.alive = false;
         worker.stdin = None;
         let _ = worker.child.wait();
-        worker.in_flight.drain().map(|(_, t)| t).collect()
+        let tasks: Vec<Task> = worker.in_flight.drain().map(|(_, t)| t).collect();
+        match self.engine {
+            Engine::Ray { .. } => Loss::Engine {
+                tasks,
+                why: last_line(&worker.log)
+                    .unwrap_or_else(|| "it wrote nothing to its log".to_string()),
+            },
+            Engine::Local { .. } => {
+                let replaced = replace
+                    && worker.answered > 0
+                    && match local_worker(index, dir, &self.sender) {
+                        Ok(new) => {
+                            self.workers[index] = new;
+                            true
+                        }
+                        Err(_) => false,
+                    };
+                Loss::Worker { tasks, replaced }
+            }
+        }
+    }
+
+    /// Why the workers exited, from their logs' last lines (for the error that ends a
+    /// sweep without workers).
+    pub fn exit_reasons(&self) -> String {
+        let mut reasons: Vec<String> = self
+            .workers
+            .iter()
+            .filter_map(|w| last_line(&w.log).map(|l| format!("{}: {l}", w.log.display())))
+            .collect();
+        reasons.dedup();
+        if reasons.is_empty() {
+            "they wrote nothing to their logs".to_string()
+        } else {
+            reasons.join("; ")
+        }
     }
 
     /// One SIGINT to each child: its run in progress stops at the next step.
@@ -214,12 +297,20 @@ impl Pool {
                 }
             }
         }
-        drop(self.sender);
+    }
+}
+
+impl Drop for Pool {
+    fn drop(&mut self) {
+        // SAFETY: restores the disposition `start` found; no handler code of ours.
+        unsafe {
+            libc::signal(libc::SIGPIPE, self.broken_pipe_before);
+        }
     }
 }
 
 impl Worker {
-    fn new(mut child: Child, capacity: usize) -> Self {
+    fn new(mut child: Child, capacity: usize, log: PathBuf) -> Self {
         let stdin = child.stdin.take();
         Self {
             child,
@@ -227,6 +318,8 @@ impl Worker {
             in_flight: HashMap::new(),
             capacity,
             alive: true,
+            answered: 0,
+            log,
         }
     }
 }

@@ -4,9 +4,10 @@
 //! - A point's id is a hash (FNV-1a 64) of the millsim version, its full scenario (as TOML,
 //!   every override applied), the controller and the repeat: `DIR/points/<id>/` holds what
 //!   the run API writes there (`metrics.json`, the MJCF, with `--log` the MCAP), then
-//!   `result.json` (outcome and message), written whole, last. A point with a `result.json`
-//!   is finished: a rerun of the sweep skips it, so a sweep stopped at any moment resumes
-//!   where it was, and a changed spec computes only its new points.
+//!   `result.json` (outcome and message), written whole, last. A point whose `result.json`
+//!   says completed or diverged is finished: a rerun of the sweep skips it, so a sweep
+//!   stopped at any moment resumes where it was, and a changed spec computes only its new
+//!   points; an `error` or `crashed` point is computed again.
 //! - The table (`DIR/results.csv`, `DIR/results.parquet`) is built by the parent from those
 //!   files alone, in the spec's order, so every engine and every resumption gives the same
 //!   rows. The CSV is rewritten whole after each finished point (a Ctrl-C or a kill leaves
@@ -111,6 +112,13 @@ struct Entry {
 
 fn result_path(out: &Path, id: &str) -> PathBuf {
     out.join("points").join(id).join("result.json")
+}
+
+/// Outcomes that belong to the point: a rerun keeps them. An `error` or a `crashed` run may
+/// come from the machine (a missing package, a killed worker) rather than the point: a rerun
+/// computes it again.
+fn is_final(outcome: &str) -> bool {
+    matches!(outcome, "completed" | "diverged")
 }
 
 fn load_result(out: &Path, id: &str) -> Option<TaskResult> {
@@ -322,7 +330,7 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
             continue;
         }
         match load_result(&out, &entry.id) {
-            Some(result) if result.id == entry.id => {
+            Some(result) if result.id == entry.id && is_final(&result.outcome) => {
                 entry.result = Some(result);
                 attach_metrics(&out, entry);
                 skipped += 1;
@@ -344,6 +352,8 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
         let mut pool = engine::Pool::start(&engine, &out)?;
         let flag = crate::run::interrupt_flag();
         let by_id = |entries: &[Entry], id: &str| entries.iter().position(|e| e.id == id);
+        // Set when the engine itself failed: the sweep stops, what it finished stays.
+        let mut engine_failure: Option<String> = None;
         loop {
             if !interrupted && flag.load(std::sync::atomic::Ordering::SeqCst) {
                 interrupted = true;
@@ -351,22 +361,26 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
             }
             if !interrupted {
                 while let (Some(w), Some(&k)) = (pool.free(), pending.front()) {
-                    let Some(task) = entries[k].task.clone() else {
-                        pending.pop_front();
+                    pending.pop_front();
+                    let Some(task) = &entries[k].task else {
                         continue;
                     };
-                    pool.send(w, task)?;
-                    pending.pop_front();
+                    if !pool.send(w, task) {
+                        // That worker has exited (its Gone event follows): another takes it.
+                        pending.push_front(k);
+                    }
                 }
             }
             if pool.in_flight() == 0 && (interrupted || pending.is_empty()) {
                 break;
             }
             if !pool.any_alive() {
-                return Err(Error::Usage(format!(
-                    "every sweep worker exited; see {}/worker-*.log",
-                    out.display()
-                )));
+                engine_failure = Some(format!(
+                    "every sweep worker exited ({}); {} runs were not computed",
+                    pool.exit_reasons(),
+                    pending.len()
+                ));
+                break;
             }
             let finished: Vec<TaskResult> = match pool.next(Duration::from_millis(200)) {
                 None => continue,
@@ -374,18 +388,34 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                     pool.answered(w, &result.id);
                     vec![result]
                 }
-                Some(engine::Event::Gone(w)) => pool
-                    .gone(w)
-                    .into_iter()
-                    .map(|task| TaskResult {
-                        id: task.id,
-                        outcome: "crashed".into(),
-                        message: format!(
-                            "the worker died during this run (see {}/worker-{w}.log)",
-                            out.display()
-                        ),
-                    })
-                    .collect(),
+                Some(engine::Event::Gone(w)) => match pool.gone(w, &out, !interrupted) {
+                    engine::Loss::Worker { tasks, replaced } => tasks
+                        .into_iter()
+                        .map(|task| TaskResult {
+                            id: task.id,
+                            outcome: "crashed".into(),
+                            message: format!(
+                                "the worker died during this run (see {}/worker-{w}.log); {}",
+                                out.display(),
+                                if replaced {
+                                    "a new worker took its place"
+                                } else {
+                                    "it was not replaced"
+                                }
+                            ),
+                        })
+                        .collect(),
+                    engine::Loss::Engine { tasks, why } => {
+                        if !interrupted && (!tasks.is_empty() || !pending.is_empty()) {
+                            engine_failure = Some(format!(
+                                "the Ray driver exited with {} runs unfinished: {why} (see {}/ray-driver.log)",
+                                tasks.len() + pending.len(),
+                                out.display()
+                            ));
+                        }
+                        Vec::new()
+                    }
+                },
             };
             for result in finished {
                 // Not finished: computed again by the next sweep.
@@ -397,18 +427,32 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                 };
                 let text = serde_json::to_string_pretty(&result)
                     .map_err(|e| Error::Usage(format!("cannot encode a result: {e}")))?;
-                crate::output::write_file(
-                    &result_path(&out, &result.id),
-                    (text + "\n").as_bytes(),
-                )?;
+                let path = result_path(&out, &result.id);
+                // A worker that died before its run began left no directory for the point.
+                if let Some(point) = path.parent() {
+                    std::fs::create_dir_all(point)
+                        .map_err(|e| Error::io(format!("cannot create {}", point.display()), e))?;
+                }
+                crate::output::write_file(&path, (text + "\n").as_bytes())?;
                 entries[k].result = Some(result);
                 attach_metrics(&out, &mut entries[k]);
                 computed += 1;
                 bar.inc(1);
                 write_csv(&out, &table_of(&spec, &entries))?;
             }
+            if engine_failure.is_some() {
+                break;
+            }
         }
         pool.shut_down(Duration::from_secs(10));
+        if let Some(why) = engine_failure {
+            bar.finish_and_clear();
+            write_csv(&out, &table_of(&spec, &entries))?;
+            return Err(Error::Input(format!(
+                "{why}; {computed} runs finished now are in {}; run the same command again to compute the rest",
+                out.join("results.csv").display()
+            )));
+        }
     }
     bar.finish_and_clear();
     let table = table_of(&spec, &entries);
