@@ -1,17 +1,32 @@
 #!/usr/bin/env bash
-# Scaling figures of `millsim sweep` (figures, not a test): the same sweep of 1 s runs without
-# logs on 1 and 2 local workers and on a local Ray with 2 CPUs, each on a fresh --out; prints
-# points per minute and the peak resident memory of one worker process (sampled every 0.1 s).
+# Scaling figures of `millsim sweep` (figures, not a test): one sweep of 1 s runs without logs
+# (POINTS control periods x idpd, idpd-hc), each case on a fresh --out:
+#   local 1 / local 2  the local pool with 1 and 2 worker processes;
+#   ray 2              --engine ray, a local Ray with 2 CPUs started (and ended) by the sweep;
+#   ray 2 (cluster)    --engine ray --address on a Ray head with 2 CPUs already running
+#                      (`ray start --head`, started by this script before and stopped after).
+# Printed per case: wall time and runs per minute; the steady rate, from the times the
+# points' result.json were written (from the second result of each worker/CPU on, so the
+# start-up and each worker's first run are out); the fixed cost, wall minus runs at the
+# steady rate (start-up, first imports, shut-down); the overheads against `local 2`; the
+# peak resident memory of one worker process (sampled every 0.1 s).
 #
-#   python/bench_sweep.sh [POINTS]     (default 20 points x 2 controllers = 40 runs)
+#   python/bench_sweep.sh [POINTS]     (default 100 points x 2 controllers = 200 runs)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-points="${1:-20}"
+points="${1:-100}"
 bin=target/release/millsim
+ray=.venv/bin/ray
 [ -x "$bin" ] || cargo build --release
+[ -x "$ray" ] || { echo "bench_sweep: Ray is missing: run python/setup.sh --ray" >&2; exit 1; }
 dir="$(mktemp -d /tmp/millsim-bench-sweep.XXXXXX)"
-trap 'rm -rf "$dir"' EXIT
-list="$(seq -s, 1 "$points")"
+cluster=no
+cleanup() {
+    [ "$cluster" = yes ] && "$ray" stop >/dev/null 2>&1 || true
+    rm -rf "$dir"
+}
+trap cleanup EXIT
+export RAY_USAGE_STATS_ENABLED=0
 cat >"$dir/spec.toml" <<SPEC
 [sweep]
 name = "bench"
@@ -21,7 +36,7 @@ controllers = ["idpd", "idpd-hc"]
 timing.duration_s = 1.0
 [grid]
 # Every point computes: the control period only changes when U is recomputed.
-timing.control_period_steps = [$list]
+timing.control_period_steps = [$(seq -s, 1 "$points")]
 SPEC
 runs=$((points * 2))
 peak_rss() { # the largest RSS (kB) of a process matching $1 until the file $2 exists
@@ -34,20 +49,44 @@ peak_rss() { # the largest RSS (kB) of a process matching $1 until the file $2 e
     done
     echo "$peak"
 }
-printf '%-22s %8s %10s %14s %16s\n' engine runs wall_s runs_per_min worker_peak_MB
-for case in "local 1" "local 2" "ray 2"; do
+steady_rate() { # runs per minute between the ($2+1)-th and the last result.json under $1
+    find "$1/points" -name result.json -printf '%T@\n' | sort -n |
+        awk -v skip="$2" '{t[NR] = $1} END {k = skip + 1; printf "%.1f", 60 * (NR - k) / (t[NR] - t[k])}'
+}
+printf '%-18s %6s %8s %9s %12s %9s %11s %12s %9s\n' \
+    case runs wall_s runs/min steady/min fixed_s overhead steady_ovh worker_MB
+ref_wall="" ref_steady=""
+for case in "local 1" "local 2" "ray 2" "ray-cluster 2"; do
     set -- $case
+    engine=$1 jobs=$2 extra=()
+    if [ "$engine" = ray-cluster ]; then
+        "$ray" start --head --num-cpus="$jobs" --include-dashboard=false --disable-usage-stats \
+            >"$dir/ray-start.log" 2>&1
+        cluster=yes
+        engine=ray extra=(--address auto)
+    fi
     out="$dir/out-$1-$2"
     done_flag="$dir/done-$1-$2"
     pattern="sweep-worker"
-    [ "$1" = ray ] && pattern="ray::"
+    [ "$engine" = ray ] && pattern="ray::"
     peak_rss "$pattern" "$done_flag" >"$dir/rss-$1-$2" &
     start=$(date +%s.%N)
-    "$bin" sweep "$dir/spec.toml" --engine "$1" --jobs "$2" --out "$out" >/dev/null 2>&1
+    "$bin" sweep "$dir/spec.toml" --engine "$engine" --jobs "$jobs" "${extra[@]}" --out "$out" \
+        >"$dir/sweep-$1-$2.log" 2>&1 || { cat "$dir/sweep-$1-$2.log" >&2; exit 1; }
     end=$(date +%s.%N)
     touch "$done_flag"
     wait
     wall=$(echo "$end - $start" | bc -l)
-    printf '%-22s %8d %10.2f %14.1f %16.1f\n' "$1 --jobs $2" "$runs" "$wall" \
-        "$(echo "60 * $runs / $wall" | bc -l)" "$(echo "$(cat "$dir/rss-$1-$2") / 1024" | bc -l)"
+    steady=$(steady_rate "$out" "$jobs")
+    fixed=$(echo "$wall - 60 * $runs / $steady" | bc -l)
+    if [ "$1 $2" = "local 2" ]; then ref_wall=$wall ref_steady=$steady; fi
+    overhead="-" steady_overhead="-"
+    if [ -n "$ref_wall" ] && [ "$1 $2" != "local 2" ]; then
+        overhead=$(printf '%+.1f%%' "$(echo "100 * ($wall / $ref_wall - 1)" | bc -l)")
+        steady_overhead=$(printf '%+.1f%%' "$(echo "100 * ($ref_steady / $steady - 1)" | bc -l)")
+    fi
+    printf '%-18s %6d %8.2f %9.1f %12.1f %9.2f %11s %12s %9.1f\n' "$1 --jobs $2" "$runs" \
+        "$wall" "$(echo "60 * $runs / $wall" | bc -l)" "$steady" "$fixed" "$overhead" \
+        "$steady_overhead" "$(echo "$(cat "$dir/rss-$1-$2") / 1024" | bc -l)"
+    if [ "$cluster" = yes ]; then "$ray" stop >/dev/null 2>&1; cluster=no; fi
 done

@@ -116,11 +116,15 @@ fn a_killed_sweep_reruns_only_the_missing_points() {
     child.kill().unwrap();
     child.wait().unwrap();
     let before = rows(&out);
+    // The table may be up to a second behind the points' files (it is rewritten at most once
+    // a second): the rerun computes what has no result.json.
+    let finished = finished_points(&out);
     assert!(
-        before.len() < 24,
-        "killed before the end ({} rows)",
+        before.len() <= finished,
+        "{} rows, {finished} results",
         before.len()
     );
+    assert!(finished < 24, "killed before the end ({finished} finished)");
     // The table is whole: every row has every column.
     let columns = std::fs::read_to_string(&results)
         .unwrap()
@@ -140,9 +144,8 @@ fn a_killed_sweep_reruns_only_the_missing_points() {
     ]);
     assert!(rerun.status.success(), "{}", text(&rerun));
     let expected = format!(
-        "24 runs, {} computed now, {} finished before",
-        24 - before.len(),
-        before.len()
+        "24 runs, {} computed now, {finished} finished before",
+        24 - finished
     );
     assert!(
         text(&rerun).contains(&expected),
@@ -270,6 +273,15 @@ fn children_running(parent: u32, word: &str) -> Vec<i32> {
     pids
 }
 
+/// The points with a `result.json`.
+fn finished_points(out: &Path) -> usize {
+    std::fs::read_dir(out.join("points"))
+        .unwrap()
+        .flatten()
+        .filter(|p| p.path().join("result.json").is_file())
+        .count()
+}
+
 /// Every row of the table is a finished point: its `result.json` and `metrics.json` are
 /// there, the row has every column, and the table holds every point with a result.
 fn assert_consistent(out: &Path) {
@@ -290,12 +302,11 @@ fn assert_consistent(out: &Path) {
             row[0]
         );
     }
-    let results = std::fs::read_dir(out.join("points"))
-        .unwrap()
-        .flatten()
-        .filter(|p| p.path().join("result.json").is_file())
-        .count();
-    assert_eq!(results, table.len(), "every finished point is a row: {csv}");
+    assert_eq!(
+        finished_points(out),
+        table.len(),
+        "every finished point is a row: {csv}"
+    );
 }
 
 #[test]

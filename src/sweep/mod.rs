@@ -10,8 +10,9 @@
 //!   points; an `error` or `crashed` point is computed again.
 //! - The table (`DIR/results.csv`, `DIR/results.parquet`) is built by the parent from those
 //!   files alone, in the spec's order, so every engine and every resumption gives the same
-//!   rows. The CSV is rewritten whole after each finished point (a Ctrl-C or a kill leaves
-//!   a consistent table), the Parquet file and the plot at the end.
+//!   rows. The CSV is rewritten whole after the first finished point and then at most once a
+//!   second (a kill leaves a consistent table, at most a second behind the points' files; a
+//!   Ctrl-C and the end write it up to date), the Parquet file and the plot at the end.
 //! - A point whose scenario is refused, whose run fails or diverges, or whose worker dies, is
 //!   a row with its outcome and message; the sweep goes on.
 
@@ -302,6 +303,25 @@ fn draw(spec: &SweepSpec, table: &Table, path: &Path) -> Result<bool, Error> {
     Ok(true)
 }
 
+/// Hands the pending tasks to the workers that can take one now. A task a worker could not
+/// take (it has exited; its `Gone` event follows) stays first in the queue.
+fn feed(pool: &mut engine::Pool, pending: &mut VecDeque<usize>, entries: &[Entry]) {
+    while let (Some(w), Some(&k)) = (pool.free(), pending.front()) {
+        pending.pop_front();
+        let Some(task) = &entries[k].task else {
+            continue;
+        };
+        if !pool.send(w, task) {
+            pending.push_front(k);
+        }
+    }
+}
+
+/// How often the table is rewritten while a sweep runs: rewriting it whole after every point
+/// would cost O(points^2) bytes over a long sweep. It is whole at any moment, and at most this
+/// far behind the points' `result.json` files (the end of the sweep and a Ctrl-C write it).
+const TABLE_INTERVAL: Duration = Duration::from_secs(1);
+
 fn write_csv(out: &Path, table: &Table) -> Result<PathBuf, Error> {
     let path = out.join("results.csv");
     crate::output::write_file(&path, table.csv().as_bytes())?;
@@ -354,22 +374,14 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
         let by_id = |entries: &[Entry], id: &str| entries.iter().position(|e| e.id == id);
         // Set when the engine itself failed: the sweep stops, what it finished stays.
         let mut engine_failure: Option<String> = None;
+        let mut table_written: Option<std::time::Instant> = None;
         loop {
             if !interrupted && flag.load(std::sync::atomic::Ordering::SeqCst) {
                 interrupted = true;
                 pool.interrupt();
             }
             if !interrupted {
-                while let (Some(w), Some(&k)) = (pool.free(), pending.front()) {
-                    pending.pop_front();
-                    let Some(task) = &entries[k].task else {
-                        continue;
-                    };
-                    if !pool.send(w, task) {
-                        // That worker has exited (its Gone event follows): another takes it.
-                        pending.push_front(k);
-                    }
-                }
+                feed(&mut pool, &mut pending, &entries);
             }
             if pool.in_flight() == 0 && (interrupted || pending.is_empty()) {
                 break;
@@ -386,6 +398,10 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                 None => continue,
                 Some(engine::Event::Result(w, result)) => {
                     pool.answered(w, &result.id);
+                    // The worker's next task before the bookkeeping: it does not wait for it.
+                    if !interrupted {
+                        feed(&mut pool, &mut pending, &entries);
+                    }
                     vec![result]
                 }
                 Some(engine::Event::Gone(w)) => match pool.gone(w, &out, !interrupted) {
@@ -438,7 +454,10 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                 attach_metrics(&out, &mut entries[k]);
                 computed += 1;
                 bar.inc(1);
-                write_csv(&out, &table_of(&spec, &entries))?;
+                if table_written.is_none_or(|t| t.elapsed() >= TABLE_INTERVAL) {
+                    write_csv(&out, &table_of(&spec, &entries))?;
+                    table_written = Some(std::time::Instant::now());
+                }
             }
             if engine_failure.is_some() {
                 break;
