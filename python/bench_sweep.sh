@@ -9,12 +9,17 @@
 # points' result.json were written (from the second result of each worker/CPU on, so the
 # start-up and each worker's first run are out); the fixed cost, wall minus runs at the
 # steady rate (start-up, first imports, shut-down); the overheads against `local 2`; the
-# peak resident memory of one worker process (sampled every 0.1 s).
+# peak resident memory of one worker process (sampled every 0.1 s). Overheads are against
+# `local 2`: of the wall time, and of the steady rate (the per-point cost).
 #
-#   python/bench_sweep.sh [POINTS]     (default 100 points x 2 controllers = 200 runs)
+# Each case runs REPEATS times, the cases interleaved (this machine is shared and its speed
+# drifts over minutes), and the table shows medians.
+#
+#   python/bench_sweep.sh [POINTS [REPEATS]]   (default 100 points x 2 controllers, 3 repeats)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 points="${1:-100}"
+repeats="${2:-3}"
 bin=target/release/millsim
 ray=.venv/bin/ray
 [ -x "$bin" ] || cargo build --release
@@ -53,40 +58,64 @@ steady_rate() { # runs per minute between the ($2+1)-th and the last result.json
     find "$1/points" -name result.json -printf '%T@\n' | sort -n |
         awk -v skip="$2" '{t[NR] = $1} END {k = skip + 1; printf "%.1f", 60 * (NR - k) / (t[NR] - t[k])}'
 }
-printf '%-18s %6s %8s %9s %12s %9s %11s %12s %9s\n' \
-    case runs wall_s runs/min steady/min fixed_s overhead steady_ovh worker_MB
-ref_wall="" ref_steady=""
-for case in "local 1" "local 2" "ray 2" "ray-cluster 2"; do
+cases=("local 1" "local 2" "ray 2" "ray-cluster 2")
+rows="$dir/rows.txt"
+: >"$rows"
+for repeat in $(seq 1 "$repeats"); do
+    for case in "${cases[@]}"; do
+        set -- $case
+        engine=$1 jobs=$2 extra=()
+        if [ "$engine" = ray-cluster ]; then
+            # Its workers take the environment of `ray start`: single-threaded OpenBLAS, as
+            # the local pool's workers and a local Ray's (src/run/signals.rs).
+            OPENBLAS_NUM_THREADS=1 "$ray" start --head --num-cpus="$jobs" \
+                --include-dashboard=false --disable-usage-stats >"$dir/ray-start.log" 2>&1
+            cluster=yes
+            engine=ray extra=(--address auto)
+        fi
+        tag="$1-$2-$repeat"
+        out="$dir/out-$tag"
+        pattern="sweep-worker"
+        [ "$engine" = ray ] && pattern="ray::"
+        peak_rss "$pattern" "$dir/done-$tag" >"$dir/rss-$tag" &
+        start=$(date +%s.%N)
+        "$bin" sweep "$dir/spec.toml" --engine "$engine" --jobs "$jobs" "${extra[@]}" \
+            --out "$out" >"$dir/sweep-$tag.log" 2>&1 || { cat "$dir/sweep-$tag.log" >&2; exit 1; }
+        end=$(date +%s.%N)
+        touch "$dir/done-$tag"
+        wait
+        if [ "$cluster" = yes ]; then "$ray" stop >/dev/null 2>&1; cluster=no; fi
+        wall=$(echo "$end - $start" | bc -l)
+        steady=$(steady_rate "$out" "$jobs")
+        echo "$1 $2 $repeat $wall $steady $(cat "$dir/rss-$tag")" >>"$rows"
+        rm -rf "$out"
+    done
+done
+echo "$points points x 2 controllers = $runs runs of 1 s without logs; $repeats repeats, cases interleaved"
+printf '%-22s %8s %9s %11s %8s %9s %11s %10s\n' \
+    case wall_s runs/min steady/min fixed_s overhead steady_ovh worker_MB
+median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'; }
+ref_wall=$(awk '$1 == "local" && $2 == 2 {print $4}' "$rows" | median)
+ref_steady=$(awk '$1 == "local" && $2 == 2 {print $5}' "$rows" | median)
+for case in "${cases[@]}"; do
     set -- $case
-    engine=$1 jobs=$2 extra=()
-    if [ "$engine" = ray-cluster ]; then
-        "$ray" start --head --num-cpus="$jobs" --include-dashboard=false --disable-usage-stats \
-            >"$dir/ray-start.log" 2>&1
-        cluster=yes
-        engine=ray extra=(--address auto)
-    fi
-    out="$dir/out-$1-$2"
-    done_flag="$dir/done-$1-$2"
-    pattern="sweep-worker"
-    [ "$engine" = ray ] && pattern="ray::"
-    peak_rss "$pattern" "$done_flag" >"$dir/rss-$1-$2" &
-    start=$(date +%s.%N)
-    "$bin" sweep "$dir/spec.toml" --engine "$engine" --jobs "$jobs" "${extra[@]}" --out "$out" \
-        >"$dir/sweep-$1-$2.log" 2>&1 || { cat "$dir/sweep-$1-$2.log" >&2; exit 1; }
-    end=$(date +%s.%N)
-    touch "$done_flag"
-    wait
-    wall=$(echo "$end - $start" | bc -l)
-    steady=$(steady_rate "$out" "$jobs")
+    wall=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $4}' "$rows" | median)
+    steady=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $5}' "$rows" | median)
+    rss=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $6}' "$rows" | sort -g | tail -1)
     fixed=$(echo "$wall - 60 * $runs / $steady" | bc -l)
-    if [ "$1 $2" = "local 2" ]; then ref_wall=$wall ref_steady=$steady; fi
     overhead="-" steady_overhead="-"
-    if [ -n "$ref_wall" ] && [ "$1 $2" != "local 2" ]; then
+    if [ "$1 $2" != "local 2" ] && [ "$1" != local ]; then
         overhead=$(printf '%+.1f%%' "$(echo "100 * ($wall / $ref_wall - 1)" | bc -l)")
         steady_overhead=$(printf '%+.1f%%' "$(echo "100 * ($ref_steady / $steady - 1)" | bc -l)")
     fi
-    printf '%-18s %6d %8.2f %9.1f %12.1f %9.2f %11s %12s %9.1f\n' "$1 --jobs $2" "$runs" \
-        "$wall" "$(echo "60 * $runs / $wall" | bc -l)" "$steady" "$fixed" "$overhead" \
-        "$steady_overhead" "$(echo "$(cat "$dir/rss-$1-$2") / 1024" | bc -l)"
-    if [ "$cluster" = yes ]; then "$ray" stop >/dev/null 2>&1; cluster=no; fi
+    printf '%-22s %8.2f %9.1f %11.1f %8.2f %9s %11s %10.1f\n' "$1 --jobs $2" "$wall" \
+        "$(echo "60 * $runs / $wall" | bc -l)" "$steady" "$fixed" "$overhead" \
+        "$steady_overhead" "$(echo "$rss / 1024" | bc -l)"
 done
+one=$(awk '$1 == "local" && $2 == 1 {print $4}' "$rows" | median)
+printf 'local --jobs 2 against --jobs 1: %.2fx the runs per minute (wall), %.2fx (steady)\n' \
+    "$(echo "$one / $ref_wall" | bc -l)" \
+    "$(echo "$ref_steady / $(awk '$1 == "local" && $2 == 1 {print $5}' "$rows" | median)" | bc -l)"
+echo "medians over the repeats; worker_MB: the largest peak RSS of one worker process"
+echo "each repeat (case jobs repeat wall_s steady_runs_per_min worker_peak_kB):"
+cat "$rows"

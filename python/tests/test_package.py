@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -153,3 +154,47 @@ def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
     fresh = cli("sweep", str(spec), "--out", str(tmp_path / "fresh"))
     assert fresh.returncode == 0, fresh.stdout + fresh.stderr
     assert table.read_text() == (tmp_path / "fresh" / "results.csv").read_text()
+
+
+def test_the_example_script_runs(tmp_path):
+    done = subprocess.run([sys.executable, str(REPO / "examples" / "python_run.py")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert any(line.startswith("idpd-hc  tool rms") for line in lines), done.stdout
+    table = lines[lines.index("coefficient scale   idpd [mm]   idpd-hc [mm]") + 1:]
+    assert [float(line.split()[0]) for line in table] == [0.5, 1.0, 1.5], done.stdout
+    # IDPD-HC does not read the coefficients: its error is the same at every scale.
+    assert len({line.split()[2] for line in table}) == 1, done.stdout
+
+
+def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
+    pytest.importorskip("ray")
+    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 31)))
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while not (table.is_file() and len(table.read_text().splitlines()) >= 4):
+        assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
+        time.sleep(0.02)
+    actors = subprocess.run(["pgrep", "-f", "ray::Runner"], capture_output=True, text=True)
+    pids = [int(p) for p in actors.stdout.split()]
+    assert pids, "no Ray actor process found"
+    os.kill(pids[0], signal.SIGKILL)
+    stdout, stderr = sweep.communicate(timeout=300)
+    assert sweep.returncode == 0, stdout + stderr
+    rows = table.read_text().splitlines()[1:]
+    assert len(rows) == 60
+    outcomes = [next(o for o in ("completed", "crashed") if f",{o}," in row) for row in rows]
+    # The run the actor held crashed; the call queued behind it ran on the restarted actor.
+    assert outcomes.count("crashed") <= 1, rows
+    rerun = cli("sweep", str(spec), "--out", str(out))
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    crashed = outcomes.count("crashed")
+    if crashed:
+        message = next(row for row in rows if ",crashed," in row)
+        assert "the Ray actor died during this run" in message, message
+    assert f"{crashed} computed now, {60 - crashed} finished before" in rerun.stdout
