@@ -198,3 +198,25 @@ def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
         message = next(row for row in rows if ",crashed," in row)
         assert "the Ray actor died during this run" in message, message
     assert f"{crashed} computed now, {60 - crashed} finished before" in rerun.stdout
+
+
+def test_the_notebook_runs_headless(tmp_path):
+    import nbclient
+    import nbformat
+
+    notebook = nbformat.read(REPO / "examples" / "python_study.ipynb", as_version=4)
+    client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3",
+                                     resources={"metadata": {"path": str(tmp_path)}})
+    client.execute()  # raises CellExecutionError naming the cell on any error
+    outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "idpd-hc  tool rms" in text, text
+    assert any("image/png" in o.get("data", {}) for o in outputs), "Fig. 7 is not shown"
+    assert (tmp_path / "fig7.png").is_file()
+    table = text[text.index("scale   idpd [mm]   idpd-hc [mm]"):].splitlines()[1:]
+    assert [float(line.split()[0]) for line in table] == [0.5, 0.75, 1.0, 1.25, 1.5], text
+    # IDPD-HC does not read the coefficients: the same error at every scale.
+    assert len({line.split()[2] for line in table}) == 1, text
+    # IDPD's error grows as its coefficients leave the plant's (scale 1).
+    idpd = [float(line.split()[1]) for line in table]
+    assert idpd[2] == min(idpd), text
