@@ -16,6 +16,7 @@
 # drifts over minutes), and the table shows medians.
 #
 #   python/bench_sweep.sh [POINTS [REPEATS]]   (default 100 points x 2 controllers, 3 repeats)
+#   CASES="local 2,ray 2" python/bench_sweep.sh 1200 2    (some cases only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 points="${1:-100}"
@@ -58,7 +59,10 @@ steady_rate() { # runs per minute between the ($2+1)-th and the last result.json
     find "$1/points" -name result.json -printf '%T@\n' | sort -n |
         awk -v skip="$2" '{t[NR] = $1} END {k = skip + 1; printf "%.1f", 60 * (NR - k) / (t[NR] - t[k])}'
 }
-cases=("local 1" "local 2" "ray 2" "ray-cluster 2")
+# CASES (environment) picks some of them, e.g. CASES="local 2,ray 2"; `local 2` is the
+# reference of the overheads and is always run.
+IFS=, read -r -a cases <<<"${CASES:-local 1,local 2,ray 2,ray-cluster 2}"
+[[ " ${cases[*]} " == *" local 2 "* ]] || cases=("local 2" "${cases[@]}")
 rows="$dir/rows.txt"
 : >"$rows"
 for repeat in $(seq 1 "$repeats"); do
@@ -112,10 +116,12 @@ for case in "${cases[@]}"; do
         "$(echo "60 * $runs / $wall" | bc -l)" "$steady" "$fixed" "$overhead" \
         "$steady_overhead" "$(echo "$rss / 1024" | bc -l)"
 done
-one=$(awk '$1 == "local" && $2 == 1 {print $4}' "$rows" | median)
-printf 'local --jobs 2 against --jobs 1: %.2fx the runs per minute (wall), %.2fx (steady)\n' \
-    "$(echo "$one / $ref_wall" | bc -l)" \
-    "$(echo "$ref_steady / $(awk '$1 == "local" && $2 == 1 {print $5}' "$rows" | median)" | bc -l)"
+if grep -q '^local 1 ' "$rows"; then
+    one=$(awk '$1 == "local" && $2 == 1 {print $4}' "$rows" | median)
+    printf 'local --jobs 2 against --jobs 1: %.2fx the runs per minute (wall), %.2fx (steady)\n' \
+        "$(echo "$one / $ref_wall" | bc -l)" \
+        "$(echo "$ref_steady / $(awk '$1 == "local" && $2 == 1 {print $5}' "$rows" | median)" | bc -l)"
+fi
 echo "medians over the repeats; worker_MB: the largest peak RSS of one worker process"
 echo "each repeat (case jobs repeat wall_s steady_runs_per_min worker_peak_kB):"
 cat "$rows"
