@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Scaling figures of `millsim sweep` (figures, not a test): one sweep of 1 s runs without logs
-# (POINTS control periods x idpd, idpd-hc), each case on a fresh --out:
+# (POINTS coefficient scales x idpd, idpd-hc), each case on a fresh --out:
 #   local 1 / local 2  the local pool with 1 and 2 worker processes;
 #   ray 2              --engine ray, a local Ray with 2 CPUs started (and ended) by the sweep;
 #   ray 2 (cluster)    --engine ray --address on a Ray head with 2 CPUs already running
@@ -41,8 +41,12 @@ controllers = ["idpd", "idpd-hc"]
 [set]
 timing.duration_s = 1.0
 [grid]
-# Every point computes: the control period only changes when U is recomputed.
-timing.control_period_steps = [$(seq -s, 1 "$points")]
+# Every point is a whole 1 s run of the same cost: the controllers' coefficients scaled by
+# 0.95 to 1.05 (each completes; a grid of control periods would make the long periods
+# diverge within 0.13 s, short runs that are not the sweep this measures).
+controller.coefficient_scale = [$(awk -v n="$points" 'BEGIN {
+    for (k = 0; k < n; k++) printf "%s%.6f", (k ? ", " : ""), 0.95 + (n > 1 ? 0.1 * k / (n - 1) : 0)
+}')]
 SPEC
 runs=$((points * 2))
 peak_rss() { # the largest RSS (kB) of a process matching $1 until the file $2 exists
@@ -90,6 +94,11 @@ for repeat in $(seq 1 "$repeats"); do
         wait
         if [ "$cluster" = yes ]; then "$ray" stop >/dev/null 2>&1; cluster=no; fi
         wall=$(echo "$end - $start" | bc -l)
+        not_completed=$(grep -vc ',completed,' "$out/results.csv" || true)
+        [ "$not_completed" -eq 1 ] || {   # the header line
+            echo "bench_sweep: $((not_completed - 1)) runs did not complete in $out" >&2
+            exit 1
+        }
         steady=$(steady_rate "$out" "$jobs")
         echo "$1 $2 $repeat $wall $steady $(cat "$dir/rss-$tag")" >>"$rows"
         rm -rf "$out"
