@@ -69,7 +69,8 @@ def main() -> int:
     # One actor per cluster CPU, each a worker process that keeps its interpreter, mujoco and
     # millsim imported, as a local worker does. Each holds up to DEPTH calls: an actor runs its
     # calls in order, so its next run is already there when one ends (plain tasks waited for a
-    # round trip through this driver between runs: about 8% of a 1 s run here, measured).
+    # round trip through this driver between runs: 7-9% per run here, measured on a sweep
+    # half of whose runs diverged early, not again on whole runs).
     # No task events: Ray would record each call's life for its dashboard and state API, which
     # cost about 7% of the sweep's wall time here (200 runs of 1 s, measured three times).
     @ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=0, enable_task_events=False)
