@@ -94,25 +94,8 @@ fn a_killed_sweep_reruns_only_the_missing_points() {
     // 12 points x 2 controllers, one worker: long enough to be killed midway.
     let spec = spec(&dir, "1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12", "");
     let out = dir.join("out");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_millsim"))
-        .args([
-            "sweep",
-            spec.to_str().unwrap(),
-            "--jobs",
-            "1",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = sweep_until(&spec, &out, "1", 3);
     let results = out.join("results.csv");
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    while !(results.is_file() && rows(&out).len() >= 3) {
-        assert!(std::time::Instant::now() < deadline, "no rows after 120 s");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
     child.kill().unwrap();
     child.wait().unwrap();
     let before = rows(&out);

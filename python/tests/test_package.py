@@ -77,14 +77,19 @@ def test_refusals_name_the_key(tmp_path):
         millsim.run(controller="pid", out=tmp_path)
 
 
-def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
-    pytest.importorskip("ray")
+def grid_spec(tmp_path: Path, periods: str) -> Path:
     spec = tmp_path / "spec.toml"
     spec.write_text(
         f'[sweep]\nscenario = "{REPO / "models/paper_scenario.toml"}"\ncontrollers = ["idpd", "idpd-hc"]\n'
         "[set]\ntiming.duration_s = 0.2\ntiming.transient_s = 0.05\n"
-        "[grid]\ntiming.control_period_steps = [1, 5]\n"
+        f"[grid]\ntiming.control_period_steps = [{periods}]\n"
     )
+    return spec
+
+
+def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
+    pytest.importorskip("ray")
+    spec = grid_spec(tmp_path, "1, 5")
     tables = {}
     for engine in ("local", "ray"):
         out = tmp_path / engine
@@ -95,14 +100,18 @@ def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
     assert len(tables["local"].splitlines()) == 5
 
 
-def grid_spec(tmp_path: Path, periods: str) -> Path:
-    spec = tmp_path / "spec.toml"
-    spec.write_text(
-        f'[sweep]\nscenario = "{REPO / "models/paper_scenario.toml"}"\ncontrollers = ["idpd", "idpd-hc"]\n'
-        "[set]\ntiming.duration_s = 0.2\ntiming.transient_s = 0.05\n"
-        f"[grid]\ntiming.control_period_steps = [{periods}]\n"
-    )
-    return spec
+def ray_sweep_until(spec: Path, out: Path, rows: int) -> subprocess.Popen:
+    """A `millsim sweep --engine ray --jobs 2` of `spec` into `out`, once its table holds
+    at least `rows` rows."""
+    sweep = subprocess.Popen(
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while not (table.is_file() and len(table.read_text().splitlines()) > rows):
+        assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
+        time.sleep(0.02)
+    return sweep
 
 
 def test_a_ray_sweep_that_cannot_join_its_cluster_says_so_in_one_line(tmp_path):
@@ -128,14 +137,8 @@ def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
     pytest.importorskip("ray")
     spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 41)))
     out = tmp_path / "out"
-    sweep = subprocess.Popen(
-        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sweep = ray_sweep_until(spec, out, rows=3)
     table = out / "results.csv"
-    deadline = time.monotonic() + 120
-    while not (table.is_file() and len(table.read_text().splitlines()) >= 4):
-        assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
-        time.sleep(0.02)
     sweep.send_signal(signal.SIGINT)
     stdout, stderr = sweep.communicate(timeout=120)
     assert sweep.returncode == 130, stdout + stderr
@@ -172,14 +175,8 @@ def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
     pytest.importorskip("ray")
     spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 31)))
     out = tmp_path / "out"
-    sweep = subprocess.Popen(
-        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sweep = ray_sweep_until(spec, out, rows=3)
     table = out / "results.csv"
-    deadline = time.monotonic() + 120
-    while not (table.is_file() and len(table.read_text().splitlines()) >= 4):
-        assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
-        time.sleep(0.02)
     actors = subprocess.run(["pgrep", "-f", "ray::Runner"], capture_output=True, text=True)
     pids = [int(p) for p in actors.stdout.split()]
     assert pids, "no Ray actor process found"

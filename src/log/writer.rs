@@ -629,6 +629,23 @@ fn fill(dst: &mut Vec<f64>, src: &[f64]) {
     dst.extend_from_slice(src);
 }
 
+/// `dst` = `minuend` - `subtrahend`, element by element (a joint error), reusing `dst`.
+fn fill_difference(dst: &mut Vec<f64>, minuend: &[f64], subtrahend: &[f64]) {
+    dst.clear();
+    dst.extend(minuend.iter().zip(subtrahend).map(|(a, b)| a - b));
+}
+
+/// The tool's pose errors (desired against actual), in both the full and the lean record.
+fn fill_tool_errors(t: &mut proto::Tool, s: &StepSample) {
+    let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
+    t.position_error =
+        vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
+    t.position_error_norm = position_error;
+    t.orientation_error =
+        vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
+    t.orientation_error_angle = orientation_error;
+}
+
 fn vector(v: &Vector3<f64>) -> Option<proto::Vector3> {
     Some(proto::Vector3 {
         x: v.x,
@@ -1124,19 +1141,11 @@ fn full_step(m: &mut proto::Step, s: &StepSample) {
         fill(&mut j.position, s.block(Block::Q));
         fill(&mut j.velocity, s.block(Block::Qd));
         fill(&mut j.acceleration, s.block(Block::Qdd));
-        j.error.clear();
-        j.error.extend(
-            s.block(Block::QDesired)
-                .iter()
-                .zip(s.block(Block::Q))
-                .map(|(d, q)| d - q),
-        );
-        j.error_rate.clear();
-        j.error_rate.extend(
-            s.block(Block::QdDesired)
-                .iter()
-                .zip(s.block(Block::Qd))
-                .map(|(d, v)| d - v),
+        fill_difference(&mut j.error, s.block(Block::QDesired), s.block(Block::Q));
+        fill_difference(
+            &mut j.error_rate,
+            s.block(Block::QdDesired),
+            s.block(Block::Qd),
         );
         if s.has_measured {
             let n = s.dof();
@@ -1178,13 +1187,7 @@ fn full_step(m: &mut proto::Step, s: &StepSample) {
     if let Some(t) = m.tool.as_mut() {
         t.actual = pose(&s.tool_actual);
         t.desired = pose(&s.tool_desired);
-        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
-        t.position_error =
-            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
-        t.position_error_norm = position_error;
-        t.orientation_error =
-            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
-        t.orientation_error_angle = orientation_error;
+        fill_tool_errors(t, s);
     }
 }
 
@@ -1194,13 +1197,7 @@ fn full_step(m: &mut proto::Step, s: &StepSample) {
 fn lean_step(m: &mut proto::Step, s: &StepSample) {
     if let Some(j) = m.joints.as_mut() {
         fill(&mut j.position, s.block(Block::Q));
-        j.error.clear();
-        j.error.extend(
-            s.block(Block::QDesired)
-                .iter()
-                .zip(s.block(Block::Q))
-                .map(|(d, q)| d - q),
-        );
+        fill_difference(&mut j.error, s.block(Block::QDesired), s.block(Block::Q));
     }
     if let Some(c) = m.control.as_mut() {
         fill(&mut c.torque, s.block(Block::Torque));
@@ -1215,14 +1212,8 @@ fn lean_step(m: &mut proto::Step, s: &StepSample) {
         fill(&mut k.load, s.block(Block::TrueLoad));
     }
     if let Some(t) = m.tool.as_mut() {
-        // The same numbers `full_step` writes, from the same function.
-        let (position_error, orientation_error) = tool_pose_errors(&s.tool_actual, &s.tool_desired);
-        t.position_error =
-            vector(&(s.tool_desired.translation.vector - s.tool_actual.translation.vector));
-        t.position_error_norm = position_error;
-        t.orientation_error =
-            vector(&(s.tool_actual.rotation * s.tool_desired.rotation.inverse()).scaled_axis());
-        t.orientation_error_angle = orientation_error;
+        // The same numbers `full_step` writes.
+        fill_tool_errors(t, s);
     }
 }
 

@@ -250,12 +250,11 @@ impl Pool {
     /// Why the workers exited, from their logs' last lines (for the error that ends a
     /// sweep without workers).
     pub fn exit_reasons(&self) -> String {
-        let mut reasons: Vec<String> = self
+        let reasons: Vec<String> = self
             .workers
             .iter()
             .filter_map(|w| last_line(&w.log).map(|l| format!("{}: {l}", w.log.display())))
             .collect();
-        reasons.dedup();
         if reasons.is_empty() {
             "they wrote nothing to their logs".to_string()
         } else {
