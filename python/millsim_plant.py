@@ -110,6 +110,77 @@ def load_urdf(path: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return model, mujoco.MjData(model)
 
 
+def load_urdf_plant(path: str, mount: dict[str, Any]) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The closed-loop plant of a URDF robot: the URDF compiled by MuJoCo's own URDF parser
+    (geometry stripped, every link a body, as load_urdf), then, through mujoco.MjSpec, what
+    the loop needs mounted on it; returns (model, data) compiled from that spec.
+
+    `mount` keys: tool_link (body the tool is fixed to), site_name, site_pos (m) and site_quat
+    (w, x, y, z) of the tool tip in that body's frame, joints (the moving joints in the
+    controllers' dof order: one motor each, gear 1, named like the joint), torque_limits
+    (True: each motor saturates at the joint's URDF effort, which MuJoCo's import puts in the
+    joint's actuatorfrcrange; False: no saturation), timestep (s), gravity (m/s^2), scene
+    (visual-only boxes: name, pos, quat, size as half extents, rgba) and record (a path where
+    the spec is written as MJCF for the user to read; MuJoCo writes 6 significant digits
+    there, so the plant is the compiled spec, never that file read back).
+
+    Euler integrator, as the emitted MJCF of the Table 1 robot. ModelRefused (one line naming
+    the link or joint) when MuJoCo refuses the URDF or the mounted spec.
+    """
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    try:
+        spec = mujoco.MjSpec.from_string(urdf_for_dynamics(text))
+    except ValueError as error:
+        raise ModelRefused(mujoco_refusal(str(error), urdf_text=text)) from None
+    tool = spec.body(mount["tool_link"])
+    if tool is None:
+        raise ModelRefused(f"MuJoCo's import has no body for the tool link '{mount['tool_link']}'")
+    tool.add_site(
+        name=mount["site_name"],
+        pos=[float(x) for x in mount["site_pos"]],
+        quat=[float(x) for x in mount["site_quat"]],
+        size=[0.004, 0.004, 0.004],
+        rgba=[0.9, 0.1, 0.1, 1.0],
+        group=2,
+    )
+    limited = bool(mount["torque_limits"])
+    for name in mount["joints"]:
+        joint = spec.joint(name)
+        if joint is None:
+            raise ModelRefused(f"MuJoCo's import has no joint '{name}'")
+        if not limited:
+            joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        motor = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor.gainprm[0] = 1.0
+        motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        motor.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for box in mount["scene"]:
+        spec.worldbody.add_geom(
+            name=box["name"],
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[float(x) for x in box["pos"]],
+            quat=[float(x) for x in box["quat"]],
+            size=[float(x) for x in box["size"]],
+            rgba=[float(x) for x in box["rgba"]],
+            contype=0,
+            conaffinity=0,
+            group=1,
+        )
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.timestep = float(mount["timestep"])
+    spec.option.gravity = [float(x) for x in mount["gravity"]]
+    try:
+        model = spec.compile()
+    except ValueError as error:
+        raise ModelRefused(mujoco_refusal(str(error), urdf_text=text)) from None
+    record = mount.get("record")
+    if record:
+        with open(record, "w", encoding="utf-8") as f:
+            f.write(spec.to_xml())
+    return model, mujoco.MjData(model)
+
+
 # MuJoCo's compiler names the object at fault on a line of its own (mjCError in MuJoCo's
 # user_objects.cc): "Element name '<name>', id <id>" with ", <info>" (e.g. "line 12") when
 # the object came from an XML file. Its XML reader says "Element '<tag>', line <n>".

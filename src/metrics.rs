@@ -41,6 +41,24 @@ pub struct RunMetrics {
     /// IDPD-HC self-check: max over steps of |Q_reconstructed(k-1) - Q_applied(k-1)|_inf /
     /// max(|Q_applied(k-1)|_inf, 1 N*m); `None` for a controller that does not reconstruct.
     pub reconstruction_rel_error_max: Option<f64>,
+    /// For a robot whose joints state an effort limit (a URDF arm): the commanded torques
+    /// over it. Absent for the robot file's arm, which states none. Counted by the run from
+    /// U; a log does not recompute it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effort_limits: Option<EffortLimits>,
+}
+
+/// Commanded joint torques against the joints' effort limits, the whole run.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct EffortLimits {
+    /// Per joint: the limit, N*m (`None`: the joint states none).
+    pub limit_nm: Vec<Option<f64>>,
+    /// Per joint: steps whose |U_i| exceeded the limit.
+    pub steps_over: Vec<usize>,
+    /// Largest |U_i| / limit_i over joints and steps, and where.
+    pub worst_ratio: f64,
+    pub worst_joint: String,
+    pub worst_time_s: f64,
 }
 
 /// One step's errors, as the loop hands them to the accumulator.
@@ -165,6 +183,7 @@ impl MetricsAccumulator {
             wrench_force_error_rms_n: rms(self.force_sq, after),
             wrench_moment_error_rms_nm: rms(self.moment_sq, after),
             reconstruction_rel_error_max: self.reconstruction_max,
+            effort_limits: None,
         }
     }
 }

@@ -36,6 +36,8 @@ pub fn is_nominal(plant: &PlantSection) -> bool {
         armature_kg_m2,
         joint_stiffness_nm_per_rad,
         joint_spring_damping_nms_per_rad,
+        // Not a mismatch: how the plant's motors saturate.
+        torque_limits: _,
     } = plant;
     mass_scale.is_none()
         && com_scale.is_none()

@@ -3,7 +3,8 @@
 
 use crate::crosscheck::compare::rotation_angle;
 use crate::lockstep::{StepRecord, StepSink};
-use crate::metrics::{MetricsAccumulator, StepErrors};
+use crate::metrics::{EffortLimits, MetricsAccumulator, StepErrors};
+use crate::model::RobotModel;
 use nalgebra::Isometry3;
 
 /// The tool errors the metrics take: `|p_actual - p_desired|`, m, and the angle of
@@ -115,6 +116,63 @@ impl StepSink for ProgressSink {
     fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
         if step.step % self.every == 0 {
             self.bar.set_position(step.step as u64);
+        }
+        Ok(())
+    }
+}
+
+/// Counts the commanded torques over the joints' effort limits ([`EffortLimits`]).
+pub struct EffortLimitSink {
+    names: Vec<String>,
+    limits: Vec<Option<f64>>,
+    steps_over: Vec<usize>,
+    worst: (f64, usize, f64),
+}
+
+impl EffortLimitSink {
+    /// `None` when no joint of `model` states an effort limit.
+    pub fn new(model: &RobotModel) -> Option<Self> {
+        let mut names = vec![String::new(); model.dof_count()];
+        let mut limits = vec![None; model.dof_count()];
+        for body in &model.bodies {
+            if let Some(dof) = body.dof {
+                names[dof] = body.joint.name.clone();
+                limits[dof] = body.joint.drive.effort;
+            }
+        }
+        limits.iter().any(Option::is_some).then(|| Self {
+            names,
+            steps_over: vec![0; limits.len()],
+            limits,
+            worst: (0.0, 0, 0.0),
+        })
+    }
+
+    pub fn finish(&self) -> EffortLimits {
+        let (ratio, joint, time) = self.worst;
+        EffortLimits {
+            limit_nm: self.limits.clone(),
+            steps_over: self.steps_over.clone(),
+            worst_ratio: ratio,
+            worst_joint: self.names.get(joint).cloned().unwrap_or_default(),
+            worst_time_s: time,
+        }
+    }
+}
+
+impl StepSink for EffortLimitSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        for (i, limit) in self.limits.iter().enumerate() {
+            let (Some(limit), Some(u)) = (limit, step.torque.get(i)) else {
+                continue;
+            };
+            let ratio = u.abs() / limit;
+            if ratio > 1.0 {
+                self.steps_over[i] += 1;
+            }
+            if ratio > self.worst.0 {
+                self.worst = (ratio, i, step.time);
+            }
         }
         Ok(())
     }

@@ -83,7 +83,7 @@ fn prepare(scenario: Option<&Path>, steps: usize, out: &Path) -> Result<Prepared
 
 /// One plant per bridge, loaded from the prepared MJCF.
 fn load_plant(prepared: &Prepared, bridge: Bridge) -> Result<MujocoPlant, Error> {
-    let mut plant = MujocoPlant::load_mjcf(&prepared.plant_mjcf)?;
+    let mut plant = prepared.load_plant()?;
     plant.set_timestep(prepared.scenario.timing.plant_dt_s)?;
     plant.set_bridge(bridge)?;
     Ok(plant)

@@ -45,6 +45,14 @@ pub struct ScenarioArgs {
     /// the named flags above win over it)
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<Setting>,
+    /// The arm: a URDF or xacro file (relative to the current directory) in place of the
+    /// robot file's; the process, tool and path stay (sets robot.file)
+    #[arg(long, value_name = "FILE")]
+    robot: Option<PathBuf>,
+    /// The link the spindle is fixed to on --robot [default: the deepest link] (sets
+    /// robot.tool_link)
+    #[arg(long, value_name = "LINK")]
+    tool_link: Option<String>,
     /// Output directory [default: logs/<scenario name>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -114,6 +122,29 @@ pub struct CompareArgs {
 }
 
 impl ScenarioArgs {
+    /// `--robot` and `--tool-link` as the settings they stand for, then `--set` (so that
+    /// `--set robot.tool_tip_mm=...` adds to the `[robot]` that `--robot` made).
+    fn settings(&self) -> Result<Vec<Setting>, Error> {
+        let mut settings = Vec::new();
+        if let Some(robot) = &self.robot {
+            let text = robot.to_string_lossy();
+            settings.push(
+                format!("robot.file={}", toml::Value::String(text.into_owned()))
+                    .parse()
+                    .map_err(Error::Usage)?,
+            );
+        }
+        if let Some(link) = &self.tool_link {
+            settings.push(
+                format!("robot.tool_link={}", toml::Value::String(link.clone()))
+                    .parse()
+                    .map_err(Error::Usage)?,
+            );
+        }
+        settings.extend(self.set.iter().cloned());
+        Ok(settings)
+    }
+
     /// The request these flags describe (one controller, no log, no plot).
     pub(super) fn request(&self) -> Result<RunRequest, Error> {
         Ok(RunRequest {
@@ -122,7 +153,7 @@ impl ScenarioArgs {
                     .clone()
                     .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENARIO)),
             ),
-            settings: self.set.clone(),
+            settings: self.settings()?,
             overrides: TimingOverrides {
                 duration_s: self.duration,
                 plant_dt_s: self.plant_dt,

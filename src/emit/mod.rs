@@ -417,6 +417,7 @@ mod tests {
                     limits_rad: None,
                 },
                 passive: JointPassive::default(),
+                drive: Default::default(),
             },
             inertia: RigidInertia {
                 mass: 1.0,

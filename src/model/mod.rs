@@ -19,6 +19,7 @@
 pub mod inertia;
 pub mod process;
 pub mod robot_file;
+pub mod urdf_arm;
 pub mod urdf_import;
 pub mod urdf_text;
 pub mod workcell;
@@ -57,11 +58,23 @@ pub struct JointPassive {
     pub armature: f64,
 }
 
+/// What the joint's drive may do, as a URDF `<limit>` states it (`None`: not stated). The
+/// position range lives in [`JointKind`]; these two are checked against the path (velocity)
+/// and counted in a run (effort), never part of the dynamics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DriveLimits {
+    /// Largest |q'|, rad/s (or m/s).
+    pub velocity: Option<f64>,
+    /// Largest |tau|, N*m (or N).
+    pub effort: Option<f64>,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
     pub name: String,
     pub kind: JointKind,
     pub passive: JointPassive,
+    pub drive: DriveLimits,
 }
 
 impl Joint {

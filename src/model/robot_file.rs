@@ -311,6 +311,7 @@ fn build_model(
                     friction: link.friction_nm,
                     armature: link.armature_kg_m2,
                 },
+                drive: Default::default(),
             },
             inertia: in_dh_frame.transformed(&joint_from_dh_frame),
             dof: None,

@@ -20,7 +20,7 @@
 //! independent), as in MuJoCo's URDF import.
 
 use super::inertia::{InertiaDefect, RigidInertia};
-use super::{Body, Frame, Joint, JointKind, JointPassive, ModelError, RobotModel};
+use super::{Body, DriveLimits, Frame, Joint, JointKind, JointPassive, ModelError, RobotModel};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::path::Path;
@@ -186,6 +186,7 @@ pub fn import(
             name: format!("{root}_to_world"),
             kind: JointKind::Fixed,
             passive: JointPassive::default(),
+            drive: DriveLimits::default(),
         },
         inertia: RigidInertia::zero(),
         dof: None,
@@ -232,6 +233,7 @@ pub fn import(
                             name: joint.name.clone(),
                             kind,
                             passive,
+                            drive: drive_limits(joint),
                         },
                         inertia: RigidInertia::zero(),
                         dof: None,
@@ -299,6 +301,16 @@ pub fn import(
         tool_frame,
     )?;
     Ok(Imported { model, warnings })
+}
+
+/// The velocity and effort of a joint's `<limit>`: a value that is not a positive finite
+/// number (urdf-rs reads an absent attribute as 0) states no limit.
+fn drive_limits(joint: &urdf_rs::Joint) -> DriveLimits {
+    let stated = |v: f64| (v.is_finite() && v > 0.0).then_some(v);
+    DriveLimits {
+        velocity: stated(joint.limit.velocity),
+        effort: stated(joint.limit.effort),
+    }
 }
 
 fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelError> {

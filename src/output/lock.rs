@@ -153,6 +153,39 @@ impl Drop for DirLock {
     }
 }
 
+/// Refuses a `flag` path that cannot become a file: an existing directory, a name ending in
+/// `/` (or `.`, `..`), or a file in a directory that does not exist.
+pub fn check_file_path(file: &Path, flag: &'static str) -> Result<(), OutputError> {
+    let refuse = |reason: String| OutputError::NotAFile {
+        path: file.to_path_buf(),
+        flag,
+        reason,
+    };
+    let text = file.as_os_str().to_string_lossy();
+    if file.is_dir() {
+        return Err(refuse(
+            "it is a directory; give a file name in it, e.g. DIR/run.mcap".into(),
+        ));
+    }
+    if text.ends_with('/') || file.file_name().is_none() {
+        return Err(refuse("it names no file (it ends in a directory)".into()));
+    }
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            let what = if dir.exists() {
+                "is not a directory"
+            } else {
+                "does not exist"
+            };
+            return Err(refuse(format!(
+                "its directory {} {what}; create it first or give another path",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Whether the open `file` is the file at `path` now.
 fn is_same_file(file: &File, path: &Path) -> bool {
     match (file.metadata(), std::fs::metadata(path)) {
@@ -200,8 +233,13 @@ impl OutputDirs {
         Ok(())
     }
 
-    /// Claims the directory `file` is written into (the current one for a bare name).
+    /// Claims the directory `file` is written into (the current one for a bare name), after
+    /// checking that `file` names a file that can be written there: not an existing directory,
+    /// not a path ending in a separator, and in a directory that exists. Checked before the
+    /// command runs, so a run is never simulated only to fail at its end, and nothing is ever
+    /// written beside a directory the user named as the file (`DIR.incomplete-<pid>`).
     pub fn claim_parent_of(&mut self, file: &Path, flag: &'static str) -> Result<(), OutputError> {
+        check_file_path(file, flag)?;
         match file.parent() {
             Some(dir) if !dir.as_os_str().is_empty() => self.claim(dir, flag),
             _ => self.claim(Path::new("."), flag),

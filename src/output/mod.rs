@@ -40,6 +40,12 @@ pub enum OutputError {
         /// The option that chooses the directory (`--out`, `--log`, ...).
         flag: &'static str,
     },
+    #[error("{flag} {}: cannot write a file there: {reason}", path.display())]
+    NotAFile {
+        path: PathBuf,
+        flag: &'static str,
+        reason: String,
+    },
     #[error("{}: cannot {context}: {source}{}", path.display(), atomic::disk_hint(source))]
     Io {
         path: PathBuf,

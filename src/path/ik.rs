@@ -174,6 +174,8 @@ pub struct PoseIk<'m> {
     velocities: Vec<Motion>,
     accelerations: Vec<Motion>,
     zero_qdd: Vec<f64>,
+    /// The body of each of the six joints, in dof order.
+    dof_bodies: [usize; 6],
 }
 
 /// S: the linear rows divided by L.
@@ -183,24 +185,41 @@ fn scaling(characteristic_length: f64) -> Vector6<f64> {
 }
 
 impl<'m> PoseIk<'m> {
-    /// A solver for `model`, which must be a chain of six revolute joints (the branch
-    /// indicators read joints 1 to 6 as the shoulder, elbow and wrist of an industrial arm).
+    /// A solver for `model`, which must hold a chain of six revolute joints from the world to
+    /// the tool frame (the branch indicators read joints 1 to 6 as the shoulder, elbow and
+    /// wrist of an industrial arm); bodies welded in between (a URDF's base or flange links)
+    /// are fine.
     pub fn new(model: &'m RobotModel, settings: IkSettings) -> Result<Self, PathError> {
-        let revolute = model
-            .bodies
-            .iter()
-            .filter(|b| matches!(b.joint.kind, JointKind::Revolute { .. }))
-            .count();
-        let serial = model
-            .bodies
-            .iter()
-            .enumerate()
-            .all(|(i, b)| b.parent == i.checked_sub(1));
-        if model.dof_count() != 6 || revolute != 6 || model.bodies.len() != 6 || !serial {
-            return Err(PathError::NotSixRevolute {
-                model: model.name.clone(),
-                dof: model.dof_count(),
-            });
+        let refuse = || PathError::NotSixRevolute {
+            model: model.name.clone(),
+            dof: model.dof_count(),
+        };
+        let mut dof_bodies = [0usize; 6];
+        let mut moving = 0;
+        for (index, body) in model.bodies.iter().enumerate() {
+            match (&body.joint.kind, body.dof) {
+                (JointKind::Fixed, _) => {}
+                (JointKind::Revolute { .. }, Some(dof)) if dof < 6 => {
+                    dof_bodies[dof] = index;
+                    moving += 1;
+                }
+                _ => return Err(refuse()),
+            }
+        }
+        // Serial: each joint's body lies below the previous one's, the tool below the last.
+        let descends = |mut body: usize, ancestor: usize| loop {
+            if body == ancestor {
+                break true;
+            }
+            match model.bodies[body].parent {
+                Some(parent) => body = parent,
+                None => break false,
+            }
+        };
+        let serial = (1..6).all(|k| descends(dof_bodies[k], dof_bodies[k - 1]))
+            && descends(model.tool().body, dof_bodies[5]);
+        if model.dof_count() != 6 || moving != 6 || !serial {
+            return Err(refuse());
         }
         if !(settings.characteristic_length.is_finite() && settings.characteristic_length > 0.0) {
             return Err(PathError::Parameter {
@@ -218,6 +237,7 @@ impl<'m> PoseIk<'m> {
             velocities: vec![Motion::zeros(); n],
             accelerations: vec![Motion::zeros(); n],
             zero_qdd: vec![0.0; model.dof_count()],
+            dof_bodies,
         })
     }
 
@@ -383,8 +403,10 @@ impl<'m> PoseIk<'m> {
     pub fn branch_indicators(&mut self, q: &Joints) -> BranchIndicators {
         forward_kinematics(self.model, q.as_slice(), &mut self.kinematics);
         let k = &self.kinematics;
-        let origin = |i: usize| k.world_from_body[i].translation.vector;
-        let axis = |i: usize| angular(&k.joint_motion_axis[i]);
+        let bodies = self.dof_bodies;
+        // Joint i + 1's origin and axis.
+        let origin = |i: usize| k.world_from_body[bodies[i]].translation.vector;
+        let axis = |i: usize| angular(&k.joint_motion_axis[bodies[i]]);
         let (base, shoulder, elbow, wrist) = (origin(0), origin(1), origin(2), origin(4));
         let axis1 = axis(0);
         // Offset from joint 1's axis to joint 2, perpendicular to the axis.

@@ -38,6 +38,7 @@
 pub mod checks;
 pub mod curve;
 pub mod ik;
+pub mod placement;
 pub mod plan;
 pub mod spec;
 pub mod table;
@@ -193,7 +194,41 @@ pub enum PathError {
         upper_rad: f64,
     },
     #[error(
+        "{file}: joint `{joint}` would turn at {:.3} deg/s at {place}, above its velocity limit \
+         {:.3} deg/s; lower the feed (process.feed_velocity_mm_per_s) or move the workpiece",
+        .speed_rad_per_s.to_degrees(),
+        .limit_rad_per_s.to_degrees()
+    )]
+    VelocityLimit {
+        file: String,
+        place: PathPlace,
+        joint: String,
+        speed_rad_per_s: f64,
+        limit_rad_per_s: f64,
+    },
+    #[error(
         "{file}: the Jacobian is singular to working precision at {place}: q'_d cannot be solved"
     )]
     SingularJacobian { file: String, place: PathPlace },
+    #[error(
+        "{file}: no placement of the workpiece among {candidates} tried (35-75% of the reach \
+         {reach_m:.3} m, 8 directions, 4 heights) keeps the whole path reachable inside the \
+         joint limits and away from singularities; place it yourself with \
+         workpiece.top_face_center_mm in the scenario"
+    )]
+    NoPlacement {
+        file: String,
+        candidates: usize,
+        reach_m: f64,
+    },
+    #[error(
+        "{file}: with the workpiece at workpiece.top_face_center_mm = {placement_mm:?}, no \
+         joint configuration inside the joint limits reaches the path's first point (tool axis \
+         vertical; Newton's method from 10 seeds); move the workpiece, or leave \
+         [workpiece] out to have it placed"
+    )]
+    NoSeed {
+        file: String,
+        placement_mm: [f64; 3],
+    },
 }

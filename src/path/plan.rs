@@ -165,6 +165,19 @@ pub fn plan(
                     file: file(),
                     place,
                 })?;
+        for body in &model.bodies {
+            if let (Some(dof), Some(limit)) = (body.dof, body.joint.drive.velocity) {
+                if rates.qd[dof].abs() > limit {
+                    return Err(PathError::VelocityLimit {
+                        file: file(),
+                        place,
+                        joint: body.joint.name.clone(),
+                        speed_rad_per_s: rates.qd[dof].abs(),
+                        limit_rad_per_s: limit,
+                    });
+                }
+            }
+        }
         let indicators = ik.branch_indicators(&q);
         if rates.sigma_min < spec.singular_value_margin {
             return Err(PathError::NearSingular {

@@ -291,6 +291,16 @@ impl PathSpec {
         Ok(spec)
     }
 
+    /// This spec with the workpiece's top face centre at `top_face_center` (base frame, m):
+    /// the path moves with it, its shape and depth below the face unchanged.
+    pub fn placed_at(&self, top_face_center: Vector3<f64>) -> PathSpec {
+        let shift = top_face_center - self.workpiece.top_face_center;
+        let mut placed = self.clone();
+        placed.workpiece.top_face_center = top_face_center;
+        placed.centre += shift;
+        placed
+    }
+
     /// The spiral of this spec.
     pub fn curve(&self) -> Result<Spiral, PathError> {
         Spiral::new(

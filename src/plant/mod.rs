@@ -93,6 +93,85 @@ impl std::str::FromStr for Bridge {
     }
 }
 
+/// What the plant of a URDF robot adds to MuJoCo's import of the file
+/// ([`MujocoPlant::load_urdf_plant`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfPlantMount {
+    /// The body (URDF link) the tool is fixed to.
+    pub tool_link: String,
+    /// The tool site ([`DEFAULT_TOOL_SITE`]) in that body's frame: position (m) and
+    /// orientation (w, x, y, z).
+    pub site_pos: [f64; 3],
+    pub site_quat: [f64; 4],
+    /// The moving joints in the controllers' dof order: one motor each, gear 1.
+    pub joints: Vec<String>,
+    /// Whether each motor saturates at its joint's URDF effort (`plant.torque_limits`).
+    pub torque_limits: bool,
+    /// s.
+    pub timestep: f64,
+    /// m/s^2, world frame.
+    pub gravity: [f64; 3],
+    /// Visual-only boxes of the workcell.
+    pub scene: Vec<SceneBox>,
+    /// Where the mounted spec is written as MJCF (MuJoCo writes 6 significant digits: a
+    /// record to read, not the plant).
+    pub record: PathBuf,
+}
+
+/// A box of the scene: name, centre (m), orientation (w, x, y, z), half extents (m), colour.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneBox {
+    pub name: String,
+    pub pos: [f64; 3],
+    pub quat: [f64; 4],
+    pub half_size: [f64; 3],
+    pub rgba: [f64; 4],
+}
+
+/// The URDF text of a xacro file, expanded by the `xacro` package in the embedded interpreter
+/// (`python/millsim_xacro.py`): `$(find PKG)` resolved in `package_path`, `args` the
+/// `xacro:arg` values. A failure is [`PlantError::MujocoRefused`]-like: one line.
+pub fn expand_xacro(
+    path: &std::path::Path,
+    package_path: &[PathBuf],
+    args: &std::collections::BTreeMap<String, String>,
+) -> Result<String, PlantError> {
+    python_env()?;
+    Python::attach(|py| {
+        use pyo3::types::{PyAnyMethods, PyDictMethods};
+        let module = py
+            .import("millsim_xacro")
+            .map_err(|e| PlantError::ModuleImport {
+                module: "millsim_xacro".into(),
+                message: PlantError::python_message(py, &e),
+                fix: "python/setup.sh (it installs xacro from python/requirements.txt)".into(),
+            })?;
+        let dict = pyo3::types::PyDict::new(py);
+        for (k, v) in args {
+            dict.set_item(k, v)
+                .map_err(|e| PlantError::python(py, "passing the xacro args", e))?;
+        }
+        let dirs: Vec<String> = package_path
+            .iter()
+            .map(|p| p.to_string_lossy().into_owned())
+            .collect();
+        let text = module
+            .getattr("expand")
+            .and_then(|f| f.call1((path.to_string_lossy().into_owned(), dirs, dict)))
+            .map_err(|e| match PlantError::refusal(py, &e) {
+                Some(message) => PlantError::Xacro {
+                    path: path.to_path_buf(),
+                    message,
+                },
+                None => PlantError::python(py, "expanding the xacro file", e),
+            })?;
+        text.extract::<String>().map_err(|e| PlantError::Output {
+            key: "millsim_xacro.expand".into(),
+            detail: e.to_string(),
+        })
+    })
+}
+
 /// Model file formats the plant loads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ModelFormat {
@@ -170,6 +249,10 @@ pub enum PlantError {
         format: ModelFormat,
         message: String,
     },
+
+    /// xacro could not expand the file (a missing package, a bad argument); one line.
+    #[error("{}: {message}", path.display())]
+    Xacro { path: PathBuf, message: String },
 
     /// Pinocchio could not build the URDF, or its model does not line up with MuJoCo's
     /// (a link or joint missing, a joint of more than one dof); one line naming the element.

@@ -10,7 +10,7 @@ use super::convert::{self, field};
 use super::stepping::{Stepper, DEFAULT_TOOL_SITE};
 use super::{
     python_env, Bridge, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame,
-    ToolPoint,
+    ToolPoint, UrdfPlantMount,
 };
 
 /// Name of the Python adapter module (in [`super::PYTHON_DIR`]).
@@ -65,7 +65,55 @@ impl MujocoPlant {
         Self::load(path, ModelFormat::Urdf)
     }
 
+    /// The closed-loop plant of a URDF robot: the URDF compiled by MuJoCo's own URDF parser
+    /// (geometry dropped, every link a body), with the tool site, one motor per joint and the
+    /// scene mounted on it through `mujoco.MjSpec` (`millsim_plant.load_urdf_plant`). The
+    /// model is the compiled spec; `mount.record` receives it as MJCF, for reading only.
+    pub fn load_urdf_plant(path: &Path, mount: &UrdfPlantMount) -> Result<Self, PlantError> {
+        let mut plant = Self::load_by(path, ModelFormat::Urdf, "load_urdf_plant", |py| {
+            let dict = pyo3::types::PyDict::new(py);
+            dict.set_item("tool_link", &mount.tool_link)?;
+            dict.set_item("site_name", DEFAULT_TOOL_SITE)?;
+            dict.set_item("site_pos", mount.site_pos.to_vec())?;
+            dict.set_item("site_quat", mount.site_quat.to_vec())?;
+            dict.set_item("joints", mount.joints.clone())?;
+            dict.set_item("torque_limits", mount.torque_limits)?;
+            dict.set_item("timestep", mount.timestep)?;
+            dict.set_item("gravity", mount.gravity.to_vec())?;
+            let scene = pyo3::types::PyList::empty(py);
+            for b in &mount.scene {
+                let item = pyo3::types::PyDict::new(py);
+                item.set_item("name", &b.name)?;
+                item.set_item("pos", b.pos.to_vec())?;
+                item.set_item("quat", b.quat.to_vec())?;
+                item.set_item("size", b.half_size.to_vec())?;
+                item.set_item("rgba", b.rgba.to_vec())?;
+                scene.append(item)?;
+            }
+            dict.set_item("scene", scene)?;
+            dict.set_item("record", mount.record.to_string_lossy().into_owned())?;
+            Ok(dict.into_any())
+        })?;
+        plant.source = mount.record.clone();
+        Ok(plant)
+    }
+
     fn load(path: &Path, format: ModelFormat) -> Result<Self, PlantError> {
+        let loader = match format {
+            ModelFormat::Mjcf => "load_mjcf",
+            ModelFormat::Urdf => "load_urdf",
+        };
+        Self::load_by(path, format, loader, |py| Ok(py.None().into_bound(py)))
+    }
+
+    /// Calls `loader(path)` of the adapter, or `loader(path, extra)` when `extra` gives
+    /// something other than `None`.
+    fn load_by(
+        path: &Path,
+        format: ModelFormat,
+        loader: &str,
+        extra: impl for<'py> FnOnce(Python<'py>) -> PyResult<Bound<'py, PyAny>>,
+    ) -> Result<Self, PlantError> {
         if !path.is_file() {
             return Err(PlantError::ModelFileMissing {
                 path: path.to_path_buf(),
@@ -73,16 +121,19 @@ impl MujocoPlant {
             });
         }
         python_env()?;
-        let loader = match format {
-            ModelFormat::Mjcf => "load_mjcf",
-            ModelFormat::Urdf => "load_urdf",
-        };
         Python::attach(|py| {
             let adapter = import_adapter(py, ADAPTER)?;
             let path_text = path.to_string_lossy().into_owned();
+            let extra = extra(py).map_err(|e| PlantError::python(py, loader, e))?;
             let loaded = adapter
                 .getattr(loader)
-                .and_then(|f| f.call1((path_text,)))
+                .and_then(|f| {
+                    if extra.is_none() {
+                        f.call1((path_text,))
+                    } else {
+                        f.call1((path_text, extra))
+                    }
+                })
                 .map_err(|e| match PlantError::refusal(py, &e) {
                     Some(message) => PlantError::MujocoRefused {
                         path: path.to_path_buf(),

@@ -10,7 +10,7 @@ use crate::log::{
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::plant::MujocoPlant;
 use crate::scenario::Scenario;
-use crate::sinks::{MetricsSink, ProgressSink};
+use crate::sinks::{EffortLimitSink, MetricsSink, ProgressSink};
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -166,13 +166,14 @@ pub fn run_controller_with(
         mut controller,
         mut sensing,
     } = prepared.run_parts(name)?;
-    let mut plant = MujocoPlant::load_mjcf(&prepared.plant_mjcf)?;
+    let mut plant = prepared.load_plant()?;
     plant.set_timestep(s.timing.plant_dt_s)?;
     plant.set_bridge(prepared.bridge)?;
     let steps = s.steps();
     let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut progress = options.progress.then(|| ProgressSink::new(name, steps));
+    let mut effort = EffortLimitSink::new(model);
     let mut series = options
         .series_every
         .map(|every| SeriesSink::every(model.dof_count(), steps, every));
@@ -197,6 +198,9 @@ pub fn run_controller_with(
         let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics];
         if let Some(progress) = progress.as_mut() {
             sinks.push(progress);
+        }
+        if let Some(effort) = effort.as_mut() {
+            sinks.push(effort);
         }
         if let Some(series) = series.as_mut() {
             sinks.push(series);
@@ -249,9 +253,11 @@ pub fn run_controller_with(
         duration_s: s.timing.duration_s,
         outcome: outcome.label().to_string(),
     };
+    let mut run_metrics = metrics.accumulator.finish(header.clone());
+    run_metrics.effort_limits = effort.as_ref().map(EffortLimitSink::finish);
     Ok(Finished {
-        logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header.clone())),
-        metrics: metrics.accumulator.finish(header),
+        logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header)),
+        metrics: run_metrics,
         outcome,
         log: written,
         loop_wall_s,

@@ -70,7 +70,12 @@ pub fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<
     }
     let from_log = &logged.metrics;
     // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
-    let text = |m: &RunMetrics| serde_json::to_string(m).unwrap_or_default();
+    // The effort-limit counts are the run's alone (a log does not recompute them).
+    let text = |m: &RunMetrics| {
+        let mut m = m.clone();
+        m.effort_limits = None;
+        serde_json::to_string(&m).unwrap_or_default()
+    };
     if text(from_log) != text(metrics) {
         return Err(Error::CheckFailed(format!(
             "the log {} does not reproduce the run's metrics:\n  run: {}\n  log: {}",

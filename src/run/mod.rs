@@ -13,6 +13,7 @@
 //! plot, the logs are checked to reproduce the metrics bit for bit and Fig. 7 is drawn from
 //! them.
 
+mod arm;
 mod controller;
 mod files;
 mod prepare;
@@ -20,6 +21,7 @@ mod request;
 mod series;
 mod signals;
 
+pub use arm::{placement_lines, PlantSource};
 pub use controller::{
     diverged, log_settings, run_controller, run_controller_logged, run_controller_to_end,
     run_controller_with, Finished, LogFormat, RunOptions,

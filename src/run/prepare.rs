@@ -1,5 +1,6 @@
 //! Loading a scenario's robot, path and models once, before any controller runs.
 
+use super::arm::{load_scenario_arm, plant_mount, PlantSource, ScenarioArm};
 use crate::control::{controller_by_name, Controller};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
@@ -7,8 +8,9 @@ use crate::lockstep::RunSetup;
 use crate::model::process::{process_from_table, CuttingCoefficients, MillingProcess};
 use crate::model::robot_file::{self, RobotFile};
 use crate::output::OutputDirs;
+use crate::path::placement::Placement;
 use crate::path::{plan, PathSpec, PlannedPath};
-use crate::plant::Bridge;
+use crate::plant::{Bridge, MujocoPlant};
 use crate::scenario::Scenario;
 use crate::sensing::JointSensing;
 use crate::Error;
@@ -38,6 +40,12 @@ pub struct Prepared {
     pub outputs: OutputDirs,
     /// Who steps the plant (`--bridge`; [`Bridge::Direct`] unless told).
     pub bridge: Bridge,
+    /// What the plant is loaded from ([`Prepared::load_plant`]).
+    pub plant_source: PlantSource,
+    /// Where the workpiece was placed for a `[robot]` arm the scenario did not place.
+    pub placement: Option<Placement>,
+    /// What the URDF import noticed but accepted (one line each).
+    pub arm_warnings: Vec<String>,
 }
 
 /// What a controller run needs besides the plant and the sinks.
@@ -51,6 +59,27 @@ pub struct RunParts {
 }
 
 impl Prepared {
+    /// A fresh plant of this run (the emitted MJCF, or the URDF through MuJoCo's parser).
+    pub fn load_plant(&self) -> Result<MujocoPlant, Error> {
+        Ok(match &self.plant_source {
+            PlantSource::Mjcf(mjcf) => MujocoPlant::load_mjcf(mjcf)?,
+            PlantSource::Urdf { urdf, mount } => {
+                let plant = MujocoPlant::load_urdf_plant(urdf, mount)?;
+                let ours = self.file.robot.dof_joint_names();
+                if plant.info().joint_names != ours {
+                    return Err(Error::CheckFailed(format!(
+                        "{}: MuJoCo's URDF import gives the joints {} where ours gives {}: the \
+                         plant and the controllers' model would not be the same robot",
+                        urdf.display(),
+                        plant.info().joint_names.join(", "),
+                        ours.join(", ")
+                    )));
+                }
+                plant
+            }
+        })
+    }
+
     /// The cutting models and controller `name` of the scenario.
     pub fn run_parts(&self, name: &str) -> Result<RunParts, Error> {
         let s = &self.scenario;
@@ -103,7 +132,16 @@ impl Prepared {
 pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Error> {
     let model_path = scenario.model_path();
     let model_text = model_path.display().to_string();
-    let file = robot_file::load(&model_path)?;
+    let mut file = robot_file::load(&model_path)?;
+    let arm = match scenario.robot {
+        Some(_) => Some(load_scenario_arm(&scenario, &file, &model_text)?),
+        None => None,
+    };
+    if let Some(arm) = &arm {
+        file = arm.file.clone();
+    } else if let Some(w) = &scenario.workpiece {
+        move_table_workcell(&mut file.table, &w.top_face_center_mm);
+    }
     if scenario.start.initial_offset_rad.len() != file.robot.dof_count() {
         return Err(Error::Usage(format!(
             "start.initial_offset_rad has {} values, the robot {} joints",
@@ -125,14 +163,20 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
             reason: e.to_string(),
         })?;
     }
-    let spec = PathSpec::from_file(&file, &model_text)?;
+    let spec = match &arm {
+        Some(arm) => arm.seeded.clone(),
+        None => PathSpec::from_file(&file, &model_text)?,
+    };
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
 
     // Before anything is written there: another run writing into `out` is refused here.
     let mut outputs = OutputDirs::default();
     outputs.claim(&out, "--out")?;
-    // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let scene = emit::scene_from_file(&file, &model_text)?;
+    if let Some(arm) = arm {
+        return prepare_arm(scenario, file, arm, process, path, scene, out, outputs);
+    }
+    // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
     let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, &out)?;
     let elastic =
@@ -167,6 +211,7 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
         process,
         path,
         scene,
+        plant_source: PlantSource::Mjcf(plant_mjcf.clone()),
         mjcf,
         urdf,
         plant_mjcf,
@@ -174,5 +219,90 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
         out,
         outputs,
         bridge: Bridge::Direct,
+        placement: None,
+        arm_warnings: Vec::new(),
     })
+}
+
+/// The rest of [`prepare_scenario`] for a `[robot]` arm: the URDF (a xacro file's
+/// expansion written out as `DIR/<name>.urdf`) is what MuJoCo's parser reads for the plant;
+/// `DIR/<robot>_plant.xml` will hold MuJoCo's own rendering of the mounted plant.
+#[allow(clippy::too_many_arguments)]
+fn prepare_arm(
+    scenario: Scenario,
+    file: RobotFile,
+    arm: ScenarioArm,
+    process: MillingProcess,
+    path: PlannedPath,
+    scene: emit::Scene,
+    out: PathBuf,
+    outputs: OutputDirs,
+) -> Result<Prepared, Error> {
+    let urdf = if arm.expanded {
+        let name = arm
+            .source
+            .file_name()
+            .map(|n| n.to_string_lossy().trim_end_matches(".xacro").to_string())
+            .unwrap_or_else(|| format!("{}.urdf", file.robot.name));
+        let name = if name.ends_with(".urdf") {
+            name
+        } else {
+            format!("{name}.urdf")
+        };
+        let expanded = out.join(name);
+        crate::output::atomic::write_file(&expanded, arm.urdf_text.as_bytes())?;
+        expanded
+    } else {
+        arm.source.clone()
+    };
+    let record = out.join(format!("{}_plant.xml", file.robot.name));
+    let mount = plant_mount(&arm.arm, &scene, &scenario, record.clone());
+    Ok(Prepared {
+        scenario,
+        file,
+        process,
+        path,
+        scene,
+        plant_source: PlantSource::Urdf {
+            urdf: urdf.clone(),
+            mount,
+        },
+        mjcf: record.clone(),
+        urdf,
+        plant_mjcf: record,
+        joint_stiffness: Vec::new(),
+        out,
+        outputs,
+        bridge: Bridge::Direct,
+        placement: arm.placement,
+        arm_warnings: arm.arm.warnings,
+    })
+}
+
+/// Moves `[workpiece]` of a robot file's table to `top_face_center_mm` (the scenario's
+/// placement), and `[platform]` by the same offset.
+fn move_table_workcell(table: &mut toml::Table, top_face_center_mm: &[f64]) {
+    let as_vec = |v: Option<&toml::Value>| -> Option<Vec<f64>> {
+        v?.as_array()?
+            .iter()
+            .map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
+            .collect()
+    };
+    let Some(old) = table
+        .get("workpiece")
+        .and_then(|w| as_vec(w.get("top_face_center_mm")))
+    else {
+        return;
+    };
+    let shift: Vec<f64> = (0..3).map(|i| top_face_center_mm[i] - old[i]).collect();
+    for section in ["workpiece", "platform"] {
+        if let Some(toml::Value::Table(t)) = table.get_mut(section) {
+            if let Some(c) = as_vec(t.get("top_face_center_mm")) {
+                let moved = (0..3)
+                    .map(|i| toml::Value::Float(c[i] + shift[i]))
+                    .collect();
+                t.insert("top_face_center_mm".into(), toml::Value::Array(moved));
+            }
+        }
+    }
 }

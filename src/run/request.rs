@@ -226,6 +226,21 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         .unwrap_or_else(|| default_out(&scenario));
     let mut prepared = prepare_scenario(scenario, out)?;
     prepared.bridge = request.bridge;
+    if request.progress {
+        for warning in &prepared.arm_warnings {
+            eprintln!("millsim: warning: {warning}");
+        }
+    }
+    if let Some(placement) = &prepared.placement {
+        if request.progress {
+            eprintln!("millsim: {}", super::placement_lines(placement));
+        }
+        // Recorded as run: `check --baseline` and a rerun from metrics.json take it as given.
+        let c = placement.top_face_center * 1e3;
+        prepared.scenario.workpiece = Some(crate::scenario::WorkpieceSection {
+            top_face_center_mm: vec![c.x, c.y, c.z],
+        });
+    }
     // Claimed before the runs, so that a conflict stops the request before minutes of work.
     if let Logs::File(log) = &request.logs {
         prepared.outputs.claim_parent_of(log, "--log")?;

@@ -52,6 +52,13 @@ pub struct Scenario {
     /// The joint sensors; absent: ideal.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensing: Option<SensingSection>,
+    /// The arm from a URDF or xacro file; absent: the robot file's own (Table 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotSection>,
+    /// Where the workpiece stands; absent: the robot file's placement (Table 1), or for a
+    /// `[robot]` arm a placement found for it (`crate::path::placement`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub workpiece: Option<WorkpieceSection>,
     /// Directory `scenario.model` is relative to (the scenario file's; not serialised, so a
     /// metrics file stays valid on another checkout).
     #[serde(skip)]
@@ -64,6 +71,43 @@ pub struct ScenarioSection {
     pub name: String,
     /// The robot file, relative to the scenario file (see [`Scenario::model_path`]).
     pub model: PathBuf,
+}
+
+/// `[robot]`: a 6-axis arm described by a URDF (or xacro) file, milling with the process,
+/// tool and path of the robot file (`scenario.model`) mounted at `tool_link`.
+#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// The URDF (`.urdf`) or xacro (`.xacro`, `.urdf.xacro`) file, relative to the scenario
+    /// file (a path given on the command line: to the current directory).
+    pub file: PathBuf,
+    /// The link the spindle is fixed to; default: the deepest link of the file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_link: Option<String>,
+    /// The tool tip in the tool link's frame, mm; default `[0, 0, L]`, L the tool's overall
+    /// length (`tool.overall_length_mm`): the end mill along the link's +z.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_tip_mm: Option<Vec<f64>>,
+    /// The tool frame E's orientation in the tool link's frame, fixed-axis roll, pitch, yaw
+    /// (as URDF's `rpy`), degrees; default `[180, 0, 0]`: z_E along the link's -z, from the
+    /// tip back into the spindle, as the Table 1 tool frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_rpy_deg: Option<Vec<f64>>,
+    /// Directories searched for `$(find PKG)` of a xacro file (a folder named PKG in one of
+    /// them), relative like `file`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub package_path: Option<Vec<PathBuf>>,
+    /// `xacro:arg` values of a xacro file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub xacro_args: Option<std::collections::BTreeMap<String, String>>,
+}
+
+/// `[workpiece]`: the placement of the robot file's workpiece (its size stays).
+#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WorkpieceSection {
+    /// Centre of the workpiece's top face in the robot's base frame, mm.
+    pub top_face_center_mm: Vec<f64>,
 }
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
@@ -121,6 +165,10 @@ pub struct PlantSection {
     /// The damping of that spring, N*m*s/rad (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_spring_damping_nms_per_rad: Option<PerJoint>,
+    /// `"urdf"`: the plant's motors saturate at the joints' URDF effort limits; `"none"`
+    /// (absent): they do not (torques over a limit are counted in the metrics either way).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_limits: Option<String>,
 }
 
 impl PlantSection {
@@ -139,6 +187,7 @@ impl PlantSection {
             armature_kg_m2: None,
             joint_stiffness_nm_per_rad: None,
             joint_spring_damping_nms_per_rad: None,
+            torque_limits: None,
         }
     }
 }
@@ -328,6 +377,7 @@ impl Scenario {
                 ));
             }
         }
+        self.validate_robot(origin)?;
         if let Some(p0) = c.rls_initial_covariance {
             if !(p0.is_finite() && p0 > 0.0) {
                 return Err(bad(
@@ -338,6 +388,85 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// `[robot]`, `[workpiece]` and `plant.torque_limits`.
+    fn validate_robot(&self, origin: &str) -> Result<(), ModelError> {
+        let bad = |key: &str, value: String, reason: &str| ModelError::BadValue {
+            path: origin.to_string(),
+            key: key.to_string(),
+            value,
+            reason: reason.to_string(),
+        };
+        let finite3 = |key: &str, values: &[f64]| -> Result<(), ModelError> {
+            if values.len() != 3 || values.iter().any(|v| !v.is_finite()) {
+                return Err(bad(
+                    key,
+                    format!("{values:?}"),
+                    "needs three finite numbers [x, y, z]",
+                ));
+            }
+            Ok(())
+        };
+        if let Some(limits) = &self.plant.torque_limits {
+            if limits != "urdf" && limits != "none" {
+                return Err(bad(
+                    "plant.torque_limits",
+                    format!("{limits:?}"),
+                    "must be \"urdf\" (motors saturate at the URDF effort) or \"none\"",
+                ));
+            }
+            if limits == "urdf" && self.robot.is_none() {
+                return Err(bad(
+                    "plant.torque_limits",
+                    format!("{limits:?}"),
+                    "needs a URDF robot ([robot] file): the robot file states no effort limits",
+                ));
+            }
+        }
+        if let Some(w) = &self.workpiece {
+            finite3("workpiece.top_face_center_mm", &w.top_face_center_mm)?;
+        }
+        let Some(robot) = &self.robot else {
+            return Ok(());
+        };
+        let name = robot.file.to_string_lossy();
+        if !(name.ends_with(".urdf") || name.ends_with(".xacro") || name.ends_with(".xml")) {
+            return Err(bad(
+                "robot.file",
+                format!("{name:?}"),
+                "must be a URDF (.urdf) or xacro (.xacro, .urdf.xacro) file; the DH robot file \
+                 goes in scenario.model",
+            ));
+        }
+        if let Some(tip) = &robot.tool_tip_mm {
+            finite3("robot.tool_tip_mm", tip)?;
+        }
+        if let Some(rpy) = &robot.tool_rpy_deg {
+            finite3("robot.tool_rpy_deg", rpy)?;
+        }
+        if robot.tool_link.as_deref() == Some("") {
+            return Err(bad("robot.tool_link", "\"\"".into(), "must name a link"));
+        }
+        if !crate::mismatch::is_nominal(&self.plant) {
+            return Err(bad(
+                "plant",
+                "mismatch keys".into(),
+                "apply to the robot file's arm only: with a [robot] URDF the plant is the URDF \
+                 as MuJoCo reads it; remove the plant's mismatch keys",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The URDF or xacro file of `[robot]`, resolved against [`Scenario::base_dir`].
+    pub fn robot_path(&self) -> Option<PathBuf> {
+        self.robot.as_ref().map(|r| self.base_dir.join(&r.file))
+    }
+
+    /// Whether the plant's motors saturate at the URDF effort limits (`plant.torque_limits`).
+    pub fn saturates_at_effort_limits(&self) -> bool {
+        self.plant.torque_limits.as_deref() == Some("urdf")
     }
 
     /// The robot file: `scenario.model` resolved against [`Scenario::base_dir`].

@@ -45,11 +45,36 @@ impl std::str::FromStr for Setting {
                 .unwrap_or(toml::Value::String(value_text.into())),
             Err(_) => toml::Value::String(value_text.into()),
         };
+        let value = relative_to_current_dir(key, value);
         Ok(Setting {
             key: key.to_string(),
             value,
             text: text.to_string(),
         })
+    }
+}
+
+/// Scenario keys that hold paths. In a file they are relative to the file; given on the
+/// command line (or from Python), to the current directory, so they are made absolute here.
+pub const PATH_KEYS: [&str; 3] = ["robot.file", "robot.package_path", "path.file"];
+
+/// `value` of `key` with a relative path (or each of a list) joined to the current directory.
+fn relative_to_current_dir(key: &str, value: toml::Value) -> toml::Value {
+    if !PATH_KEYS.contains(&key) {
+        return value;
+    }
+    let Ok(cwd) = std::env::current_dir() else {
+        return value;
+    };
+    let absolute = |v: toml::Value| match v {
+        toml::Value::String(text) if std::path::Path::new(&text).is_relative() => {
+            toml::Value::String(cwd.join(text).to_string_lossy().into_owned())
+        }
+        other => other,
+    };
+    match value {
+        toml::Value::Array(items) => toml::Value::Array(items.into_iter().map(absolute).collect()),
+        other => absolute(other),
     }
 }
 
