@@ -228,6 +228,7 @@ pub fn kernels(
                 LastStep {
                     time: 0.0,
                     feed_in_tool: tool_reference.feed_frame_in_tool(),
+                    cutting: true,
                     q: q_before.clone(),
                     qd: qd.clone(),
                     qdd: qdd.clone(),
@@ -258,6 +259,7 @@ pub fn kernels(
             qd: &qd_d,
             qdd: &qdd_d,
             feed_in_tool,
+            cutting: true,
         };
         if let Err(e) = controller.update(&measurement, &desired, &mut torque) {
             failure.get_or_insert(e);

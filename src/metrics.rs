@@ -46,6 +46,21 @@ pub struct RunMetrics {
     /// U; a log does not recompute it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub effort_limits: Option<EffortLimits>,
+    /// For a part program: per program line, the steps spent on it and the tool position
+    /// error there (the whole run, transient included), in program order. Counted by the
+    /// run; a log does not recompute it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_lines: Option<Vec<PathLineErrors>>,
+}
+
+/// The tool position error while the path travelled one program line.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PathLineErrors {
+    /// The program's `N` number, or the file line where there is none.
+    pub line: u32,
+    pub steps: usize,
+    pub tool_position_rms_mm: f64,
+    pub tool_position_max_mm: f64,
 }
 
 /// Commanded joint torques against the joints' effort limits, the whole run.
@@ -184,6 +199,7 @@ impl MetricsAccumulator {
             wrench_moment_error_rms_nm: rms(self.moment_sq, after),
             reconstruction_rel_error_max: self.reconstruction_max,
             effort_limits: None,
+            path_lines: None,
         }
     }
 }

@@ -99,6 +99,7 @@ fn run(
         qd: &zeros,
         qdd: &zeros,
         feed_in_tool: nalgebra::UnitQuaternion::identity(),
+        cutting: true,
     };
     let mut torque = vec![0.0; 6];
     let mut last: Option<LastStep> = None;
@@ -137,6 +138,7 @@ fn run(
         last = Some(LastStep {
             time,
             feed_in_tool: nalgebra::UnitQuaternion::identity(),
+            cutting: true,
             q,
             qd,
             qdd,

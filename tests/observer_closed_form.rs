@@ -62,6 +62,7 @@ fn the_observer_converges_to_a_constant_load_as_its_gain_sets() {
         qd: &zeros,
         qdd: &zeros,
         feed_in_tool: nalgebra::UnitQuaternion::identity(),
+        cutting: true,
     };
     let mut torque = vec![0.0; 6];
     let mut initial: Option<Vec<f64>> = None;

@@ -97,6 +97,7 @@ fn closed_loop(plant: &mut MujocoPlant, steps: usize) -> Vec<Step> {
             qd: &qd_d,
             qdd: &qdd_d,
             feed_in_tool: nalgebra::UnitQuaternion::identity(),
+            cutting: true,
         };
         let measurement = Measurement {
             time,
@@ -116,6 +117,7 @@ fn closed_loop(plant: &mut MujocoPlant, steps: usize) -> Vec<Step> {
         last = Some(LastStep {
             time,
             feed_in_tool: nalgebra::UnitQuaternion::identity(),
+            cutting: true,
             q: sensors.q.clone(),
             qd: sensors.qd.clone(),
             qdd: vec![0.0; 6],

@@ -59,9 +59,20 @@ pub struct Args {
         value_parser = clap::value_parser!(u32).range(1..=100_000)
     )]
     pub samples_per_second: u32,
+
+    /// A part program (G-code) instead of the model file's spiral: it is parsed and timed
+    /// (programmed feeds, jerk-limited corners, rapids at the rapid feed), its moves are
+    /// printed, and --csv writes the planned tool path in the program's coordinates with
+    /// columns t_s, x_mm, y_mm, z_mm, line (the N number, or the file line), K rows per
+    /// second. The robot's inverse kinematics along it is checked by `run --path`.
+    #[arg(long, value_name = "FILE")]
+    pub path: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
+    if let Some(program) = &args.path {
+        return run_program(&args, program);
+    }
     // Refuse a bad plot name before computing anything.
     if let Some(plot) = &args.plot {
         PlotFormat::from_path(plot).map_err(report_error)?;
@@ -86,6 +97,71 @@ pub fn run(args: Args) -> Result<(), Error> {
     Ok(())
 }
 
+/// `path --path FILE`: the part program timed with the default limits, its moves, its CSV.
+fn run_program(args: &Args, program: &Path) -> Result<(), Error> {
+    if args.plot.is_some() {
+        return Err(Error::Usage(
+            "--plot draws the model file's spiral; with --path, write --csv and plot that".into(),
+        ));
+    }
+    let mut outputs = crate::output::OutputDirs::default();
+    if let Some(csv) = &args.csv {
+        outputs.claim_parent_of(csv, "--csv")?;
+    }
+    let limits = crate::path::gcode::MotionLimits::default();
+    let (timed, warnings) = crate::path::program_path::load_part_program(program, &limits)?;
+    for warning in &warnings {
+        eprintln!("millsim: warning: {warning}");
+    }
+    let mm = |v: f64| round6(v * 1e3);
+    println!("millsim path: {}", program.display());
+    println!(
+        "  timing    rapids {} mm/s, tool acceleration <= {} m/s^2, jerk <= {} m/s^3, exact \
+         stop where the direction turns by more than {} deg",
+        mm(limits.rapid_feed_m_per_s),
+        limits.max_acceleration_m_per_s2,
+        limits.max_jerk_m_per_s3,
+        round6(limits.corner_tolerance_rad.to_degrees())
+    );
+    println!("  line  kind     length mm  feed mm/s  start s    end s   peak mm/s");
+    for (mv, timing) in timed.moves().iter().zip(timed.timings()) {
+        let kind = match mv.kind {
+            crate::path::gcode::MoveKind::Rapid => "rapid",
+            crate::path::gcode::MoveKind::Linear => "line",
+            crate::path::gcode::MoveKind::Arc {
+                clockwise: true, ..
+            } => "arc cw",
+            crate::path::gcode::MoveKind::Arc { .. } => "arc ccw",
+        };
+        println!(
+            "  {:>4}  {kind:<7} {:>10.3} {:>10.3} {:>8.3} {:>8.3} {:>10.3}",
+            mv.label,
+            mv.length() * 1e3,
+            mv.feed_m_per_s.unwrap_or(limits.rapid_feed_m_per_s) * 1e3,
+            timing.start_time,
+            timing.end_time,
+            timing.peak_speed * 1e3
+        );
+    }
+    let length: f64 = timed.moves().iter().map(|m| m.length()).sum();
+    println!(
+        "  {} moves, {:.3} mm, {:.3} s",
+        timed.moves().len(),
+        length * 1e3,
+        timed.duration()
+    );
+    if let Some(csv) = &args.csv {
+        let text = crate::path::gcode::sample_csv(&timed, 1.0 / f64::from(args.samples_per_second));
+        crate::output::write_file(csv, text.as_bytes())?;
+        println!(
+            "wrote {} ({} rows)",
+            csv.display(),
+            text.lines().count().saturating_sub(1)
+        );
+    }
+    Ok(())
+}
+
 /// Removes the noise of unit conversion (2.2e-3 * 1e3 = 2.2000000000000003) for display.
 fn round6(x: f64) -> f64 {
     (x * 1e6).round() / 1e6
@@ -104,7 +180,11 @@ fn heading_text(heading: ToolHeading) -> String {
 fn summary(args: &Args, planned: &PlannedPath, joint_names: &[&str]) -> String {
     let spec = &planned.spec;
     let r = &planned.report;
-    let curve = &planned.tool.curve;
+    // The robot file's path is its spiral (a part program goes through `--path`).
+    let curve = match spec.curve() {
+        Ok(curve) => curve,
+        Err(e) => return format!("millsim path: {e}\n"),
+    };
     let mm = |v: f64| round6(v * 1e3);
     let mut out = String::new();
     let _ = writeln!(out, "millsim path: {}", args.model.display());

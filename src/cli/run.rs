@@ -53,6 +53,10 @@ pub struct ScenarioArgs {
     /// robot.tool_link)
     #[arg(long, value_name = "LINK")]
     tool_link: Option<String>,
+    /// A part program (G-code, relative to the current directory) in place of the robot
+    /// file's spiral, in the workpiece frame (origin at the top face centre) (sets path.file)
+    #[arg(long, value_name = "FILE")]
+    path: Option<PathBuf>,
     /// Output directory [default: logs/<scenario name>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -137,6 +141,14 @@ impl ScenarioArgs {
         if let Some(link) = &self.tool_link {
             settings.push(
                 format!("robot.tool_link={}", toml::Value::String(link.clone()))
+                    .parse()
+                    .map_err(Error::Usage)?,
+            );
+        }
+        if let Some(path) = &self.path {
+            let text = path.to_string_lossy();
+            settings.push(
+                format!("path.file={}", toml::Value::String(text.into_owned()))
                     .parse()
                     .map_err(Error::Usage)?,
             );

@@ -56,6 +56,7 @@ impl Controller for IdpdHcPlus {
             (Some(measured), Some(last)) => {
                 let previous = Desired {
                     feed_in_tool: last.feed_in_tool,
+                    cutting: last.cutting,
                     ..*desired
                 };
                 let modelled = self.law.empirical_wrench(last.time, &previous);

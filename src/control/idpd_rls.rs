@@ -142,7 +142,8 @@ impl Controller for IdpdRls {
             .reconstruction
             .previous_wrench(&mut self.law, measurement)?;
         let learned = match (measured, measurement.last_step) {
-            (Some(wrench), Some(last)) => {
+            // Nothing to learn from a step without cutting: its regressor describes a cut.
+            (Some(wrench), Some(last)) if last.cutting => {
                 // The previous step's feed frame, at the configuration just set (q_{k-1}).
                 let world_from_feed = self.law.world_from_tool() * last.feed_in_tool;
                 let force = world_from_feed.inverse_transform_vector(&wrench.force);

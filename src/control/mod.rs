@@ -64,6 +64,8 @@ pub struct LastStep {
     pub time: f64,
     /// The feed frame in the tool frame the path prescribed for the previous step.
     pub feed_in_tool: UnitQuaternion<f64>,
+    /// Whether the path had the tool cutting during the previous step.
+    pub cutting: bool,
     /// q at the start of the previous step, rad.
     pub q: Vec<f64>,
     /// q' at the start of the previous step, rad/s.
@@ -94,6 +96,9 @@ pub struct Desired<'a> {
     pub qdd: &'a [f64],
     /// R_EF: the feed frame F in the tool frame E (a rotation about z_E).
     pub feed_in_tool: UnitQuaternion<f64>,
+    /// Whether the path has the tool cutting now (always on the spiral; on a part program's
+    /// feed moves inside the stock): the empirical load is zero otherwise.
+    pub cutting: bool,
 }
 
 /// How the controller estimated the cutting load in its last update.

@@ -101,6 +101,9 @@ impl SplitLaw {
     /// The empirical wrench on the tool at the configuration set, its feed frame turned
     /// from the tool frame as the path prescribes.
     pub fn empirical_wrench(&self, time: f64, desired: &Desired) -> Wrench {
+        if !desired.cutting {
+            return Wrench::default();
+        }
         self.cutting
             .wrench_on_tool(time, &(self.world_from_tool() * desired.feed_in_tool))
     }

@@ -70,6 +70,8 @@ pub struct StepRecord<'a> {
     /// The self-check, when the controller reconstructed the previous step's load:
     /// `|Q_rec - Q_applied|_inf / max(|Q_applied|_inf, 1 N*m)`.
     pub reconstruction_rel_error: Option<f64>,
+    /// The part program's line being travelled (`None` on the spiral).
+    pub line: Option<u32>,
 }
 
 /// A consumer of step records (metrics, plot series, the MCAP log, a progress bar).
@@ -191,6 +193,7 @@ pub fn run(
                 qd: &desired.qd.as_slice()[..n],
                 qdd: &desired.qdd.as_slice()[..n],
                 feed_in_tool,
+                cutting: tool_reference.cutting,
             };
             controller.update(&measurement, &reference, &mut torque)?;
             if let Some(bad) = torque.iter().position(|u| !u.is_finite()) {
@@ -213,9 +216,13 @@ pub fn run(
         }
         // 4. The plant's inputs: the true wrench at the actual tool pose, its feed frame
         //    turned from the actual tool frame as the path prescribes.
-        let true_wrench = setup
-            .plant_cutting
-            .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool));
+        let true_wrench = if tool_reference.cutting {
+            setup
+                .plant_cutting
+                .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool))
+        } else {
+            Wrench::default()
+        };
         // Q = -J_E^T W as the plant applies it: MuJoCo's joint axes at this step's state.
         coordinates.tool_wrench_generalized_force(plant, &true_wrench, &mut true_load)?;
         for value in true_load.iter_mut() {
@@ -239,6 +246,7 @@ pub fn run(
             tool_actual: &tool_actual,
             tool_desired: &tool_reference.world_from_tool,
             reconstruction_rel_error,
+            line: tool_reference.line,
         };
         for sink in sinks.iter_mut() {
             sink.record(&record)?;
@@ -260,11 +268,13 @@ pub fn run(
         .unwrap_or_else(|| Applied {
             time,
             feed_in_tool,
+            cutting: tool_reference.cutting,
             torque: vec![0.0; n],
             true_load: vec![0.0; n],
         });
         entry.time = time;
         entry.feed_in_tool = feed_in_tool;
+        entry.cutting = tool_reference.cutting;
         entry.torque.copy_from_slice(&torque);
         entry.true_load.copy_from_slice(&true_load);
         applied.push_back(entry);
@@ -276,6 +286,7 @@ pub fn run(
             Some(last) => {
                 last.time = described.time;
                 last.feed_in_tool = described.feed_in_tool;
+                last.cutting = described.cutting;
                 last.q.copy_from_slice(&measured.q);
                 last.qd.copy_from_slice(&measured.qd);
                 last.torque.copy_from_slice(&described.torque);
@@ -284,6 +295,7 @@ pub fn run(
                 last_step = Some(LastStep {
                     time: described.time,
                     feed_in_tool: described.feed_in_tool,
+                    cutting: described.cutting,
                     q: measured.q.clone(),
                     qd: measured.qd.clone(),
                     qdd: vec![0.0; n],
@@ -303,6 +315,7 @@ pub fn run(
 struct Applied {
     time: f64,
     feed_in_tool: nalgebra::UnitQuaternion<f64>,
+    cutting: bool,
     torque: Vec<f64>,
     true_load: Vec<f64>,
 }

@@ -37,9 +37,11 @@
 
 pub mod checks;
 pub mod curve;
+pub mod gcode;
 pub mod ik;
 pub mod placement;
 pub mod plan;
+pub mod program_path;
 pub mod spec;
 pub mod table;
 pub mod timing;
@@ -88,6 +90,11 @@ pub enum PathError {
     /// The model file could not be read, or `[process]` / `[tool]` are bad.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The part program is malformed (file:line:column in the message).
+    #[error(transparent)]
+    Gcode(#[from] gcode::GcodeError),
+    #[error("cannot read the part program {file}: {reason}")]
+    ProgramFile { file: String, reason: String },
     #[error("{file}: `{key}` = {value}: {reason}")]
     BadValue {
         file: String,

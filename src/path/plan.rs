@@ -234,9 +234,9 @@ pub fn plan(
         .finish(
             count,
             step,
-            tool.curve.length(),
+            tool.length(),
             duration,
-            tool.curve.turns(),
+            tool.turns(),
             spec.branch,
             seed_iterations,
             spec.singular_value_margin,

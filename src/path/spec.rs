@@ -7,9 +7,11 @@
 //! written in the file (`path.start_radius_mm`) and its value.
 
 use super::curve::{Spiral, Turn};
+use super::gcode::TimedProgram;
 use super::ik::{Branch, IkSettings, Joints};
+use super::program_path::ProgramPath;
 use super::timing::SpeedRamp;
-use super::trajectory::{ToolHeading, ToolTrajectory};
+use super::trajectory::{SpiralTrajectory, ToolHeading, ToolTrajectory};
 use super::PathError;
 use crate::model::process::{process_from_table, MillingMode};
 use crate::model::robot_file::{section, RobotFile};
@@ -91,6 +93,9 @@ pub struct PathSpec {
     pub characteristic_length: f64,
     /// Smallest admissible singular value of the scaled Jacobian.
     pub singular_value_margin: f64,
+    /// A part program in place of the spiral (`[path] file` of the scenario), timed, in the
+    /// workpiece frame ([`super::program_path`]).
+    pub program: Option<std::sync::Arc<TimedProgram>>,
 }
 
 impl PathSpec {
@@ -271,6 +276,7 @@ impl PathSpec {
             branch,
             characteristic_length,
             singular_value_margin: margin,
+            program: None,
         };
         // The ramps must fit on the spiral: say which keys to change.
         let curve = spec.curve()?;
@@ -313,8 +319,21 @@ impl PathSpec {
         )
     }
 
-    /// The desired motion of the tool frame E.
+    /// The desired motion of the tool frame E: the part program when there is one (E at a
+    /// fixed heading: a feed-following heading is taken as the fixed heading 0), else the
+    /// spiral.
     pub fn trajectory(&self) -> Result<ToolTrajectory, PathError> {
+        if let Some(program) = &self.program {
+            let heading = match self.heading {
+                ToolHeading::Fixed(psi) => psi,
+                ToolHeading::Feed => 0.0,
+            };
+            return Ok(ToolTrajectory::Program(Box::new(ProgramPath::new(
+                (**program).clone(),
+                self.workpiece,
+                heading,
+            ))));
+        }
         let curve = self.curve()?;
         let timing = SpeedRamp::new(
             curve.length(),
@@ -322,11 +341,11 @@ impl PathSpec {
             self.ramp_up,
             self.ramp_down,
         )?;
-        Ok(ToolTrajectory {
+        Ok(ToolTrajectory::Spiral(SpiralTrajectory {
             curve,
             timing,
             heading: self.heading,
-        })
+        }))
     }
 
     /// The Newton settings of this spec (tolerances 1e-12 m and 1e-12 rad).

@@ -22,6 +22,7 @@
 //! of [`crate::kinematics::frame_jacobian`] and `J' q'`.
 
 use super::curve::{CurvePoint, Spiral};
+use super::program_path::ProgramPath;
 use super::timing::{PathProgress, SpeedRamp};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 
@@ -52,6 +53,10 @@ pub struct ToolReference {
     pub twist: Vector6<f64>,
     /// x''_d = [a; alpha] of E (m/s^2, rad/s^2).
     pub acceleration: Vector6<f64>,
+    /// Whether the tool cuts (the spiral: always; a part program: on feed moves in the stock).
+    pub cutting: bool,
+    /// The part program's line (its `N` number, or the file line); `None` on the spiral.
+    pub line: Option<u32>,
 }
 
 impl ToolReference {
@@ -77,16 +82,69 @@ impl ToolReference {
     }
 }
 
+/// The desired tool motion: the robot file's spiral, or a part program.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ToolTrajectory {
+    Spiral(SpiralTrajectory),
+    Program(Box<ProgramPath>),
+}
+
+impl ToolTrajectory {
+    pub fn duration(&self) -> f64 {
+        match self {
+            ToolTrajectory::Spiral(s) => s.duration(),
+            ToolTrajectory::Program(p) => p.duration(),
+        }
+    }
+
+    /// Length of the path, m.
+    pub fn length(&self) -> f64 {
+        match self {
+            ToolTrajectory::Spiral(s) => s.curve.length(),
+            ToolTrajectory::Program(p) => p.length(),
+        }
+    }
+
+    /// Turns of the spiral (0 for a program).
+    pub fn turns(&self) -> f64 {
+        match self {
+            ToolTrajectory::Spiral(s) => s.curve.turns(),
+            ToolTrajectory::Program(_) => 0.0,
+        }
+    }
+
+    /// x_d, x'_d, x''_d at time `t` (s; at rest at the ends outside [0, T]).
+    pub fn at(&self, t: f64) -> ToolReference {
+        match self {
+            ToolTrajectory::Spiral(s) => s.at(t),
+            ToolTrajectory::Program(p) => {
+                let point = p.at(t);
+                ToolReference {
+                    time: t,
+                    progress: point.progress,
+                    curve: point.curve,
+                    tool_heading: p.tool_heading,
+                    world_from_tool: point.world_from_tool,
+                    twist: point.twist,
+                    acceleration: point.acceleration,
+                    cutting: point.cutting,
+                    line: Some(point.line),
+                }
+            }
+        }
+    }
+}
+
 /// The spiral travelled with a speed ramp. Sampling is allocation-free and costs one
 /// Newton inversion of the arc length (two square roots and two logarithms).
 #[derive(Clone, Debug, PartialEq)]
-pub struct ToolTrajectory {
+pub struct SpiralTrajectory {
     pub curve: Spiral,
     pub timing: SpeedRamp,
     pub heading: ToolHeading,
 }
 
-impl ToolTrajectory {
+impl SpiralTrajectory {
     pub fn duration(&self) -> f64 {
         self.timing.duration()
     }
@@ -117,6 +175,8 @@ impl ToolTrajectory {
             world_from_tool,
             twist: Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z),
             acceleration: Vector6::new(a.x, a.y, a.z, alpha.x, alpha.y, alpha.z),
+            cutting: true,
+            line: None,
         }
     }
 }
@@ -139,7 +199,7 @@ mod tests {
         .unwrap();
         let timing = SpeedRamp::new(curve.length(), 6.7e-3, 1.0, 1.0).unwrap();
         for heading in [ToolHeading::Feed, ToolHeading::Fixed(0.3)] {
-            let path = ToolTrajectory {
+            let path = SpiralTrajectory {
                 curve: curve.clone(),
                 timing: timing.clone(),
                 heading,

@@ -60,6 +60,7 @@ pub fn load_scenario_arm(
     scenario: &Scenario,
     robot_file: &RobotFile,
     model_text: &str,
+    program: Option<std::sync::Arc<crate::path::gcode::TimedProgram>>,
 ) -> Result<ScenarioArm, Error> {
     let section = scenario.robot.as_ref().ok_or_else(|| {
         Error::Usage("load_scenario_arm needs a scenario with a [robot] section".into())
@@ -112,7 +113,8 @@ pub fn load_scenario_arm(
         readings: robot_file.readings.clone(),
         table: robot_file.table.clone(),
     };
-    let spec = PathSpec::from_file(&file, model_text).map_err(Error::from)?;
+    let mut spec = PathSpec::from_file(&file, model_text).map_err(Error::from)?;
+    spec.program = program;
     let (centre, placement) = match &scenario.workpiece {
         Some(w) => {
             let c = &w.top_face_center_mm;

@@ -74,6 +74,7 @@ pub fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<
     let text = |m: &RunMetrics| {
         let mut m = m.clone();
         m.effort_limits = None;
+        m.path_lines = None;
         serde_json::to_string(&m).unwrap_or_default()
     };
     if text(from_log) != text(metrics) {

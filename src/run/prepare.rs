@@ -133,8 +133,17 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
     let model_path = scenario.model_path();
     let model_text = model_path.display().to_string();
     let mut file = robot_file::load(&model_path)?;
+    let program = match scenario.program_path() {
+        Some(path) => Some(load_program(&scenario, &path)?),
+        None => None,
+    };
     let arm = match scenario.robot {
-        Some(_) => Some(load_scenario_arm(&scenario, &file, &model_text)?),
+        Some(_) => Some(load_scenario_arm(
+            &scenario,
+            &file,
+            &model_text,
+            program.as_ref().map(|p| p.timed.clone()),
+        )?),
         None => None,
     };
     if let Some(arm) = &arm {
@@ -149,7 +158,11 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
             file.robot.dof_count()
         )));
     }
-    let process = process_from_table(&file.table, &model_text)?;
+    let mut process = process_from_table(&file.table, &model_text)?;
+    if let Some(rpm) = program.as_ref().and_then(|p| p.spindle_rpm) {
+        // S of the program: v_c = pi D n.
+        process.cutting_speed = std::f64::consts::PI * process.tool.diameter * rpm / 60.0;
+    }
     for (key, case) in [
         ("plant.cutting_case", scenario.plant.cutting_case),
         ("controller.cutting_case", scenario.controller.cutting_case),
@@ -165,7 +178,11 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
     }
     let spec = match &arm {
         Some(arm) => arm.seeded.clone(),
-        None => PathSpec::from_file(&file, &model_text)?,
+        None => {
+            let mut spec = PathSpec::from_file(&file, &model_text)?;
+            spec.program = program.as_ref().map(|p| p.timed.clone());
+            spec
+        }
     };
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
 
@@ -276,6 +293,47 @@ fn prepare_arm(
         bridge: Bridge::Direct,
         placement: arm.placement,
         arm_warnings: arm.arm.warnings,
+    })
+}
+
+/// A part program, timed, with the one spindle speed its cutting moves ask for.
+struct LoadedProgram {
+    timed: std::sync::Arc<crate::path::gcode::TimedProgram>,
+    spindle_rpm: Option<f64>,
+}
+
+/// Reads, parses and times `[path] file`; prints its warnings; refuses a program whose feed
+/// moves ask for more than one spindle speed (the cutting model takes one).
+fn load_program(scenario: &Scenario, path: &std::path::Path) -> Result<LoadedProgram, Error> {
+    let limits = scenario.motion_limits();
+    let (timed, warnings) = crate::path::program_path::load_part_program(path, &limits)?;
+    for warning in &warnings {
+        eprintln!("millsim: warning: {warning}");
+    }
+    let mut speeds: Vec<f64> = timed
+        .moves()
+        .iter()
+        .filter(|m| !m.is_rapid())
+        .filter_map(|m| m.spindle_rpm)
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    speeds.dedup();
+    if speeds.len() > 1 {
+        return Err(Error::Input(format!(
+            "{}: the feed moves ask for {} spindle speeds (S {}): the cutting model takes one \
+             spindle speed per run; split the program or use one S",
+            path.display(),
+            speeds.len(),
+            speeds
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    Ok(LoadedProgram {
+        timed: std::sync::Arc::new(timed),
+        spindle_rpm: speeds.first().copied(),
     })
 }
 

@@ -59,6 +59,9 @@ pub struct Scenario {
     /// `[robot]` arm a placement found for it (`crate::path::placement`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub workpiece: Option<WorkpieceSection>,
+    /// A part program in place of the robot file's spiral; absent: the spiral.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<ScenarioPathSection>,
     /// Directory `scenario.model` is relative to (the scenario file's; not serialised, so a
     /// metrics file stays valid on another checkout).
     #[serde(skip)]
@@ -100,6 +103,24 @@ pub struct RobotSection {
     /// `xacro:arg` values of a xacro file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub xacro_args: Option<std::collections::BTreeMap<String, String>>,
+}
+
+/// `[path]`: a part program (G-code, RS-274 subset: `crate::path::gcode`) in the workpiece
+/// frame (origin at the top face centre, axes along the base's), timed with these limits.
+#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioPathSection {
+    /// The program (`.nc`, `.ngc`, `.gcode`, `.tap`, ...), relative like `robot.file`.
+    pub file: PathBuf,
+    /// Speed of rapids (G0), mm/s; default 250 (`MotionLimits::default`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rapid_feed_mm_per_s: Option<f64>,
+    /// Largest tool acceleration along the path, m/s^2; default 2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration_m_per_s2: Option<f64>,
+    /// Largest tool jerk along the path, m/s^3; default 50.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jerk_m_per_s3: Option<f64>,
 }
 
 /// `[workpiece]`: the placement of the robot file's workpiece (its size stays).
@@ -427,6 +448,20 @@ impl Scenario {
         if let Some(w) = &self.workpiece {
             finite3("workpiece.top_face_center_mm", &w.top_face_center_mm)?;
         }
+        if let Some(p) = &self.path {
+            for (key, value) in [
+                ("path.rapid_feed_mm_per_s", p.rapid_feed_mm_per_s),
+                (
+                    "path.max_acceleration_m_per_s2",
+                    p.max_acceleration_m_per_s2,
+                ),
+                ("path.max_jerk_m_per_s3", p.max_jerk_m_per_s3),
+            ] {
+                if let Some(v) = value.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(bad(key, v.to_string(), "must be a positive finite number"));
+                }
+            }
+        }
         let Some(robot) = &self.robot else {
             return Ok(());
         };
@@ -462,6 +497,28 @@ impl Scenario {
     /// The URDF or xacro file of `[robot]`, resolved against [`Scenario::base_dir`].
     pub fn robot_path(&self) -> Option<PathBuf> {
         self.robot.as_ref().map(|r| self.base_dir.join(&r.file))
+    }
+
+    /// The part program of `[path]`, resolved against [`Scenario::base_dir`].
+    pub fn program_path(&self) -> Option<PathBuf> {
+        self.path.as_ref().map(|p| self.base_dir.join(&p.file))
+    }
+
+    /// The timing limits of `[path]` (defaults where a key is absent).
+    pub fn motion_limits(&self) -> crate::path::gcode::MotionLimits {
+        let mut limits = crate::path::gcode::MotionLimits::default();
+        if let Some(p) = &self.path {
+            if let Some(v) = p.rapid_feed_mm_per_s {
+                limits.rapid_feed_m_per_s = v * 1e-3;
+            }
+            if let Some(v) = p.max_acceleration_m_per_s2 {
+                limits.max_acceleration_m_per_s2 = v;
+            }
+            if let Some(v) = p.max_jerk_m_per_s3 {
+                limits.max_jerk_m_per_s3 = v;
+            }
+        }
+        limits
     }
 
     /// Whether the plant's motors saturate at the URDF effort limits (`plant.torque_limits`).

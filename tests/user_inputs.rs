@@ -1,8 +1,14 @@
-//! A user's arm in the closed loop: a URDF (UR10 of example-robot-data) and a xacro file
-//! (tests/fixtures/xacro: a top file including its macro through `$(find PKG)`, with an
-//! argument) run the paper's scenario on the MuJoCo plant that MuJoCo's own URDF parser
-//! builds, the workpiece placed for the arm; and the arms the loop cannot take are refused in
-//! one line.
+//! A user's own robot and part program in the closed loop.
+//!
+//! Arms: a URDF (UR10 of example-robot-data) and a xacro file (tests/fixtures/xacro: a top
+//! file including its macro through `$(find PKG)`, with an argument) run the paper's scenario
+//! on the MuJoCo plant that MuJoCo's own URDF parser builds, the workpiece placed for the
+//! arm; the arms the loop cannot take are refused in one line.
+//!
+//! Programs: a G-code program (tests/fixtures/gcode/pocket.nc: lines, arcs both ways in I J
+//! and R form, a rapid, a plunge, comments) is planned on its geometry at its feeds and
+//! milled in the closed loop with a per-line table; malformed programs are refused in one
+//! line naming file, line and column.
 //!
 //! The cross-check inside every run: IDPD-HC reconstructs the load the plant applied from
 //! U - (M q'' + psi + G) of our import of the file, so its reconstruction error compares our
@@ -274,13 +280,222 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
     for (what, args, expected) in cases {
         let mut all = vec!["run", "--duration", "0.2", "--no-log", "--out", out];
         all.extend(args);
-        let run = millsim(&all);
-        let stderr = String::from_utf8_lossy(&run.stderr).to_string();
-        assert_eq!(run.status.code(), Some(1), "{what}: {}", text(&run));
-        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        assert_eq!(lines.len(), 1, "{what}: {stderr}");
-        assert!(lines[0].starts_with("error: "), "{what}: {stderr}");
-        assert!(lines[0].contains(expected), "{what}: {stderr}");
-        assert!(!stderr.contains("Traceback"), "{what}: {stderr}");
+        assert_refused(what, &all, expected);
     }
+}
+
+/// The command ends with exit code 1 and one line `error: ...` holding `expected`, with no
+/// panic or Python traceback.
+fn assert_refused(what: &str, args: &[&str], expected: &str) {
+    let run = millsim(args);
+    let stderr = String::from_utf8_lossy(&run.stderr).to_string();
+    assert_eq!(run.status.code(), Some(1), "{what}: {}", text(&run));
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{what}: {stderr}");
+    assert!(lines[0].starts_with("error: "), "{what}: {stderr}");
+    assert!(lines[0].contains(expected), "{what}: {stderr}");
+    assert!(!stderr.contains("Traceback"), "{what}: {stderr}");
+}
+
+fn pocket() -> PathBuf {
+    fixtures().join("gcode/pocket.nc")
+}
+
+/// The rows of `path --csv`: t (s), x, y, z (mm), line.
+fn planned_rows(csv: &Path) -> Vec<(f64, [f64; 3], u32)> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t_s,x_mm,y_mm,z_mm,line"));
+    lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            let f = |i: usize| v[i].parse::<f64>().unwrap();
+            (f(0), [f(1), f(2), f(3)], v[4].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_gcode_program_is_planned_on_its_geometry_and_milled_with_a_table_per_line() {
+    let dir = scratch("user-inputs", "gcode");
+    let csv = dir.join("planned.csv");
+    let planned = millsim(&[
+        "path",
+        "--path",
+        pocket().to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--samples-per-second",
+        "1000",
+    ]);
+    assert!(planned.status.success(), "{}", text(&planned));
+    let rows = planned_rows(&csv);
+    // Arc points at their radius from the programmed centre. The CSV has 1e-6 mm
+    // resolution; the geometry itself is ~1e-12 m: 1 um is the acceptance figure, 1e-5 mm
+    // leaves the print's rounding room and catches any real deviation.
+    let arcs: [(u32, [f64; 2], f64); 4] = [
+        (50, [10.0, -10.0], 10.0),
+        (70, [10.0, 10.0], 10.0),
+        (90, [-30.0, 20.0], 10.0),
+        (100, [-30.0, 0.0], 10.0),
+    ];
+    for (line, centre, radius) in arcs {
+        let on: Vec<_> = rows.iter().filter(|r| r.2 == line).collect();
+        assert!(on.len() > 100, "line {line}: {} rows", on.len());
+        for (t, p, _) in on {
+            let r = ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2)).sqrt();
+            assert!(
+                (r - radius).abs() < 1e-5,
+                "line {line} at t = {t}: r = {r} mm"
+            );
+            assert!(
+                (p[2] + 3.0).abs() < 1e-6,
+                "line {line} at t = {t}: z = {} mm",
+                p[2]
+            );
+        }
+    }
+    // The feed on the straight moves away from their ends (the jerk-limited ramps take
+    // F / a + a / j = 10 ms + 40 ms at 20 mm/s, 2 m/s^2, 50 m/s^3): 1200 mm/min = 20 mm/s
+    // within 1% (the acceptance figure; the planner holds it exactly).
+    for (line, feed) in [(40, 20.0), (60, 20.0), (80, 20.0), (30, 5.0)] {
+        let on: Vec<_> = rows.iter().filter(|r| r.2 == line).collect();
+        let (t0, t1) = (on[0].0, on[on.len() - 1].0);
+        let middle: Vec<_> = on
+            .windows(2)
+            .filter(|w| w[0].0 > t0 + 0.1 && w[1].0 < t1 - 0.1)
+            .collect();
+        assert!(middle.len() > 100, "line {line}");
+        for w in middle {
+            let d: f64 = (0..3)
+                .map(|k| (w[1].1[k] - w[0].1[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let speed = d / (w[1].0 - w[0].0);
+            assert!(
+                (speed / feed - 1.0).abs() < 0.01,
+                "line {line}: {speed} mm/s"
+            );
+        }
+    }
+
+    // The closed loop follows it: IDPD-HC on the Table 1 robot, the program's S.
+    let out = dir.join("run");
+    let run = millsim(&[
+        "compare",
+        "--path",
+        pocket().to_str().unwrap(),
+        "--duration",
+        "8.8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let m = metrics(&out);
+    let hc = &m["runs"]["idpd-hc"];
+    let idpd = &m["runs"]["idpd"];
+    let lines: Vec<u64> = hc["path_lines"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no path_lines: {hc}"))
+        .iter()
+        .map(|l| l["line"].as_u64().unwrap())
+        .collect();
+    assert_eq!(lines, [30, 40, 50, 60, 70, 80, 90, 100, 110], "{hc}");
+    for (k, line) in hc["path_lines"].as_array().unwrap().iter().enumerate() {
+        let reference = &idpd["path_lines"][k];
+        assert_eq!(line["line"], reference["line"]);
+        // The cutting lines: IDPD-HC within 20 um of the path everywhere, and closer than
+        // IDPD (whose empirical load is off by the case 1 / case 2 difference).
+        if (40..=100).contains(&line["line"].as_u64().unwrap()) {
+            let max = line["tool_position_max_mm"].as_f64().unwrap();
+            assert!(max < 0.02, "{line}");
+            assert!(
+                line["tool_position_rms_mm"].as_f64().unwrap()
+                    < 0.1 * reference["tool_position_rms_mm"].as_f64().unwrap(),
+                "{line} against {reference}"
+            );
+        }
+    }
+    // The tool cut (the estimate's error is the change of the load over a step, not zero).
+    assert!(rms(hc, "wrench_force_error_rms_n") > 1.0, "{hc}");
+}
+
+#[test]
+fn malformed_programs_are_refused_in_one_line_naming_file_line_and_column() {
+    let dir = scratch("user-inputs", "bad-gcode");
+    let cases: [(&str, &str, &str); 12] = [
+        ("unknown word", "G0 X0 Y0 Z5\nE5\n", ":2:1"),
+        ("feed move without feed", "G0 X0 Y0 Z5\nG1 X10\n", ":2:"),
+        ("zero feed", "G0 X0 Y0 Z5\nG1 X10 F0\n", ":2:"),
+        (
+            "arc end off its circle",
+            "G0 X0 Y0 Z5\nG2 X10 Y0 I3 J0 F100\n",
+            ":2:",
+        ),
+        (
+            "R smaller than half the chord",
+            "G0 X0 Y0 Z5\nG2 X10 Y0 R2 F100\n",
+            ":2:",
+        ),
+        (
+            "K in the XY plane",
+            "G0 X0 Y0 Z5\nG2 X10 Y0 I5 K1 F100\n",
+            ":2:",
+        ),
+        (
+            "R and I J together",
+            "G0 X0 Y0 Z5\nG2 X10 Y0 I5 R5 F100\n",
+            ":2:",
+        ),
+        (
+            "cutter compensation",
+            "G0 X0 Y0 Z5\nG41 D1 G1 X10 F100\n",
+            ":2:",
+        ),
+        (
+            "canned cycle",
+            "G0 X0 Y0 Z5\nG81 X10 Y0 Z-3 R1 F100\n",
+            ":2:",
+        ),
+        ("unclosed comment", "G0 X0 Y0 Z5\n(a comment\n", ":2:"),
+        ("malformed number", "G0 X0 Y0 Z5\nG1 X1.2.3 F100\n", ":2:"),
+        ("no start point", "G1 X10 F100\n", ":1:"),
+    ];
+    for (what, program, at) in cases {
+        let file = dir.join(format!("{}.nc", what.replace(' ', "_")));
+        std::fs::write(&file, program).unwrap();
+        let name = file.to_str().unwrap();
+        let expected = format!("{name}{at}");
+        assert_refused(what, &["path", "--path", name], &expected);
+        // The closed loop refuses it the same way, before anything runs.
+        let out = dir.join("out");
+        assert_refused(
+            what,
+            &[
+                "run",
+                "--path",
+                name,
+                "--no-log",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &expected,
+        );
+    }
+    // A program whose feed moves ask for two spindle speeds.
+    let file = dir.join("two_speeds.nc");
+    std::fs::write(&file, "G0 X0 Y0 Z5 S1000 M3\nG1 X10 F100\nS2000 G1 X20\n").unwrap();
+    let out = dir.join("out");
+    assert_refused(
+        "two spindle speeds",
+        &[
+            "run",
+            "--path",
+            file.to_str().unwrap(),
+            "--no-log",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "the feed moves ask for 2 spindle speeds (S 1000, 2000)",
+    );
 }
