@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Create or update millsim's Python environment (the venv the embedded interpreter runs as).
 #
-#   python/setup.sh          runtime packages (python/requirements.txt), maturin, and the
-#                            Python package millsim built from python/millsim_py
-#   python/setup.sh --test   also Ray (python/requirements-ray.txt) and the test-only packages
-#                            (python/requirements-test.txt)
-#   python/setup.sh --ray    also Ray, without the test-only packages
+#   python/setup.sh            runtime packages (python/requirements.txt): what the millsim
+#                              binary needs (the main command does not wait for the package)
+#   python/setup.sh --package  also maturin and the Python package millsim built from
+#                              python/millsim_py (rebuilt only when its sources changed)
+#   python/setup.sh --ray      also Ray (python/requirements-ray.txt) and the package
+#   python/setup.sh --test     also Ray, the package and the test-only packages
+#                              (python/requirements-test.txt)
 #
 # The venv is <repo>/.venv, or $MILLSIM_VENV when set (the Rust side reads the same variable).
 # It is built from Debian's /usr/bin/python3.11, the interpreter pyo3 links (see
@@ -27,15 +29,17 @@ note() {
 
 with_test=0
 with_ray=0
+with_package=0
 for arg in "$@"; do
     case "$arg" in
-        --test) with_test=1 with_ray=1 ;;
-        --ray) with_ray=1 ;;
+        --test) with_test=1 with_ray=1 with_package=1 ;;
+        --ray) with_ray=1 with_package=1 ;;
+        --package) with_package=1 ;;
         -h | --help)
-            sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+            sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
             exit 0
             ;;
-        *) die "unknown argument '$arg' (usage: python/setup.sh [--test] [--ray])" ;;
+        *) die "unknown argument '$arg' (usage: python/setup.sh [--package] [--ray] [--test])" ;;
     esac
 done
 
@@ -122,7 +126,6 @@ install() {
 install runtime "$runtime_req" "$runtime_req"
 "$venv_python" -c 'import mujoco, numpy' ||
     die "'import mujoco, numpy' fails in $venv; remove $venv and run python/setup.sh again"
-install build "$build_req" "$build_req"
 if [ "$with_ray" = 1 ]; then
     install ray "$ray_req" "$runtime_req" "$ray_req"
 fi
@@ -144,10 +147,22 @@ if [ "$with_test" = 1 ]; then
     fi
 fi
 
+[ "$with_package" = 1 ] || exit 0
+
 # The Python package: the extension module built by maturin from python/millsim_py (cargo
 # rebuilds only what changed) and installed over the previous build. PYO3_PYTHON is the
 # interpreter the binary's build uses too (.cargo/config.toml), so that the two builds share
-# pyo3's build configuration instead of rebuilding each other's.
+# pyo3's build configuration instead of rebuilding each other's. Skipped when the installed
+# package was built from these very sources (a stamp of their hash, kept in the venv).
+install build "$build_req" "$build_req"
+package_stamp="$venv/.millsim-package.stamp"
+package_sources="$(cd "$repo_dir" && find Cargo.toml Cargo.lock build.rs src proto python/millsim_py \
+    -type f ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
+if [ -f "$package_stamp" ] && [ "$(cat "$package_stamp")" = "$package_sources" ] &&
+    "$venv_python" -c 'import millsim' 2>/dev/null; then
+    exit 0
+fi
+rm -f "$package_stamp"
 command -v cargo >/dev/null || die "cargo not found: the Python package millsim is built from the Rust crate (install Rust)"
 wheels="$repo_dir/target/wheels"
 rm -f "$wheels"/millsim-*.whl
@@ -160,3 +175,4 @@ wheel="$(ls "$wheels"/millsim-*.whl 2>/dev/null | head -n 1)"
 "$venv_python" -m pip install --disable-pip-version-check --quiet --no-deps --force-reinstall "$wheel" ||
     die "pip could not install $wheel into $venv"
 "$venv_python" -c 'import millsim' || die "'import millsim' fails in $venv after installing $wheel"
+printf '%s\n' "$package_sources" >"$package_stamp"

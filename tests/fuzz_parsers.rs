@@ -1,6 +1,7 @@
 //! Seeded mutation fuzzing of the parsers a user's files reach: robot files (with the
 //! process, tool and path sections read from them), scenarios, `--set` values applied to
-//! the paper's scenario, URDFs, and MCAP logs as `report` reads them. Each input is a valid
+//! the paper's scenario, URDFs, G-code part programs (parsed and timed), and MCAP logs as
+//! `report` reads them. Each input is a valid
 //! seed mutated a few times (a value swapped for a hostile one, lines deleted, duplicated
 //! or swapped, a truncation, stray characters; for MCAP, bytes flipped, lengths
 //! overwritten, slices cut or repeated). Every parse must return (no panic) and every
@@ -295,6 +296,8 @@ fn fuzz(total: u64, seed: u64) -> Tally {
         scenario_seeds.push((std::fs::read_to_string(file).unwrap(), study.clone()));
     }
     let urdf = std::fs::read_to_string(root().join("tests/fixtures/three_joint_arm.urdf")).unwrap();
+    let program = std::fs::read_to_string(root().join("tests/fixtures/gcode/pocket.nc")).unwrap();
+    let limits = millsim::path::gcode::MotionLimits::default();
     let models = root().join("models");
     let paper = Scenario::load(&models.join("paper_scenario.toml")).unwrap();
     let log = small_log(40);
@@ -316,12 +319,17 @@ fn fuzz(total: u64, seed: u64) -> Tally {
         "timing",
         "nosuch.key",
         "sensing.delay_steps",
+        "robot.file",
+        "robot.tool_tip_mm",
+        "plant.torque_limits",
+        "workpiece.top_face_center_mm",
+        "path.max_jerk_m_per_s3",
     ];
     let mut tally = Tally::default();
     for i in 0..total {
         // Mutations stack: 1 to 4 per input.
         let depth = rng.random_range(1..=4);
-        match i % 11 {
+        match i % 13 {
             0..=2 => {
                 let mut text = robot.clone();
                 for _ in 0..depth {
@@ -377,6 +385,19 @@ fn fuzz(total: u64, seed: u64) -> Tally {
                     let robot =
                         urdf_import::parse(&text, "fuzz.urdf").map_err(|e| e.to_string())?;
                     urdf_import::import(&robot, "fuzz.urdf", None, urdf_import::FixedLinks::Merge)
+                        .map_err(|e| e.to_string())?;
+                    Ok(())
+                });
+            }
+            11 | 12 => {
+                let mut text = program.clone();
+                for _ in 0..depth {
+                    text = mutate_text(&text, &mut rng);
+                }
+                tally.check("G-code", text.as_bytes(), || {
+                    let parsed = millsim::path::gcode::parse_program(&text, "fuzz.nc")
+                        .map_err(|e| e.to_string())?;
+                    millsim::path::gcode::plan_program(&parsed, &limits)
                         .map_err(|e| e.to_string())?;
                     Ok(())
                 });

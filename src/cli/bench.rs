@@ -212,6 +212,33 @@ enum Row {
     },
     /// (e): encoder, low-pass, IDPD-DOB, the default log, direct bridge.
     Realistic,
+    /// (f): as (b), on a URDF arm through MuJoCo's URDF import (the project's demo xacro).
+    UrdfArm,
+}
+
+/// The arm of row (f): the 6R demo of tests/fixtures, expanded by xacro.
+const URDF_ARM_XACRO: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/xacro/demo_arm_description/urdf/demo_arm.urdf.xacro"
+);
+
+/// The scenario of row (f): the bench's, with the demo arm as `[robot]`.
+fn urdf_arm_scenario(scenario: &Scenario) -> Scenario {
+    let mut scenario = scenario.clone();
+    let packages = Path::new(URDF_ARM_XACRO)
+        .ancestors()
+        .nth(3)
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    scenario.robot = Some(crate::scenario::RobotSection {
+        file: PathBuf::from(URDF_ARM_XACRO),
+        tool_link: Some("tool0".into()),
+        tool_tip_mm: None,
+        tool_rpy_deg: None,
+        package_path: Some(vec![packages]),
+        xacro_args: None,
+    });
+    scenario
 }
 
 /// The controller of the realistic row (e).
@@ -235,7 +262,7 @@ const DEFAULT_LOG: LogCompression = LogCompression::None;
 /// (a): the floor every ratio is taken against.
 const BARE: Row = Row::Bare { timer: false };
 
-const ROWS: [Row; 8] = [
+const ROWS: [Row; 9] = [
     BARE,
     Row::Bare { timer: true },
     Row::Lockstep {
@@ -259,6 +286,7 @@ const ROWS: [Row; 8] = [
         log: None,
     },
     Row::Realistic,
+    Row::UrdfArm,
 ];
 
 impl Row {
@@ -285,6 +313,10 @@ impl Row {
             Row::Realistic => {
                 "(e)  lockstep, direct bridge: encoder, low-pass, IDPD-DOB, log (default)".into()
             }
+            Row::UrdfArm => {
+                "(f)  lockstep, direct bridge: as (b), a URDF arm (demo xacro, MuJoCo's import)"
+                    .into()
+            }
         }
     }
 }
@@ -297,6 +329,9 @@ struct Plants {
     q0: Vec<f64>,
     /// The scenario with the realistic sensing of row (e).
     realistic: Prepared,
+    /// Row (f): the URDF arm's scenario and its plant.
+    urdf: Prepared,
+    urdf_plant: MujocoPlant,
 }
 
 impl Plants {
@@ -328,6 +363,18 @@ impl Plants {
                 if compression.is_some() {
                     let _ = std::fs::remove_file(log);
                 }
+                result
+            }
+            Row::UrdfArm => {
+                timer_as_python_leaves_it(Bridge::Direct)?;
+                let result = lockstep_run(
+                    &self.urdf,
+                    &mut self.urdf_plant,
+                    CONTROLLER,
+                    steps,
+                    Some((log, DEFAULT_LOG)),
+                );
+                let _ = std::fs::remove_file(log);
                 result
             }
             Row::Realistic => {
@@ -481,7 +528,11 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     realistic_scenario.validate("the bench's realistic row")?;
     let mut realistic = prepare_scenario(realistic_scenario, out.join("realistic"))?;
     realistic.bridge = Bridge::Direct;
+    let urdf = prepare_scenario(urdf_arm_scenario(&prepared.scenario), out.join("urdf_arm"))?;
+    let urdf_plant = load_plant(&urdf, Bridge::Direct)?;
     let mut plants = Plants {
+        urdf,
+        urdf_plant,
         bare: load_plant(&prepared, Bridge::Direct)?,
         direct: load_plant(&prepared, Bridge::Direct)?,
         python: load_plant(&prepared, Bridge::Python)?,
@@ -500,7 +551,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         progress(&format!("round {} of {repeats}", round + 1));
         for ((row, samples), paired) in ROWS.iter().zip(samples.iter_mut()).zip(&mut paired) {
             let partner = match row {
-                Row::Lockstep { .. } | Row::Realistic => {
+                Row::Lockstep { .. } | Row::Realistic | Row::UrdfArm => {
                     Some(plants.run(&prepared, BARE, steps, &log)?)
                 }
                 Row::Bare { .. } => None,
@@ -740,6 +791,23 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     println!(
         "    the same, from the medians of the ratios to the adjacent bare runs: {realistic_paired:.2} (at most 1.1: {})",
         verdict(realistic_paired <= 1.1)
+    );
+    let urdf_arm = row_timing(Row::UrdfArm);
+    let urdf_over_b = urdf_arm.wall.median_us / direct_all.wall.median_us;
+    let urdf_over_b_cpu = urdf_arm.cpu.median_us / direct_all.cpu.median_us;
+    let urdf_paired = ROWS
+        .iter()
+        .position(|r| *r == Row::UrdfArm)
+        .and_then(|i| paired[i])
+        .map_or(f64::NAN, |p| p.median_us)
+        / over_adjacent;
+    println!(
+        "  (f) a URDF arm / (b) the Table 1 arm:                      {urdf_over_b:.2} [{urdf_over_b_cpu:.2}] (at most 1.1: {})",
+        verdict(urdf_over_b <= 1.1)
+    );
+    println!(
+        "    the same, from the medians of the ratios to the adjacent bare runs: {urdf_paired:.2} (at most 1.1: {})",
+        verdict(urdf_paired <= 1.1)
     );
     if let Some((short, long, report_short, report_long)) = memory {
         let ratio = long as f64 / short as f64;
