@@ -418,6 +418,27 @@ fn a_gcode_program_is_planned_on_its_geometry_and_milled_with_a_table_per_line()
     }
     // The tool cut (the estimate's error is the change of the load over a step, not zero).
     assert!(rms(hc, "wrench_force_error_rms_n") > 1.0, "{hc}");
+    // The log's /step carries the program line, in the program's order, and the plant's
+    // cutting load is zero where the tool does not cut: the plunge (30) and the rapid (110).
+    let mut logged: Vec<u32> = Vec::new();
+    let mut load_off_cut = 0.0f64;
+    millsim::log::stream::stream_log(&out.join("idpd-hc.mcap"), |_, step| {
+        let line = step.program_line.unwrap_or(0);
+        if logged.last() != Some(&line) {
+            logged.push(line);
+        }
+        if line == 30 || line == 110 {
+            let load = step
+                .cutting
+                .as_ref()
+                .map_or(0.0, |c| c.load.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            load_off_cut = load_off_cut.max(load);
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(logged, [30, 40, 50, 60, 70, 80, 90, 100, 110]);
+    assert_eq!(load_off_cut, 0.0);
 }
 
 #[test]

@@ -234,6 +234,8 @@ struct StepSample {
     has_measured: bool,
     identified: [f64; 6],
     has_identified: bool,
+    /// The part program's line, when the path is one.
+    program_line: Option<u32>,
 }
 
 /// The joint blocks of a [`StepSample`].
@@ -279,6 +281,7 @@ impl StepSample {
             has_measured: false,
             identified: [0.0; 6],
             has_identified: false,
+            program_line: None,
         }
     }
 
@@ -321,6 +324,7 @@ impl StepSample {
         self.reconstruction_rel_error = r.reconstruction_rel_error;
         self.true_wrench = [r.true_wrench.force, r.true_wrench.moment];
         self.spindle_angle = r.spindle_angle;
+        self.program_line = r.line;
         self.tool_actual = *r.tool_actual;
         self.tool_desired = *r.tool_desired;
         self.has_measured = r.measured.is_some();
@@ -1063,6 +1067,7 @@ impl Encoder {
         let m = &mut self.messages.step;
         m.time = s.time;
         m.step = s.step;
+        m.program_line = s.program_line;
         match self.fields {
             LogFields::Full => full_step(m, s),
             LogFields::Lean => lean_step(m, s),

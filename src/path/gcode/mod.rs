@@ -95,9 +95,9 @@ pub mod csv_poses;
 mod error;
 mod lexer;
 mod parse;
-mod plan;
 mod program;
 mod sample;
+mod schedule;
 mod scurve;
 
 #[cfg(test)]
@@ -105,11 +105,11 @@ mod fuzz_tests;
 #[cfg(test)]
 mod parse_tests;
 #[cfg(test)]
-mod plan_tests;
+mod schedule_tests;
 
 pub use csv_poses::{parse_pose_csv, PoseSample, PoseTable};
 pub use error::{GcodeError, Location};
 pub use parse::parse_program;
-pub use plan::{plan_program, MotionLimits, MoveTiming, ProgramSample, TimedProgram};
 pub use program::{Move, MoveKind, PathPoint, Program, Spindle};
 pub use sample::{sample_csv, MAX_SAMPLE_ROWS};
+pub use schedule::{plan_program, MotionLimits, MoveTiming, ProgramSample, TimedProgram};

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use super::plan::TimedProgram;
+use super::schedule::TimedProgram;
 
 /// At most this many rows are written; a smaller `dt` is raised to fit
 /// (10 million rows is ~400 MB of text, more than any consumer wants).
