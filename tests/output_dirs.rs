@@ -296,3 +296,62 @@ fn a_full_disk_stops_the_run_naming_the_log_and_keeps_its_complete_chunks() {
     check_cut_run(&run, &out, &["No space left on device", "the disk is full"]);
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_log_path_that_cannot_be_a_file_is_refused_before_the_run_and_nothing_lands_beside_it() {
+    let dir = scratch("output", "log-path");
+    let out = dir.join("out");
+    let existing = dir.join("logs");
+    std::fs::create_dir_all(&existing).unwrap();
+    let slash = format!("{}/", existing.display());
+    let missing = dir.join("no/such/dir/run.mcap");
+    let cases: [(&str, String, &str); 3] = [
+        (
+            "a directory",
+            existing.display().to_string(),
+            "it is a directory; give a file name in it",
+        ),
+        ("a trailing slash", slash, "it is a directory"),
+        (
+            "a missing parent",
+            missing.display().to_string(),
+            "does not exist; create it first",
+        ),
+    ];
+    for (what, log, expected) in cases {
+        let run = millsim(&[
+            "run",
+            "--duration",
+            "0.2",
+            "--log",
+            &log,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{what}: {said}");
+        assert!(said.contains(expected), "{what}: {said}");
+        assert!(said.contains("--log"), "{what}: {said}");
+        // Nothing written beside the path given, nor a metrics file of a run that never ran.
+        let beside: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".incomplete-") || n.contains(".tmp-"))
+            .collect();
+        assert!(beside.is_empty(), "{what}: {beside:?}");
+        // Refused before the run: no run wrote its metrics or started a log in `out`.
+        assert!(!out.join("metrics.json").exists(), "{what}");
+        let in_out: Vec<String> = std::fs::read_dir(&out)
+            .map(|d| {
+                d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.contains(".mcap"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert!(in_out.is_empty(), "{what}: {in_out:?}");
+        assert!(
+            !dir.join("no").exists(),
+            "{what}: the missing parent was created"
+        );
+    }
+}
