@@ -520,3 +520,54 @@ fn malformed_programs_are_refused_in_one_line_naming_file_line_and_column() {
         "the feed moves ask for 2 spindle speeds (S 1000, 2000)",
     );
 }
+
+#[test]
+fn a_table_of_tool_poses_is_followed_in_the_closed_loop_and_bad_tables_are_refused() {
+    let dir = scratch("user-inputs", "poses");
+    let poses = fixtures().join("gcode/circle_poses.csv");
+    let out = dir.join("run");
+    let run = millsim(&[
+        "compare",
+        "--path",
+        poses.to_str().unwrap(),
+        "--duration",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let m = metrics(&out);
+    let (hc, idpd) = (&m["runs"]["idpd-hc"], &m["runs"]["idpd"]);
+    // One entry per data row reached; the tool cut (the load changed between steps).
+    assert!(hc["path_lines"].as_array().unwrap().len() > 40, "{hc}");
+    assert!(rms(hc, "wrench_force_error_rms_n") > 1.0, "{hc}");
+    assert!(
+        rms(hc, "tool_position_rms_mm") < 0.1 * rms(idpd, "tool_position_rms_mm"),
+        "{m}"
+    );
+    let bad: [(&str, &str, &str); 3] = [
+        (
+            "tilted axis",
+            "t,x,y,z,i,j,k\n0,0,0,0,0,0,1\n1,1,0,0,0.1,0,0.995\n",
+            "data row 2: the tool axis",
+        ),
+        ("times not increasing", "t,x,y,z\n0,0,0,0\n0,1,0,0\n", ":3:"),
+        ("not a number", "t,x,y,z\n0,0,0,0\n1,one,0,0\n", ":3:"),
+    ];
+    for (what, table, expected) in bad {
+        let file = dir.join(format!("{}.csv", what.replace(' ', "_")));
+        std::fs::write(&file, table).unwrap();
+        assert_refused(
+            what,
+            &[
+                "run",
+                "--path",
+                file.to_str().unwrap(),
+                "--no-log",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            expected,
+        );
+    }
+}

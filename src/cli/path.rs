@@ -109,7 +109,13 @@ fn run_program(args: &Args, program: &Path) -> Result<(), Error> {
         outputs.claim_parent_of(csv, "--csv")?;
     }
     let limits = crate::path::gcode::MotionLimits::default();
-    let (timed, warnings) = crate::path::program_path::load_part_program(program, &limits)?;
+    let (loaded, warnings) = crate::path::program_path::load_part_program(program, &limits)?;
+    let crate::path::program_path::PartProgram::Gcode(timed) = loaded else {
+        return Err(Error::Usage(
+            "millsim path --path takes G-code; a pose table (.csv) is already a planned path"
+                .into(),
+        ));
+    };
     for warning in &warnings {
         eprintln!("millsim: warning: {warning}");
     }

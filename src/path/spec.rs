@@ -7,8 +7,8 @@
 //! written in the file (`path.start_radius_mm`) and its value.
 
 use super::curve::{Spiral, Turn};
-use super::gcode::TimedProgram;
 use super::ik::{Branch, IkSettings, Joints};
+use super::program_path::PartProgram;
 use super::program_path::ProgramPath;
 use super::timing::SpeedRamp;
 use super::trajectory::{SpiralTrajectory, ToolHeading, ToolTrajectory};
@@ -95,7 +95,7 @@ pub struct PathSpec {
     pub singular_value_margin: f64,
     /// A part program in place of the spiral (`[path] file` of the scenario), timed, in the
     /// workpiece frame ([`super::program_path`]).
-    pub program: Option<std::sync::Arc<TimedProgram>>,
+    pub program: Option<std::sync::Arc<PartProgram>>,
 }
 
 impl PathSpec {

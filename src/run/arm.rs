@@ -60,7 +60,7 @@ pub fn load_scenario_arm(
     scenario: &Scenario,
     robot_file: &RobotFile,
     model_text: &str,
-    program: Option<std::sync::Arc<crate::path::gcode::TimedProgram>>,
+    program: Option<std::sync::Arc<crate::path::program_path::PartProgram>>,
 ) -> Result<ScenarioArm, Error> {
     let section = scenario.robot.as_ref().ok_or_else(|| {
         Error::Usage("load_scenario_arm needs a scenario with a [robot] section".into())

@@ -298,7 +298,7 @@ fn prepare_arm(
 
 /// A part program, timed, with the one spindle speed its cutting moves ask for.
 struct LoadedProgram {
-    timed: std::sync::Arc<crate::path::gcode::TimedProgram>,
+    timed: std::sync::Arc<crate::path::program_path::PartProgram>,
     spindle_rpm: Option<f64>,
 }
 
@@ -310,12 +310,16 @@ fn load_program(scenario: &Scenario, path: &std::path::Path) -> Result<LoadedPro
     for warning in &warnings {
         eprintln!("millsim: warning: {warning}");
     }
-    let mut speeds: Vec<f64> = timed
-        .moves()
-        .iter()
-        .filter(|m| !m.is_rapid())
-        .filter_map(|m| m.spindle_rpm)
-        .collect();
+    // A pose table has no S: the process's spindle speed.
+    let mut speeds: Vec<f64> = match &timed {
+        crate::path::program_path::PartProgram::Gcode(program) => program
+            .moves()
+            .iter()
+            .filter(|m| !m.is_rapid())
+            .filter_map(|m| m.spindle_rpm)
+            .collect(),
+        crate::path::program_path::PartProgram::Poses(_) => Vec::new(),
+    };
     speeds.sort_by(f64::total_cmp);
     speeds.dedup();
     if speeds.len() > 1 {

@@ -235,6 +235,21 @@ impl PoseTable {
         self.times.is_empty()
     }
 
+    /// The rows' times (s), strictly increasing.
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The rows' positions (m).
+    pub fn positions(&self) -> &[Vector3<f64>] {
+        &self.positions
+    }
+
+    /// The rows' unit tool axes, when the table has them.
+    pub fn axes(&self) -> Option<&[Vector3<f64>]> {
+        self.axes.as_deref()
+    }
+
     /// First and last time (s).
     pub fn time_range(&self) -> (f64, f64) {
         (
