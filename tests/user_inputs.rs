@@ -571,3 +571,82 @@ fn a_table_of_tool_poses_is_followed_in_the_closed_loop_and_bad_tables_are_refus
         );
     }
 }
+
+#[test]
+fn study_and_sweep_take_the_arm_too() {
+    let dir = scratch("user-inputs", "study-sweep");
+    let urdf = ur10();
+    let ur5 = urdf.with_file_name("ur5_robot.urdf");
+    // study --robot: every condition of a study directory on the arm.
+    let study = dir.join("study");
+    std::fs::create_dir_all(&study).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for condition in ["01_ideal", "02_encoder_joint_side"] {
+        let text = std::fs::read_to_string(
+            root.join(format!("models/studies/robustness/{condition}.toml")),
+        )
+        .unwrap();
+        let text: String = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("model = ") {
+                    format!(
+                        "model = \"{}\"",
+                        root.join("models/table1_robot.toml").display()
+                    )
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(study.join(format!("{condition}.toml")), text).unwrap();
+    }
+    let out = dir.join("study-out");
+    let run = millsim(&[
+        "study",
+        study.to_str().unwrap(),
+        "--robot",
+        urdf.to_str().unwrap(),
+        "--tool-link",
+        "tool0",
+        "--duration",
+        "0.2",
+        "--controllers",
+        "idpd-hc",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let table = std::fs::read_to_string(out.join("study.json")).unwrap();
+    assert!(table.contains("encoder-joint"), "{table}");
+    // A sweep over two arms: [set] gives the tool link before the grid gives the files.
+    let spec = dir.join("arms.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "[sweep]\nname = \"arms\"\nscenario = \"{}\"\ncontrollers = [\"idpd-hc\"]\n\n\
+             [set]\ntiming.duration_s = 0.2\nrobot.tool_link = \"tool0\"\n\n\
+             [grid]\nrobot.file = [\"{}\", \"{}\"]\n",
+            root.join("models/paper_scenario.toml").display(),
+            urdf.display(),
+            ur5.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("sweep-out");
+    let run = millsim(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let rows = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let completed = rows.lines().filter(|l| l.contains(",completed,")).count();
+    assert_eq!(completed, 2, "{rows}");
+    assert!(
+        rows.contains("ur5_robot.urdf") && rows.contains("ur10_robot.urdf"),
+        "{rows}"
+    );
+}

@@ -31,6 +31,16 @@ pub struct Args {
     /// [default: logs/study]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Every condition on this arm: a URDF or xacro file (relative to the current directory;
+    /// sets robot.file in each scenario)
+    #[arg(long, value_name = "FILE")]
+    robot: Option<PathBuf>,
+    /// The link the spindle is fixed to on --robot (sets robot.tool_link)
+    #[arg(long, value_name = "LINK", requires = "robot")]
+    tool_link: Option<String>,
+    /// Every condition along this part program (G-code or a pose table; sets path.file)
+    #[arg(long, value_name = "FILE")]
+    path: Option<PathBuf>,
     /// Also write the tables as Markdown
     #[arg(long, value_name = "FILE")]
     markdown: Option<PathBuf>,
@@ -114,9 +124,33 @@ pub fn run(args: Args) -> Result<(), Error> {
             .join("study")
     });
     crate::run::install_interrupt_handler();
+    let mut settings: Vec<crate::scenario::overrides::Setting> = Vec::new();
+    for (key, value) in [
+        (
+            "robot.file",
+            args.robot
+                .as_ref()
+                .map(|p| p.to_string_lossy().into_owned()),
+        ),
+        ("robot.tool_link", args.tool_link.clone()),
+        (
+            "path.file",
+            args.path.as_ref().map(|p| p.to_string_lossy().into_owned()),
+        ),
+    ] {
+        if let Some(value) = value {
+            settings.push(
+                format!("{key}={}", toml::Value::String(value))
+                    .parse()
+                    .map_err(Error::Usage)?,
+            );
+        }
+    }
     let mut conditions = Vec::new();
     for file in &files {
         let mut scenario = Scenario::load(file)?;
+        scenario =
+            crate::scenario::overrides::apply(&scenario, &settings, &file.display().to_string())?;
         if let Some(duration) = args.duration {
             scenario.timing.duration_s = duration;
             scenario.validate(&format!("{} with --duration", file.display()))?;

@@ -82,7 +82,10 @@ pub struct ScenarioSection {
 #[serde(deny_unknown_fields)]
 pub struct RobotSection {
     /// The URDF (`.urdf`) or xacro (`.xacro`, `.urdf.xacro`) file, relative to the scenario
-    /// file (a path given on the command line: to the current directory).
+    /// file (a path given on the command line: to the current directory). Required; a
+    /// default (empty) only so that other `robot.*` keys can be set before it (a sweep's
+    /// `[set]` before its grid of files), the validation refuses it empty.
+    #[serde(default)]
     pub file: PathBuf,
     /// The link the spindle is fixed to; default: the deepest link of the file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -466,6 +469,13 @@ impl Scenario {
             return Ok(());
         };
         let name = robot.file.to_string_lossy();
+        if name.is_empty() {
+            return Err(bad(
+                "robot.file",
+                "(missing)".into(),
+                "[robot] needs the URDF or xacro file of the arm (robot.file or --robot)",
+            ));
+        }
         if !(name.ends_with(".urdf") || name.ends_with(".xacro") || name.ends_with(".xml")) {
             return Err(bad(
                 "robot.file",

@@ -259,10 +259,22 @@ impl SweepSpec {
         if let Some(set) = table("set")? {
             flatten("", set, &|_| false, &mut fixed);
         }
-        let settings: Vec<Setting> = fixed
+        let mut settings: Vec<Setting> = fixed
             .iter()
             .map(|(key, value)| setting(key, value))
             .collect();
+        // A grid of arms: `[set]` may give the other `robot.*` keys, and the base is
+        // validated with the grid's first file (every point sets its own).
+        if !fixed.iter().any(|(key, _)| key == "robot.file") {
+            let first_file = table("grid")?
+                .and_then(|grid| grid.get("robot"))
+                .and_then(|robot| robot.get("file"))
+                .and_then(|files| files.as_array())
+                .and_then(|files| files.first());
+            if let Some(file) = first_file {
+                settings.insert(0, setting("robot.file", file));
+            }
+        }
         let base = overrides::apply(&base, &settings, &format!("{origin} [set]"))?;
 
         let (keys, values) = match (table("grid")?, table("random")?) {
