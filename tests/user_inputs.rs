@@ -297,6 +297,22 @@ fn assert_refused(what: &str, args: &[&str], expected: &str) {
     assert!(!stderr.contains("Traceback"), "{what}: {stderr}");
 }
 
+/// `compare --path PROGRAM --duration SECONDS --out OUT` (IDPD and IDPD-HC on the Table 1
+/// robot), which must succeed; its metrics.
+fn compare_along(program: &Path, seconds: &str, out: &Path) -> Value {
+    let run = millsim(&[
+        "compare",
+        "--path",
+        program.to_str().unwrap(),
+        "--duration",
+        seconds,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    metrics(out)
+}
+
 fn pocket() -> PathBuf {
     fixtures().join("gcode/pocket.nc")
 }
@@ -381,17 +397,7 @@ fn a_gcode_program_is_planned_on_its_geometry_and_milled_with_a_table_per_line()
 
     // The closed loop follows it: IDPD-HC on the Table 1 robot, the program's S.
     let out = dir.join("run");
-    let run = millsim(&[
-        "compare",
-        "--path",
-        pocket().to_str().unwrap(),
-        "--duration",
-        "8.8",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(run.status.success(), "{}", text(&run));
-    let m = metrics(&out);
+    let m = compare_along(&pocket(), "8.8", &out);
     let hc = &m["runs"]["idpd-hc"];
     let idpd = &m["runs"]["idpd"];
     let lines: Vec<u64> = hc["path_lines"]
@@ -526,17 +532,7 @@ fn a_table_of_tool_poses_is_followed_in_the_closed_loop_and_bad_tables_are_refus
     let dir = scratch("user-inputs", "poses");
     let poses = fixtures().join("gcode/circle_poses.csv");
     let out = dir.join("run");
-    let run = millsim(&[
-        "compare",
-        "--path",
-        poses.to_str().unwrap(),
-        "--duration",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(run.status.success(), "{}", text(&run));
-    let m = metrics(&out);
+    let m = compare_along(&poses, "3", &out);
     let (hc, idpd) = (&m["runs"]["idpd-hc"], &m["runs"]["idpd"]);
     // One entry per data row reached; the tool cut (the load changed between steps).
     assert!(hc["path_lines"].as_array().unwrap().len() > 40, "{hc}");
