@@ -23,18 +23,35 @@ use nalgebra::{DMatrix, DVector};
 /// Why the forward dynamics has no answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ForwardError {
-    /// `M(q)` is not positive definite: a moving subtree with no mass or no inertia about
-    /// its joint axis (dof `dof`, joint `joint`).
+    /// `M(q)` is not positive definite at a finite state: the subtree moved by dof `dof`
+    /// (joint `joint`, link `link`) carries no mass or no inertia about its axis, or an
+    /// inertia of the subtree is not physical (URDF imports keep such inertias, with a
+    /// warning).
     #[error(
-        "robot '{robot}': the mass matrix is not positive definite at dof {dof} (joint '{joint}'): \
-         Cholesky pivot {pivot:e}; a moving subtree carries no mass or inertia about that \
-         joint's axis"
+        "robot '{robot}': the mass matrix is not positive definite at dof {dof} (joint '{joint}', \
+         link '{link}'): Cholesky pivot {pivot:e}; give the links that joint moves a mass and \
+         a positive-definite <inertial>"
     )]
     NotPositiveDefinite {
         robot: String,
         dof: usize,
         joint: String,
+        link: String,
         pivot: f64,
+    },
+    /// A state or torque entry is NaN or infinite: the dynamics of such a state is not
+    /// defined (a caller integrating past overflow, or a NaN torque).
+    #[error(
+        "robot '{robot}': {what}[{dof}] (joint '{joint}', link '{link}') is {value}: the \
+         dynamics is defined for finite states and torques only"
+    )]
+    NotFinite {
+        robot: String,
+        what: &'static str,
+        dof: usize,
+        joint: String,
+        link: String,
+        value: f64,
     },
     #[error("forward dynamics: {what} has {got} entries, the robot '{robot}' {expected} dofs")]
     Dimension {
@@ -96,6 +113,20 @@ pub fn forward_dynamics<'w>(
             });
         }
     }
+    // A NaN state would show as a NaN pivot and be blamed on an inertia.
+    for (what, values) in [("q", q), ("qd", qd), ("tau", tau)] {
+        if let Some(dof) = values.iter().position(|v| !v.is_finite()) {
+            let (joint, link) = dof_joint_and_link(model, dof);
+            return Err(ForwardError::NotFinite {
+                robot: model.name.clone(),
+                what,
+                dof,
+                joint,
+                link,
+                value: values[dof],
+            });
+        }
+    }
     // Right-hand side: U - (psi + G - J_E^T W_E), RNEA at q'' = 0.
     let bias = rnea(model, &mut work.dynamics, q, qd, &work.zeros, tool_wrench);
     for ((out, u), b) in work.qdd.iter_mut().zip(tau).zip(bias) {
@@ -105,19 +136,26 @@ pub fn forward_dynamics<'w>(
     let mass = mass_matrix(model, &mut work.dynamics, q);
     work.factor.copy_from(mass);
     if let Err((dof, pivot)) = cholesky_in_place(&mut work.factor) {
-        let joint = model
-            .dof_joint_names()
-            .get(dof)
-            .map_or_else(String::new, |s| s.to_string());
+        let (joint, link) = dof_joint_and_link(model, dof);
         return Err(ForwardError::NotPositiveDefinite {
             robot: model.name.clone(),
             dof,
             joint,
+            link,
             pivot,
         });
     }
     cholesky_solve_in_place(&work.factor, work.qdd.as_mut_slice());
     Ok(work.qdd.as_slice())
+}
+
+/// The joint of dof `dof` and the link (body) it moves, for messages.
+fn dof_joint_and_link(model: &RobotModel, dof: usize) -> (String, String) {
+    model
+        .bodies
+        .iter()
+        .find(|b| b.dof == Some(dof))
+        .map_or_else(Default::default, |b| (b.joint.name.clone(), b.name.clone()))
 }
 
 /// `A = L L^T` (Cholesky–Banachiewicz), `L` written over the lower triangle of the symmetric
@@ -279,5 +317,61 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn a_non_finite_state_is_named_not_blamed_on_an_inertia() {
+        let model = table1();
+        let mut work = ForwardDynamics::new(&model);
+        let mut qd = [0.0; 6];
+        qd[2] = f64::NAN;
+        let err = forward_dynamics(&model, &mut work, &[0.0; 6], &qd, &[0.0; 6], None)
+            .map(|_| ())
+            .unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                ForwardError::NotFinite {
+                    what: "qd",
+                    dof: 2,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        let (joint, link) = dof_joint_and_link(&model, 2);
+        let message = err.to_string();
+        assert!(
+            message.contains(&joint) && message.contains(&link),
+            "{message}"
+        );
+    }
+
+    #[test]
+    fn a_massless_moving_link_is_named() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/massless_link.urdf"
+        );
+        let model = urdf_import::load(std::path::Path::new(path), None)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .model;
+        let n = model.dof_count();
+        let mut work = ForwardDynamics::new(&model);
+        let zeros = vec![0.0; n];
+        let err = forward_dynamics(&model, &mut work, &zeros, &zeros, &zeros, None)
+            .map(|_| ())
+            .unwrap_err();
+        let ForwardError::NotPositiveDefinite { ref link, .. } = err else {
+            panic!("{err}");
+        };
+        assert!(err.to_string().contains(&format!("link '{link}'")), "{err}");
+        assert!(
+            model
+                .bodies
+                .iter()
+                .any(|b| b.name == *link && b.inertia.mass == 0.0),
+            "{err}"
+        );
     }
 }
