@@ -257,6 +257,65 @@ pub fn emitted_frame_name(model: &RobotModel, frame: usize) -> &str {
     }
 }
 
+/// `model` with every body and frame name the emitters would refuse replaced by a free
+/// one, for a model that is emitted only to be loaded (the trajectory twin), where names do
+/// not enter the comparison (joints keep theirs: they are matched by name):
+///
+/// - a body named `world` (MuJoCo's world body, usual as the root link of a URDF: every UR
+///   arm, xarm7, z1) or [`URDF_ROOT_LINK`] (the root the URDF emitter adds) becomes
+///   `world_`, `base_link_` (`_2`, `_3`, ... appended while that is taken);
+/// - a frame whose name a body, an earlier frame or a reserved name holds (the URDF import
+///   keeps every link as a frame, also those that are bodies), or whose `<name>_joint`
+///   a joint holds, becomes `<name>_frame` (suffixed in the same way). The tool frame is
+///   emitted as [`TOOL_TIP`] whatever its name, and other frames keep off that name.
+///
+/// The renamed model passes the name checks of [`mjcf::to_string`] whenever its joint names
+/// are unique and its names are non-empty XML text.
+pub fn with_emittable_names(model: &RobotModel) -> RobotModel {
+    let mut out = model.clone();
+    // Every original name stays taken, so that a rename never takes another's name.
+    let mut taken: HashSet<String> = model
+        .bodies
+        .iter()
+        .map(|b| b.name.clone())
+        .chain(model.frames.iter().map(|f| f.name.clone()))
+        .collect();
+    let mut joints: HashSet<String> = model.bodies.iter().map(|b| b.joint.name.clone()).collect();
+    let fresh = |base: String, taken: &HashSet<String>, joints: &HashSet<String>| {
+        let free = |c: &String| !taken.contains(c) && !joints.contains(&format!("{c}_joint"));
+        std::iter::once(base.clone())
+            .chain((2u64..).map(|i| format!("{base}_{i}")))
+            .find(free)
+            .unwrap_or(base)
+    };
+    let reserved = ["world", URDF_ROOT_LINK, TOOL_TIP];
+    let mut bodies: HashSet<String> = HashSet::new();
+    for body in &mut out.bodies {
+        if reserved.contains(&body.name.as_str()) || bodies.contains(&body.name) {
+            body.name = fresh(format!("{}_", body.name), &taken, &HashSet::new());
+            taken.insert(body.name.clone());
+        }
+        bodies.insert(body.name.clone());
+    }
+    let mut frames: HashSet<String> = HashSet::new();
+    for (index, frame) in out.frames.iter_mut().enumerate() {
+        if index == model.tool_frame {
+            continue;
+        }
+        let clashes = reserved.contains(&frame.name.as_str())
+            || bodies.contains(&frame.name)
+            || frames.contains(&frame.name)
+            || joints.contains(&format!("{}_joint", frame.name));
+        if clashes {
+            frame.name = fresh(format!("{}_frame", frame.name), &taken, &joints);
+            taken.insert(frame.name.clone());
+        }
+        frames.insert(frame.name.clone());
+        joints.insert(format!("{}_joint", frame.name));
+    }
+    out
+}
+
 /// Checks what both formats need: usable, unique names, bodies in depth-first order, a
 /// valid scene.
 pub(crate) fn check_model_and_scene(model: &RobotModel, scene: &Scene) -> Result<(), EmitError> {
@@ -633,5 +692,54 @@ mod tests {
             !fixed.contains("<axis") && !fixed.contains("<limit"),
             "{fixed}"
         );
+    }
+
+    #[test]
+    fn reserved_and_clashing_names_are_freed_for_emission() {
+        // A URDF import as of a UR arm: root link `world` (a body), `base_link` welded to it
+        // (a frame), every link also a frame, a frame whose `<name>_joint` a joint holds,
+        // and a link already named as the first choice of a rename.
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/world_link.urdf"
+        );
+        let mut model = crate::model::urdf_import::load(Path::new(path), None)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .model;
+        assert_eq!(model.bodies[0].name, "world");
+        let scene = Scene::default();
+        let options = EmitOptions::default();
+        assert!(mjcf::to_string(&model, &scene, &options, "t").is_err());
+        let tool = model.tool_frame;
+        let spare = (0..model.frames.len())
+            .find(|&i| i != tool && model.frames[i].name == "base_link")
+            .unwrap_or_else(|| panic!("no base_link frame"));
+        model.frames[spare].name = "world_".into();
+        model.bodies[2].joint.name = "world_frame_joint".into();
+        let root_frame = (0..model.frames.len())
+            .find(|&i| model.frames[i].name == "world")
+            .unwrap_or_else(|| panic!("no world frame"));
+        let renamed = with_emittable_names(&model);
+        mjcf::to_string(&renamed, &scene, &options, "t").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(renamed.bodies[0].name, "world__2");
+        assert_eq!(renamed.frames[root_frame].name, "world_frame_2");
+        assert_eq!(renamed.frames[spare].name, "world_");
+        // Joints, the tool frame and the structure are untouched.
+        assert_eq!(renamed.dof_joint_names(), model.dof_joint_names());
+        assert_eq!(renamed.frames[tool].name, model.frames[tool].name);
+        assert_eq!(renamed.bodies.len(), model.bodies.len());
+        // A model with nothing to rename comes back as it was.
+        let table1 = table1().robot;
+        let same = with_emittable_names(&table1);
+        assert!(same
+            .bodies
+            .iter()
+            .zip(&table1.bodies)
+            .all(|(a, b)| a.name == b.name));
+        assert!(same
+            .frames
+            .iter()
+            .zip(&table1.frames)
+            .all(|(a, b)| a.name == b.name));
     }
 }
