@@ -1,6 +1,7 @@
 //! MJCF (MuJoCo's XML) of a model: one `<body>` per body, nested as the tree, each with its
-//! explicit `<inertial>`, its joint and the sites of its named frames; one torque `<motor>`
-//! per joint; the scene as visual geoms.
+//! explicit `<inertial>` (none for a body without mass or inertia: MuJoCo gives it none),
+//! its joint and the sites of its named frames; one torque `<motor>` per joint; the scene
+//! as visual geoms.
 //!
 //! Attributes as in the XML reference of MuJoCo 4.0.1 (`mujoco/doc/XMLreference.rst`):
 //! - `<compiler angle="radian" inertiafromgeom="false" autolimits="true">`: angles (joint
@@ -187,23 +188,30 @@ fn write_body(
     ))?;
     let inertia = &body.inertia;
     let i = &inertia.inertia_about_com;
-    w.empty(
-        Element::new("inertial")
-            .of(format!("body '{}'", body.name))
-            .nums("pos", inertia.com.as_slice())
-            .num("mass", inertia.mass)
-            .nums(
-                "fullinertia",
-                &[
-                    i[(0, 0)],
-                    i[(1, 1)],
-                    i[(2, 2)],
-                    i[(0, 1)],
-                    i[(0, 2)],
-                    i[(1, 2)],
-                ],
-            ),
-    )?;
+    // A body without mass or inertia (a URDF root link without <inertial>) gets no
+    // `<inertial>`: MuJoCo refuses a `fullinertia` of zeros ("inertia must have positive
+    // eigenvalues") but takes a massless body welded to the world, and refuses a moving one
+    // by name ("mass and inertia of moving bodies must be larger than mjMINVAL").
+    let massless = inertia.mass == 0.0 && i.iter().all(|v| *v == 0.0);
+    if !massless {
+        w.empty(
+            Element::new("inertial")
+                .of(format!("body '{}'", body.name))
+                .nums("pos", inertia.com.as_slice())
+                .num("mass", inertia.mass)
+                .nums(
+                    "fullinertia",
+                    &[
+                        i[(0, 0)],
+                        i[(1, 1)],
+                        i[(2, 2)],
+                        i[(0, 1)],
+                        i[(0, 2)],
+                        i[(1, 2)],
+                    ],
+                ),
+        )?;
+    }
     let joint = &body.joint;
     let (kind, axis, limits) = match &joint.kind {
         JointKind::Revolute { axis, limits_rad } => (Some("hinge"), Some(axis), *limits_rad),
