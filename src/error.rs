@@ -20,6 +20,10 @@ pub enum Error {
     Log(#[from] crate::log::LogError),
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
+    /// The trajectory twin cannot compare (no moving joint, no dynamics at a state). Boxed,
+    /// as the path's errors: it carries figures and names.
+    #[error("trajectory twin: {0}")]
+    Twin(Box<crate::crosscheck::twin::TwinError>),
     #[error("{context}: {source}")]
     Io {
         context: String,
@@ -46,6 +50,12 @@ pub enum Error {
 impl From<crate::path::PathError> for Error {
     fn from(error: crate::path::PathError) -> Self {
         Self::Path(Box::new(error))
+    }
+}
+
+impl From<crate::crosscheck::twin::TwinError> for Error {
+    fn from(error: crate::crosscheck::twin::TwinError) -> Self {
+        Self::Twin(Box::new(error))
     }
 }
 

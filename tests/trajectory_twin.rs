@@ -3,15 +3,18 @@
 //! (`python/setup.sh`).
 //!
 //! Bounds are the twin's own (`millsim::crosscheck::twin`, docs/twin_and_diff.md): the
-//! one-step relative acceleration disagreement within 1e-10, the free-running difference
-//! within the per-step allowance grown by 1.5 x the open-loop growth rate. Beyond the bounds
+//! one-step relative acceleration disagreement within max(1e-10, C eps cond(M)), the
+//! free-running difference within the per-step allowance grown by 1.5 x the open-loop growth
+//! rate (while that allowance is within 1e-6 rad). Beyond the bounds
 //! the tests assert the levels measured (rounding: |dq'| ~1e-12 rad/s after 10 000 steps), with
 //! a factor 100 of room so that another BLAS or MuJoCo build does not fail them.
 
 mod common;
 
 use common::{millsim, scratch, text};
-use millsim::crosscheck::twin::{run_excitation, TwinComparison, ONE_STEP_REL_BOUND};
+use millsim::crosscheck::twin::{
+    run_excitation, TwinComparison, CONDITION_FACTOR, ONE_STEP_REL_BOUND,
+};
 use millsim::model::robot_file;
 use millsim::plant::MujocoPlant;
 use std::path::{Path, PathBuf};
@@ -53,6 +56,16 @@ fn table1_under_the_papers_torques_stays_within_its_bound_for_10000_steps() {
     // Within the bound at every step, and at rounding level in fact.
     assert!(number(&r, "worst_bound_ratio") <= 1.0, "{r}");
     assert!(number(&r, "one_step_rel_max") <= ONE_STEP_REL_BOUND);
+    // The bound scales with cond(M) only above the floor: the arm's cond(M) (~1.2e3 on the
+    // path) keeps the paper's twin at today's 1e-10 at every step.
+    assert_eq!(
+        number(&r, "one_step_rel_bound_max"),
+        ONE_STEP_REL_BOUND,
+        "{r}"
+    );
+    let condition = number(&r, "mass_matrix_condition_max");
+    assert!((100.0..1e4).contains(&condition), "{condition}");
+    assert!(r["free_running_stop"].is_null(), "{r}");
     assert!(number(&r, "one_step_rel_max") < 1e-11, "{r}");
     assert!(number(&r, "q_diff_max") < 1e-11, "{r}");
     assert!(number(&r, "qd_diff_max") < 1e-10, "{r}");
@@ -119,4 +132,94 @@ fn a_mass_off_by_one_part_per_million_fails() {
             assert!(first.one_step_rel > 10.0 * ONE_STEP_REL_BOUND, "{first:?}");
         }
     }
+}
+
+/// Runs the twin on a fixture URDF for `steps` steps, its JSON report in `dir`.
+fn twin_on(fixture: &str, steps: &str, dir: &Path) -> (std::process::Output, PathBuf) {
+    let json = dir.join(format!("{fixture}.json"));
+    let urdf = repo(&format!("tests/fixtures/{fixture}"));
+    let out = millsim(&[
+        "crosscheck",
+        "--trajectory",
+        "--urdf",
+        urdf.to_str().unwrap(),
+        "--steps",
+        steps,
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    (out, json)
+}
+
+/// A root link named `world` (every UR arm, xarm7, z1) is MuJoCo's world body and
+/// `base_link` the emitter's root: both are renamed in the twin's MJCF, and it passes.
+#[test]
+fn a_link_named_world_is_no_clash() {
+    let dir = scratch("twin", "world");
+    let (out, json) = twin_on("world_link.urdf", "2000", &dir);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        !text(&out).contains("names must be unique"),
+        "{}",
+        text(&out)
+    );
+    let r = report(&json);
+    assert_eq!(r["robot"], "world_link");
+    assert_eq!(r["pass"], true);
+    assert_eq!(r["steps"], 2000);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Nothing moves: one line naming the file and the reason, exit code 1, no panic.
+#[test]
+fn a_robot_without_a_moving_joint_is_refused_in_one_line() {
+    let dir = scratch("twin", "zero_dof");
+    let (out, json) = twin_on("fixed_only.urdf", "100", &dir);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("error: ")
+            && stderr.contains("fixed_only.urdf")
+            && stderr.contains("no moving joint"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!json.exists(), "no report for a refusal");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A heavy arm with a 1 g finger: cond(M) ~3e7, so the one-step bound is C eps cond(M), above
+/// the floor, and the report says how large it got and where.
+#[test]
+fn the_one_step_bound_scales_with_the_mass_matrix_condition_and_is_reported() {
+    let dir = scratch("twin", "scaled");
+    let (out, json) = twin_on("light_finger.urdf", "1000", &dir);
+    assert!(out.status.success(), "{}", text(&out));
+    let r = report(&json);
+    assert_eq!(r["pass"], true, "{r}");
+    assert_eq!(r["one_step_bound"]["floor"], ONE_STEP_REL_BOUND);
+    assert_eq!(r["one_step_bound"]["condition_factor"], CONDITION_FACTOR);
+    let condition = number(&r, "mass_matrix_condition_max");
+    assert!(condition > 1e6, "{condition}");
+    let bound = number(&r, "one_step_rel_bound_max");
+    assert_eq!(bound, CONDITION_FACTOR * f64::EPSILON * condition, "{r}");
+    assert!(bound > ONE_STEP_REL_BOUND);
+    // Evaluated with the growth rate, every 100 steps.
+    let step = r["one_step_rel_bound_max_step"].as_u64().unwrap_or(1);
+    assert_eq!(step % 100, 0, "{r}");
+    // The disagreement needed more than the floor, and stays well within the scaled bound.
+    let worst = number(&r, "one_step_rel_max");
+    assert!(
+        worst > ONE_STEP_REL_BOUND && worst < 0.1 * bound,
+        "{worst} vs {bound}"
+    );
+    assert!(number(&r, "one_step_ratio_max") < 0.1, "{r}");
+    let point = &r["series"][1];
+    assert!(
+        number(point, "one_step_rel_bound") > ONE_STEP_REL_BOUND,
+        "{point}"
+    );
+    assert!(text(&out).contains("one-step bound max(1e-10, 100 eps cond(M))"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

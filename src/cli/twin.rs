@@ -3,14 +3,11 @@
 //! scenario on MuJoCo, its U and cutting wrench applied to the twin), or on any robot file or
 //! URDF under the [`Excitation`].
 
-use crate::crosscheck::twin::{
-    run_excitation, Excitation, TwinComparison, TwinReport, TwinSink, INFORMATIVE_Q_BOUND,
-    ONE_STEP_REL_BOUND,
-};
+use crate::crosscheck::twin::{run_excitation, Excitation, TwinComparison, TwinReport, TwinSink};
 use crate::emit::{self, EmitOptions, Scene};
 use crate::lockstep::{self, Outcome};
-use crate::model::{robot_file, urdf_import, RobotModel};
-use crate::plant::{Bridge, MujocoPlant};
+use crate::model::{one_line, robot_file, urdf_import, RobotModel};
+use crate::plant::{Bridge, MujocoPlant, PlantError};
 use crate::run::{interrupt_flag, prepare_scenario, RunParts};
 use crate::scenario::{Scenario, DEFAULT_SCENARIO};
 use crate::Error;
@@ -39,13 +36,13 @@ pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
     let report = match args.urdf {
         Some(urdf) => {
             let model = urdf_import::load(urdf, args.tool)?.model;
-            excitation_twin(&model, &urdf.display().to_string(), &args)?
+            excitation_twin(&model, urdf, &args).map_err(|e| refused_or(urdf, e))?
         }
         None => match args.model {
             // A robot file of its own: no scenario drives it.
             Some(path) => {
                 let model = robot_file::load(path)?.robot;
-                excitation_twin(&model, &path.display().to_string(), &args)?
+                excitation_twin(&model, path, &args).map_err(|e| refused_or(path, e))?
             }
             None => paper_twin(&args)?,
         },
@@ -66,21 +63,50 @@ pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
     if report.pass {
         return Ok(());
     }
-    Err(Error::CheckFailed(match &report.first_failure {
-        Some(p) => format!(
-            "trajectory twin failed at step {} (t = {:.4} s): |dq| = {:.3e} (bound {:.3e}), \
-             |dq'| = {:.3e} (bound {:.3e}), one-step relative q'' disagreement {:.3e} (bound {:e})",
-            p.step,
-            p.time_s,
-            p.q_diff,
-            p.q_bound,
-            p.qd_diff,
-            p.qd_bound,
-            p.one_step_rel,
-            ONE_STEP_REL_BOUND
-        ),
+    Err(Error::CheckFailed(failure_message(&report)))
+}
+
+/// Why a report failed, one line.
+fn failure_message(report: &TwinReport) -> String {
+    match &report.first_failure {
+        Some(p) => {
+            let free = p.free.as_ref().map_or(String::new(), |f| {
+                format!(
+                    "|dq| = {:.3e} (bound {:.3e}), |dq'| = {:.3e} (bound {:.3e}), ",
+                    f.q_diff, f.q_bound, f.qd_diff, f.qd_bound
+                )
+            });
+            format!(
+                "trajectory twin failed at step {} (t = {:.4} s): {free}one-step relative q'' \
+                 disagreement {:.3e} (bound {:.3e}, cond(M) {:.3e})",
+                p.step, p.time_s, p.one_step_rel, p.one_step_rel_bound, p.mass_matrix_condition
+            )
+        }
         None => "trajectory twin: no step was compared".to_string(),
-    }))
+    }
+}
+
+/// The reason, one line, when `error` says the twin has nothing it can compare on this robot
+/// (the robot, its file or its state); `None` for a failure.
+fn refusal_reason(error: &Error) -> Option<String> {
+    let reason = match error {
+        Error::Model(e) => format!("millsim's URDF import refused it: {e}"),
+        Error::Emit(e) => format!("the MJCF for MuJoCo cannot be emitted from our model: {e}"),
+        Error::Plant(PlantError::MujocoRefused { message, .. }) => {
+            format!("MuJoCo refused the MJCF emitted from our model of it: {message}")
+        }
+        Error::Twin(_) => error.to_string(),
+        _ => return None,
+    };
+    Some(one_line(&reason))
+}
+
+/// A refusal as one line naming `file` (exit 1); other errors as they are.
+fn refused_or(file: &Path, error: Error) -> Error {
+    match refusal_reason(&error) {
+        Some(reason) => Error::Input(format!("{}: {reason}", file.display())),
+        None => error,
+    }
 }
 
 /// The Table 1 robot in the paper's scenario: IDPD-HC on MuJoCo, the twin replaying its U
@@ -128,33 +154,44 @@ fn paper_twin(args: &TwinArgs) -> Result<TwinReport, Error> {
 
 /// Any robot under the excitation: MuJoCo loads the MJCF emitted from our model of it (our
 /// URDF import, for a URDF), which carries a torque motor per joint and the tool site.
-fn excitation_twin(model: &RobotModel, source: &str, args: &TwinArgs) -> Result<TwinReport, Error> {
+fn excitation_twin(
+    model: &RobotModel,
+    source: &Path,
+    args: &TwinArgs,
+) -> Result<TwinReport, Error> {
+    if model.dof_count() == 0 {
+        return Err(crate::crosscheck::twin::TwinError::NoMovingJoint {
+            robot: model.name.clone(),
+        }
+        .into());
+    }
     let options = EmitOptions {
         timestep_s: EXCITATION_DT_S,
     };
-    // The emitter keeps `base_link` for the root it adds to a URDF and refuses a body of that
-    // name (usual in URDFs); MuJoCo's body names do not enter the comparison.
-    let mut emitted = model.clone();
-    for body in &mut emitted.bodies {
-        if body.name == emit::URDF_ROOT_LINK {
-            body.name = format!("{}_", emit::URDF_ROOT_LINK);
-        }
-    }
-    // The URDF import keeps every link as a named frame, also the links that are bodies of
-    // their own; the emitter wants one name per element, so such a frame's site is renamed
-    // (the tool frame is emitted as the tool site whatever its name).
-    let body_names: Vec<String> = emitted.bodies.iter().map(|b| b.name.clone()).collect();
-    for frame in &mut emitted.frames {
-        if body_names.contains(&frame.name) || frame.name == emit::URDF_ROOT_LINK {
-            frame.name = format!("{}_frame", frame.name);
-        }
-    }
-    let text = emit::mjcf::to_string(&emitted, &Scene::default(), &options, source)?;
+    // MuJoCo's body names do not enter the comparison: a link named `world` or `base_link`
+    // (usual in URDFs), and the frame the URDF import keeps of every link, are renamed.
+    let emitted = emit::with_emittable_names(model);
+    let label = source.file_name().map_or_else(
+        || source.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let text = emit::mjcf::to_string(&emitted, &Scene::default(), &options, &label)?;
     std::fs::create_dir_all(args.scratch)
         .map_err(|e| Error::io(format!("cannot create {}", args.scratch.display()), e))?;
     let mjcf = args.scratch.join("twin.xml");
     crate::output::write_file(&mjcf, text.as_bytes())?;
-    let mut plant = rigid_plant(&mjcf, EXCITATION_DT_S)?;
+    let mut plant = rigid_plant(&mjcf, EXCITATION_DT_S).map_err(|e| match e {
+        Error::Plant(PlantError::MujocoRefused {
+            path,
+            format,
+            message,
+        }) => Error::Plant(PlantError::MujocoRefused {
+            path,
+            format,
+            message: with_link_names(&message, model, &emitted),
+        }),
+        other => other,
+    })?;
     let ours = model.dof_joint_names();
     if plant.info().joint_names != ours {
         return Err(Error::CheckFailed(format!(
@@ -182,6 +219,30 @@ fn excitation_twin(model: &RobotModel, source: &str, args: &TwinArgs) -> Result<
     Ok(comparison.finish())
 }
 
+/// MuJoCo's message about the MJCF emitted from `emitted`, with each body or site that was
+/// renamed for emission ([`emit::with_emittable_names`]) given the name it has in `model`
+/// (the URDF's link), so that a refusal names what the user can find in the file.
+fn with_link_names(message: &str, model: &RobotModel, emitted: &RobotModel) -> String {
+    let bodies = model.bodies.iter().map(|b| &b.name);
+    let frames = model.frames.iter().map(|f| &f.name);
+    let emitted_bodies = emitted.bodies.iter().map(|b| &b.name);
+    let emitted_frames = emitted.frames.iter().map(|f| &f.name);
+    let mut out = message.to_string();
+    for (ours, theirs) in bodies
+        .chain(frames)
+        .zip(emitted_bodies.chain(emitted_frames))
+    {
+        // A renamed name is one no element of `model` has, so replacements cannot chain.
+        if ours != theirs {
+            out = out.replace(
+                &format!("'{theirs}'"),
+                &format!("'{theirs}' (link '{ours}')"),
+            );
+        }
+    }
+    out
+}
+
 /// The plant reduced to rigid-body dynamics (what our forward dynamics computes), `dt` s per
 /// step, stepped through MuJoCo's C entry points.
 fn rigid_plant(mjcf: &Path, dt: f64) -> Result<MujocoPlant, Error> {
@@ -199,8 +260,8 @@ fn print_report(r: &TwinReport) {
     );
     println!("drive: {}", r.drive);
     println!(
-        "{:>8} {:>8} {:>11} {:>11} {:>11} {:>11} {:>11}",
-        "step", "t (s)", "|dq|", "bound", "|dq'|", "bound", "1-step rel"
+        "{:>8} {:>8} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11}",
+        "step", "t (s)", "|dq|", "bound", "|dq'|", "bound", "1-step rel", "bound"
     );
     let every = r.series.len().div_ceil(PRINTED_ROWS).max(1);
     let last = r.series.len().saturating_sub(1);
@@ -208,35 +269,51 @@ fn print_report(r: &TwinReport) {
         if i % every != 0 && i != last {
             continue;
         }
+        let free = match &p.free {
+            Some(f) => format!(
+                "{:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e}",
+                f.q_diff, f.q_bound, f.qd_diff, f.qd_bound
+            ),
+            None => format!("{:>11} {:>11} {:>11} {:>11}", "-", "-", "-", "-"),
+        };
         println!(
-            "{:>8} {:>8.4} {:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e}",
-            p.step, p.time_s, p.q_diff, p.q_bound, p.qd_diff, p.qd_bound, p.one_step_rel
+            "{:>8} {:>8.4} {free} {:>11.3e} {:>11.3e}",
+            p.step, p.time_s, p.one_step_rel, p.one_step_rel_bound
         );
     }
     println!(
         "worst: |dq| {:.3e} (step {}), |dq'| {:.3e} (step {}), one-step relative q'' {:.3e} \
-         (step {}, bound {:e}); worst difference / bound {:.3e} (step {})",
+         (step {}); worst difference / bound {:.3e} (step {})",
         r.q_diff_max,
         r.q_diff_max_step,
         r.qd_diff_max,
         r.qd_diff_max_step,
         r.one_step_rel_max,
         r.one_step_rel_max_step,
-        r.one_step_rel_bound,
         r.worst_bound_ratio,
         r.worst_bound_ratio_step
+    );
+    println!(
+        "one-step bound max({:e}, {} eps cond(M)): up to {:.3e} (step {}, cond(M) up to {:.3e} \
+         at step {}); worst one-step / bound {:.3e} (step {})",
+        r.one_step_bound.floor,
+        r.one_step_bound.condition_factor,
+        r.one_step_rel_bound_max,
+        r.one_step_rel_bound_max_step,
+        r.mass_matrix_condition_max,
+        r.mass_matrix_condition_max_step,
+        r.one_step_ratio_max,
+        r.one_step_ratio_max_step
     );
     println!(
         "open-loop growth rate: up to {:.3} 1/s (step {}), allowed {} x that in the bound",
         r.growth_rate_max_per_s, r.growth_rate_max_step, r.free_bound.growth_margin
     );
-    if r.informative_until_step < r.steps {
+    if let Some(stop) = &r.free_running_stop {
         println!(
-            "note: from step {} on the free-running bound on |dq| exceeds {:e}: the open loop \
-             amplifies rounding past what a comparison of trajectories resolves there (the \
-             one-step check still holds); compare shorter runs",
-            r.informative_until_step + 1,
-            INFORMATIVE_Q_BOUND
+            "note: {stop}; the one-step check went on to step {}; compare shorter runs for the \
+             free-running figures",
+            r.steps
         );
     }
     println!("{}", if r.pass { "PASS" } else { "FAIL" });

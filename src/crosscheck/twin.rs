@@ -11,7 +11,9 @@
 //! - **one step** (re-synchronised): our step from MuJoCo's state `k - 1` with `U_{k-1}`,
 //!   `W_{k-1}`. It isolates the accelerations of the two codes at the same state:
 //!   `dq'_k = h (q''_ours - q''_mujoco)`, reported as the relative acceleration disagreement
-//!   `|dq'_k| / (h max(|q''|_inf, 1 rad/s^2))`. Bound [`ONE_STEP_REL_BOUND`].
+//!   `|dq'_k| / (h max(|q''|_inf, 1 rad/s^2))`. Bound [`OneStepBound`]: the floor
+//!   [`ONE_STEP_REL_BOUND`], raised with the condition number of `M` on robots whose mass
+//!   matrix is worse conditioned than the Table 1 arm's.
 //! - **free running**: the twin integrated from the start state alone. Each step adds one
 //!   step's disagreement, and the open-loop dynamics carry the earlier ones on: the twin
 //!   replays the torques of a controller that acted on MuJoCo's state, so no feedback pulls
@@ -19,29 +21,146 @@
 //!   (inverted-pendulum modes, growth rate `lambda ~ sqrt(g / l)`: about 9 1/s on the Table
 //!   1 arm along the paper's path). Bound [`FreeBound`]. Over about 4 s the open loop has
 //!   amplified rounding (1e-16) to O(1): a trajectory comparison is meaningful for a second
-//!   or two ([`INFORMATIVE_Q_BOUND`]), the one-step check for any length.
+//!   or two ([`INFORMATIVE_Q_BOUND`]), the one-step check for any length. The free-running
+//!   comparison therefore ends where its bound passes that horizon (said in the report):
+//!   beyond it the linearisation behind the bound no longer describes the difference, and
+//!   on robots with light links (`lambda` up to hundreds of 1/s) the open-loop twin
+//!   overflows within a second. The one-step check goes on to the last step.
 //!
 //! The comparison is of rigid-body dynamics: the plant must be reduced to it
 //! ([`crate::plant::MujocoPlant::make_rigid_body`]: no joint damping, friction loss,
 //! armature or limits), as our dynamics has none of those terms.
 
-use crate::dynamics::{forward_dynamics, rnea, Dynamics, ForwardDynamics, ForwardError};
+use crate::dynamics::{
+    forward_dynamics, mass_matrix, rnea, Dynamics, ForwardDynamics, ForwardError,
+};
 use crate::lockstep::{StepRecord, StepSink};
 use crate::model::{JointKind, RobotModel};
 use crate::plant::{MujocoPlant, PlantError};
 use crate::spatial::Wrench;
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, Vector3};
 use serde::Serialize;
 
-/// Bound of the one-step acceleration disagreement, relative to `max(|q''|_inf, 1 rad/s^2)`:
+/// Floor of the one-step bound ([`OneStepBound`]), relative to `max(|q''|_inf, 1 rad/s^2)`:
 /// the two codes agree on `M`, `J` and the bias forces to ~1e-13 relative
 /// (tests/crosscheck_mujoco.rs) and the solve with `M` amplifies that by at most its
-/// condition number (~1e3..1e4 on the Table 1 arm), so 1e-10, the same bound as MuJoCo's
-/// `qacc` against ours in tests/plant_stepping.rs. A wrong sign, frame or term is O(1e-1).
+/// condition number (1.2e3 on the Table 1 arm along the paper's path), so 1e-10, the same
+/// bound as MuJoCo's `qacc` against ours in tests/plant_stepping.rs. A wrong sign, frame or
+/// term is O(1e-1).
 pub const ONE_STEP_REL_BOUND: f64 = 1e-10;
+
+/// `C` of [`OneStepBound`]: the one-step disagreement is rounding in each code's `M`, bias
+/// and `J` amplified by the solve with `M`, by at most `cond(M)`, so it is bounded by a
+/// multiple of `eps cond(M)`. Measured (docs/twin_and_diff.md): on the 14 robots of
+/// example-robot-data whose `cond(M)` exceeds 1e4 (up to 8.2e6, pr2) the one-step
+/// disagreement stayed within 0.56 `eps cond(M)`, on the others within the floor (at most
+/// 1.5e-11); on tests/fixtures/light_finger.urdf (`cond(M)` 2.9e7) within 2.1
+/// `eps cond(M)`. 100 leaves a factor 50 above the worst, and keeps the floor in force
+/// wherever `cond(M) < 4.5e3`: the paper's twin (Table 1 arm, `cond(M)` 1.2e3) is judged
+/// by 1e-10 at every step, as before. (`1e-13 / eps` ~ 450, the worst relative disagreement
+/// of any term in the plain cross-check, would raise that twin's bound to 1.2e-10.)
+pub const CONDITION_FACTOR: f64 = 100.0;
+
+/// Largest one-step bound that still tells a correct model from a wrong one: a wrong sign,
+/// frame or term disagrees by O(1e-1), so 1e-3 keeps a factor 100. A mass matrix so badly
+/// conditioned that the bound would exceed it (`cond(M)` > 4.5e10 with
+/// [`CONDITION_FACTOR`], or singular, or NaN) is refused.
+pub const ONE_STEP_INFORMATIVE_BOUND: f64 = 1e-3;
 
 /// Floor of the acceleration scale, rad/s^2 (or m/s^2): near rest `q''` may pass through 0.
 pub const ACCELERATION_FLOOR: f64 = 1.0;
+
+/// Bound of the one-step relative acceleration disagreement at a state whose mass matrix
+/// has condition number `cond(M)` (2-norm: the ratio of its extreme eigenvalues):
+///
+/// `bound = max(floor, C eps cond(M))`,
+///
+/// `cond(M)` evaluated by our CRBA at MuJoCo's state with the growth rate (every
+/// [`FreeBound::rate_every_steps`] steps) and held in between, like the rate.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct OneStepBound {
+    /// [`ONE_STEP_REL_BOUND`].
+    pub floor: f64,
+    /// `C`: [`CONDITION_FACTOR`].
+    pub condition_factor: f64,
+}
+
+impl Default for OneStepBound {
+    fn default() -> Self {
+        Self {
+            floor: ONE_STEP_REL_BOUND,
+            condition_factor: CONDITION_FACTOR,
+        }
+    }
+}
+
+impl OneStepBound {
+    /// The bound at a mass matrix of condition number `condition` (NaN for a NaN one).
+    pub fn at(&self, condition: f64) -> f64 {
+        if condition.is_nan() {
+            return f64::NAN;
+        }
+        self.floor
+            .max(self.condition_factor * f64::EPSILON * condition)
+    }
+}
+
+/// The 2-norm condition number of a symmetric mass matrix, the ratio of its largest to its
+/// smallest eigenvalue; infinite when the smallest is not positive (not positive definite
+/// to double precision), NaN for a matrix with a NaN entry, 1 for the empty matrix.
+pub fn condition_number(mass: &DMatrix<f64>) -> f64 {
+    if mass.is_empty() {
+        return 1.0;
+    }
+    if mass.iter().any(|v| !v.is_finite()) {
+        return f64::NAN;
+    }
+    let eigenvalues = mass.clone().symmetric_eigenvalues();
+    let (lo, hi) = eigenvalues
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), e| {
+            (lo.min(*e), hi.max(*e))
+        });
+    if lo > 0.0 {
+        hi / lo
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Why the comparison cannot go on. Each names the robot, the step and what to fix.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TwinError {
+    /// Nothing moves: no dynamics to integrate.
+    #[error(
+        "robot '{robot}' has no moving joint (0 degrees of freedom): the trajectory twin has no \
+         dynamics to integrate; `millsim crosscheck` without --trajectory compares its poses"
+    )]
+    NoMovingJoint { robot: String },
+    /// Our dynamics has no answer at MuJoCo's state, or at the free twin's within the
+    /// horizon where it follows MuJoCo's.
+    #[error("at step {step} ({which}): {source}")]
+    Dynamics {
+        step: u64,
+        which: &'static str,
+        source: Box<ForwardError>,
+    },
+    /// `M` at MuJoCo's state is too badly conditioned for the one-step check to detect a
+    /// wrong model.
+    #[error(
+        "robot '{robot}': at step {step} the mass matrix (our CRBA at MuJoCo's state) has \
+         condition number {condition:e}, so the one-step bound would be {bound:e}, above \
+         {limit:e} where a wrong term no longer shows; check the links' <inertial> (a tiny \
+         inertia on a moving link beside heavy ones)"
+    )]
+    IllConditioned {
+        robot: String,
+        step: u64,
+        condition: f64,
+        bound: f64,
+        limit: f64,
+    },
+}
 
 /// Bound of the free-running difference, step by step (a discrete Gronwall bound):
 ///
@@ -52,7 +171,7 @@ pub const ACCELERATION_FLOOR: f64 = 1.0;
 /// for `|dq'_k| <= B'_k` and `|dq_k| <= B_k` (the second follows from the first, as
 /// `q_k = q_{k-1} + h q'_k` on both sides). `d'_k`, `d_k` are the one-step differences of
 /// step k (what the two codes' accelerations disagree by at the same state, each within
-/// [`ONE_STEP_REL_BOUND`]): every step injects that much, and the open-loop dynamics carry
+/// [`OneStepBound`]): every step injects that much, and the open-loop dynamics carry
 /// the earlier injections on at most at the rate `lambda`, the largest real part of the
 /// eigenvalues of the linearisation at MuJoCo's state ([`open_loop_growth_rate`], evaluated
 /// every `rate_every_steps` steps and held in between). The factor 2 on the injections: the
@@ -94,8 +213,9 @@ impl Default for FreeBound {
 /// Largest free-running bound on `|dq|` (rad or m) that still says something: beyond it the
 /// linearisation behind [`FreeBound`] no longer describes the difference, and the open loop
 /// has amplified rounding past what a comparison of trajectories resolves (the one-step check
-/// still applies). At ~9 1/s (the Table 1 arm on the paper's path) this is reached after
-/// about 2.5 s.
+/// still applies). On the paper's path (the Table 1 arm, `lambda` ~9 1/s, the bound growing
+/// at 1.5 `lambda`) it is passed at step 14 440 (1.44 s), where the free-running comparison
+/// ends.
 pub const INFORMATIVE_Q_BOUND: f64 = 1e-6;
 
 /// Our side: the state and the forward-dynamics workspace.
@@ -142,7 +262,8 @@ impl Twin {
 /// `(q, q')`, 1/s: the largest real part of the eigenvalues of the open-loop linearisation
 /// `d/dt (dq, dq') = [[0, I], [dq''/dq, dq''/dq']] (dq, dq')`, its blocks by central
 /// differences of our forward dynamics (step 1e-6: truncation ~1e-12, rounding
-/// ~1e-16 |q''| / 1e-6 = 1e-10 relative, far below what the rate needs).
+/// ~1e-16 |q''| / 1e-6 = 1e-10 relative, far below what the rate needs). 0 for a robot
+/// without a moving joint (nothing grows).
 pub fn open_loop_growth_rate(
     model: &RobotModel,
     q: &[f64],
@@ -152,6 +273,10 @@ pub fn open_loop_growth_rate(
 ) -> Result<f64, ForwardError> {
     const STEP: f64 = 1e-6;
     let n = model.dof_count();
+    if n == 0 {
+        // nalgebra's Schur decomposition indexes out of bounds on a 0 x 0 matrix.
+        return Ok(0.0);
+    }
     let mut work = ForwardDynamics::new(model);
     let mut a = nalgebra::DMatrix::<f64>::zeros(2 * n, 2 * n);
     for i in 0..n {
@@ -186,20 +311,31 @@ pub fn open_loop_growth_rate(
         .fold(0.0f64, |m, e| m.max(e.re)))
 }
 
-/// One point of the reported series: the differences after `step` steps.
+/// The free-running figures of one step (absent once the free-running comparison ended).
 #[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct TwinPoint {
-    pub step: u64,
-    pub time_s: f64,
-    /// Free running: `max_i |q_ours - q_mujoco|`, rad (m); `|q'...|`, rad/s (m/s).
+pub struct FreeDiff {
+    /// `max_i |q_ours - q_mujoco|`, rad (m); `|q'...|`, rad/s (m/s).
     pub q_diff: f64,
     pub qd_diff: f64,
     /// Their bounds at this step.
     pub q_bound: f64,
     pub qd_bound: f64,
-    /// One step: the relative acceleration disagreement.
+}
+
+/// One point of the reported series: the differences after `step` steps.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct TwinPoint {
+    pub step: u64,
+    pub time_s: f64,
+    /// Free running (the keys `q_diff`, `qd_diff`, `q_bound`, `qd_bound`; absent after the
+    /// free-running comparison ended, [`TwinReport::free_running_stop`]).
+    #[serde(flatten)]
+    pub free: Option<FreeDiff>,
+    /// One step: the relative acceleration disagreement, and its bound.
     pub one_step_rel: f64,
-    /// The open-loop growth rate `lambda` in force, 1/s.
+    pub one_step_rel_bound: f64,
+    /// `cond(M)` and the open-loop growth rate `lambda` (1/s) in force.
+    pub mass_matrix_condition: f64,
     pub growth_rate_per_s: f64,
 }
 
@@ -212,14 +348,23 @@ pub struct TwinReport {
     pub steps: u64,
     pub dt_s: f64,
     pub mujoco_version: String,
-    pub one_step_rel_bound: f64,
+    pub one_step_bound: OneStepBound,
     pub free_bound: FreeBound,
+    /// The largest one-step bound used (`max(floor, C eps cond(M))`), and its step.
+    pub one_step_rel_bound_max: f64,
+    pub one_step_rel_bound_max_step: u64,
+    /// The largest `cond(M)` met (our CRBA at MuJoCo's states), and its step.
+    pub mass_matrix_condition_max: f64,
+    pub mass_matrix_condition_max_step: u64,
     /// The largest open-loop growth rate `lambda` met, 1/s, and its step.
     pub growth_rate_max_per_s: f64,
     pub growth_rate_max_step: u64,
     /// Worst one-step relative acceleration disagreement, and its step.
     pub one_step_rel_max: f64,
     pub one_step_rel_max_step: u64,
+    /// Worst ratio of the one-step disagreement to its bound at that step (<= 1 passes).
+    pub one_step_ratio_max: f64,
+    pub one_step_ratio_max_step: u64,
     /// Worst free-running differences and their steps.
     pub q_diff_max: f64,
     pub q_diff_max_step: u64,
@@ -231,6 +376,9 @@ pub struct TwinReport {
     /// The last step whose free-running bound on `|dq|` is within [`INFORMATIVE_Q_BOUND`]
     /// (the comparison of trajectories says little beyond it).
     pub informative_until_step: u64,
+    /// Where and why the free-running comparison ended before the last step (its bound on
+    /// `|dq|` passed [`INFORMATIVE_Q_BOUND`]), one line; `None` when it ran to the end.
+    pub free_running_stop: Option<String>,
     /// At the last step.
     pub last: Option<TwinPoint>,
     /// The first step where a bound was exceeded, if any.
@@ -247,8 +395,10 @@ struct Previous {
     qd: Vec<f64>,
     tau: Vec<f64>,
     wrench: Wrench,
-    /// `lambda` in force during that step.
+    /// `lambda`, `cond(M)` and the one-step bound in force during that step.
     growth_rate: f64,
+    condition: f64,
+    one_step_bound: f64,
 }
 
 /// The twin beside a plant: fed MuJoCo's state and the inputs of every step, in order
@@ -258,13 +408,21 @@ pub struct TwinComparison<'m> {
     model: &'m RobotModel,
     h: f64,
     bound: FreeBound,
+    one_step_bound: OneStepBound,
     free: Twin,
+    /// `false` once the free-running comparison has ended (past the informative horizon).
+    free_running: bool,
     one_step: Twin,
+    /// CRBA's workspace for `cond(M)`.
+    condition_work: Dynamics,
     previous: Option<Previous>,
-    /// The bounds `B'_k`, `B_k` of [`FreeBound`] so far, and the `lambda` in force.
+    /// The bounds `B'_k`, `B_k` of [`FreeBound`] so far, and the `lambda`, `cond(M)` and
+    /// one-step bound in force.
     qd_bound: f64,
     q_bound: f64,
     growth_rate: f64,
+    condition: f64,
+    one_step_rel_bound: f64,
     every: u64,
     report: TwinReport,
 }
@@ -280,16 +438,22 @@ impl<'m> TwinComparison<'m> {
         mujoco_version: &str,
     ) -> Self {
         let bound = FreeBound::default();
+        let one_step_bound = OneStepBound::default();
         Self {
             model,
             h,
             bound,
+            one_step_bound,
             free: Twin::new(model),
+            free_running: true,
             one_step: Twin::new(model),
+            condition_work: Dynamics::new(model),
             previous: None,
             qd_bound: 0.0,
             q_bound: 0.0,
             growth_rate: 0.0,
+            condition: 1.0,
+            one_step_rel_bound: one_step_bound.floor,
             every: steps.div_ceil(points.max(1)).max(1),
             report: TwinReport {
                 robot: model.name.clone(),
@@ -297,12 +461,18 @@ impl<'m> TwinComparison<'m> {
                 steps: 0,
                 dt_s: h,
                 mujoco_version: mujoco_version.to_string(),
-                one_step_rel_bound: ONE_STEP_REL_BOUND,
+                one_step_bound,
                 free_bound: bound,
+                one_step_rel_bound_max: one_step_bound.floor,
+                one_step_rel_bound_max_step: 0,
+                mass_matrix_condition_max: 0.0,
+                mass_matrix_condition_max_step: 0,
                 growth_rate_max_per_s: 0.0,
                 growth_rate_max_step: 0,
                 one_step_rel_max: 0.0,
                 one_step_rel_max_step: 0,
+                one_step_ratio_max: 0.0,
+                one_step_ratio_max_step: 0,
                 q_diff_max: 0.0,
                 q_diff_max_step: 0,
                 qd_diff_max: 0.0,
@@ -310,6 +480,7 @@ impl<'m> TwinComparison<'m> {
                 worst_bound_ratio: 0.0,
                 worst_bound_ratio_step: 0,
                 informative_until_step: 0,
+                free_running_stop: None,
                 last: None,
                 first_failure: None,
                 series: Vec::new(),
@@ -328,106 +499,203 @@ impl<'m> TwinComparison<'m> {
         qd: &[f64],
         tau: &[f64],
         wrench: &Wrench,
-    ) -> Result<(), ForwardError> {
+    ) -> Result<(), TwinError> {
+        if self.model.dof_count() == 0 {
+            return Err(TwinError::NoMovingJoint {
+                robot: self.model.name.clone(),
+            });
+        }
         if step % self.bound.rate_every_steps == 0 {
-            self.growth_rate = open_loop_growth_rate(self.model, q, qd, tau, wrench)?;
-            if self.growth_rate > self.report.growth_rate_max_per_s {
-                self.report.growth_rate_max_per_s = self.growth_rate;
-                self.report.growth_rate_max_step = step;
-            }
+            self.evaluate_rate_and_condition(step, q, qd, tau, wrench)?;
         }
         match self.previous.take() {
-            None => self.free.set_state(q, qd),
+            None => {
+                self.free.set_state(q, qd);
+                self.previous = Some(Previous {
+                    q: q.to_vec(),
+                    qd: qd.to_vec(),
+                    tau: tau.to_vec(),
+                    wrench: *wrench,
+                    growth_rate: self.growth_rate,
+                    condition: self.condition,
+                    one_step_bound: self.one_step_rel_bound,
+                });
+            }
             Some(mut previous) => {
-                // One step from MuJoCo's previous state.
-                self.one_step.set_state(&previous.q, &previous.qd);
-                let qdd =
-                    self.one_step
-                        .step(self.model, self.h, &previous.tau, &previous.wrench)?;
-                let scale = qdd.iter().fold(ACCELERATION_FLOOR, |m, a| m.max(a.abs()));
-                let injected_qd = max_diff(&self.one_step.qd, qd);
-                let injected_q = max_diff(&self.one_step.q, q);
-                let one_step_rel = injected_qd / (self.h * scale);
-                // The bounds, carried on by the rate of the step just taken (evaluated at its
-                // start or before), plus this step's injection.
-                let growth = (self.h * self.bound.growth_margin * previous.growth_rate).exp();
-                let ulps = |x: &[f64], dx: f64| {
-                    ROUNDING_ULPS
-                        * f64::EPSILON
-                        * (x.iter().fold(0.0f64, |m, v| m.max(v.abs())) + dx)
-                };
-                let qd_abs = qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                self.qd_bound = self.qd_bound * growth
-                    + INJECTION_FACTOR * injected_qd
-                    + ulps(qd, self.h * scale);
-                // dq_k = dq_{k-1} + h dq'_k + rounding: B' already carries the growth.
-                self.q_bound = self.q_bound
-                    + self.h * self.qd_bound
-                    + INJECTION_FACTOR * injected_q
-                    + ulps(q, self.h * qd_abs);
-                let (q_bound, qd_bound) = (self.q_bound, self.qd_bound);
-                // The free-running twin, compared after as many steps as the plant.
-                let t = step as f64 * self.h;
-                let point = TwinPoint {
-                    step,
-                    time_s: t,
-                    q_diff: max_diff(&self.free.q, q),
-                    qd_diff: max_diff(&self.free.qd, qd),
-                    q_bound,
-                    qd_bound,
-                    one_step_rel,
-                    growth_rate_per_s: previous.growth_rate,
-                };
+                let point = self.compare(step, &previous, q, qd)?;
                 self.record(point);
                 previous.q.copy_from_slice(q);
                 previous.qd.copy_from_slice(qd);
                 previous.tau.copy_from_slice(tau);
                 previous.wrench = *wrench;
                 previous.growth_rate = self.growth_rate;
+                previous.condition = self.condition;
+                previous.one_step_bound = self.one_step_rel_bound;
                 self.previous = Some(previous);
-                self.free
-                    .step(self.model, self.h, tau, wrench)
-                    .map(|_| ())?;
-                return Ok(());
             }
         }
-        self.previous = Some(Previous {
-            q: q.to_vec(),
-            qd: qd.to_vec(),
-            tau: tau.to_vec(),
-            wrench: *wrench,
-            growth_rate: self.growth_rate,
+        self.step_free(step, tau, wrench)
+    }
+
+    /// `lambda` and `cond(M)` at MuJoCo's state, held for the next `rate_every_steps` steps.
+    fn evaluate_rate_and_condition(
+        &mut self,
+        step: u64,
+        q: &[f64],
+        qd: &[f64],
+        tau: &[f64],
+        wrench: &Wrench,
+    ) -> Result<(), TwinError> {
+        let at_mujoco = |source| TwinError::Dynamics {
+            step,
+            which: "MuJoCo's state",
+            source: Box::new(source),
+        };
+        self.growth_rate =
+            open_loop_growth_rate(self.model, q, qd, tau, wrench).map_err(at_mujoco)?;
+        if self.growth_rate > self.report.growth_rate_max_per_s {
+            self.report.growth_rate_max_per_s = self.growth_rate;
+            self.report.growth_rate_max_step = step;
+        }
+        self.condition = condition_number(mass_matrix(self.model, &mut self.condition_work, q));
+        self.one_step_rel_bound = self.one_step_bound.at(self.condition);
+        // NaN is refused too.
+        let informative = self.one_step_rel_bound <= ONE_STEP_INFORMATIVE_BOUND;
+        if !informative {
+            return Err(TwinError::IllConditioned {
+                robot: self.model.name.clone(),
+                step,
+                condition: self.condition,
+                bound: self.one_step_rel_bound,
+                limit: ONE_STEP_INFORMATIVE_BOUND,
+            });
+        }
+        let r = &mut self.report;
+        if self.condition > r.mass_matrix_condition_max {
+            r.mass_matrix_condition_max = self.condition;
+            r.mass_matrix_condition_max_step = step;
+        }
+        if self.one_step_rel_bound > r.one_step_rel_bound_max {
+            r.one_step_rel_bound_max = self.one_step_rel_bound;
+            r.one_step_rel_bound_max_step = step;
+        }
+        Ok(())
+    }
+
+    /// The one-step twin from MuJoCo's previous state against MuJoCo's state `(q, q')` after
+    /// step `step`, the free-running bounds carried on, and the free twin compared.
+    fn compare(
+        &mut self,
+        step: u64,
+        previous: &Previous,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<TwinPoint, TwinError> {
+        self.one_step.set_state(&previous.q, &previous.qd);
+        let qdd = self
+            .one_step
+            .step(self.model, self.h, &previous.tau, &previous.wrench)
+            .map_err(|source| TwinError::Dynamics {
+                step: step - 1,
+                which: "MuJoCo's state",
+                source: Box::new(source),
+            })?;
+        let scale = qdd.iter().fold(ACCELERATION_FLOOR, |m, a| m.max(a.abs()));
+        let injected_qd = max_diff(&self.one_step.qd, qd);
+        let injected_q = max_diff(&self.one_step.q, q);
+        let one_step_rel = injected_qd / (self.h * scale);
+        // The bounds, carried on by the rate of the step just taken (evaluated at its
+        // start or before), plus this step's injection.
+        let growth = (self.h * self.bound.growth_margin * previous.growth_rate).exp();
+        let ulps = |x: &[f64], dx: f64| {
+            ROUNDING_ULPS * f64::EPSILON * (x.iter().fold(0.0f64, |m, v| m.max(v.abs())) + dx)
+        };
+        let qd_abs = qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        self.qd_bound =
+            self.qd_bound * growth + INJECTION_FACTOR * injected_qd + ulps(qd, self.h * scale);
+        // dq_k = dq_{k-1} + h dq'_k + rounding: B' already carries the growth.
+        self.q_bound = self.q_bound
+            + self.h * self.qd_bound
+            + INJECTION_FACTOR * injected_q
+            + ulps(q, self.h * qd_abs);
+        // The free-running twin, compared after as many steps as the plant while its bound
+        // says something.
+        if self.free_running && self.q_bound > INFORMATIVE_Q_BOUND {
+            self.free_running = false;
+            self.report.free_running_stop = Some(format!(
+                "the free-running comparison ended at step {step}, where its bound on |dq| \
+                 passed {INFORMATIVE_Q_BOUND:e} (the open loop, lambda up to {:.1} 1/s, has \
+                 amplified rounding past what a comparison of trajectories resolves)",
+                self.report.growth_rate_max_per_s
+            ));
+        }
+        let free = self.free_running.then(|| FreeDiff {
+            q_diff: max_diff(&self.free.q, q),
+            qd_diff: max_diff(&self.free.qd, qd),
+            q_bound: self.q_bound,
+            qd_bound: self.qd_bound,
         });
-        self.free.step(self.model, self.h, tau, wrench).map(|_| ())
+        Ok(TwinPoint {
+            step,
+            time_s: step as f64 * self.h,
+            free,
+            one_step_rel,
+            one_step_rel_bound: previous.one_step_bound,
+            mass_matrix_condition: previous.condition,
+            growth_rate_per_s: previous.growth_rate,
+        })
+    }
+
+    /// The free twin's step `step`, while it is compared. It stays within
+    /// [`INFORMATIVE_Q_BOUND`] of MuJoCo's state, so its dynamics failing is an error (a
+    /// non-finite state fails the comparison at the next step).
+    fn step_free(&mut self, step: u64, tau: &[f64], wrench: &Wrench) -> Result<(), TwinError> {
+        if !self.free_running {
+            return Ok(());
+        }
+        self.free
+            .step(self.model, self.h, tau, wrench)
+            .map(|_| ())
+            .map_err(|source| TwinError::Dynamics {
+                step,
+                which: "the free-running twin's state",
+                source: Box::new(source),
+            })
     }
 
     fn record(&mut self, point: TwinPoint) {
         let r = &mut self.report;
         r.steps = point.step;
-        if point.q_bound <= INFORMATIVE_Q_BOUND {
-            r.informative_until_step = point.step;
-        }
+        let one_step_ratio = point.one_step_rel / point.one_step_rel_bound;
         if point.one_step_rel > r.one_step_rel_max || point.one_step_rel.is_nan() {
             r.one_step_rel_max = point.one_step_rel;
             r.one_step_rel_max_step = point.step;
         }
-        if point.q_diff > r.q_diff_max || point.q_diff.is_nan() {
-            r.q_diff_max = point.q_diff;
-            r.q_diff_max_step = point.step;
-        }
-        if point.qd_diff > r.qd_diff_max || point.qd_diff.is_nan() {
-            r.qd_diff_max = point.qd_diff;
-            r.qd_diff_max_step = point.step;
-        }
-        let ratio = (point.q_diff / point.q_bound).max(point.qd_diff / point.qd_bound);
-        if ratio > r.worst_bound_ratio || ratio.is_nan() {
-            r.worst_bound_ratio = ratio;
-            r.worst_bound_ratio_step = point.step;
+        if one_step_ratio > r.one_step_ratio_max || one_step_ratio.is_nan() {
+            r.one_step_ratio_max = one_step_ratio;
+            r.one_step_ratio_max_step = point.step;
         }
         // NaN fails too.
-        let within = point.one_step_rel <= ONE_STEP_REL_BOUND
-            && point.q_diff <= point.q_bound
-            && point.qd_diff <= point.qd_bound;
+        let mut within = point.one_step_rel <= point.one_step_rel_bound;
+        if let Some(free) = &point.free {
+            if free.q_bound <= INFORMATIVE_Q_BOUND {
+                r.informative_until_step = point.step;
+            }
+            if free.q_diff > r.q_diff_max || free.q_diff.is_nan() {
+                r.q_diff_max = free.q_diff;
+                r.q_diff_max_step = point.step;
+            }
+            if free.qd_diff > r.qd_diff_max || free.qd_diff.is_nan() {
+                r.qd_diff_max = free.qd_diff;
+                r.qd_diff_max_step = point.step;
+            }
+            let ratio = (free.q_diff / free.q_bound).max(free.qd_diff / free.qd_bound);
+            if ratio > r.worst_bound_ratio || ratio.is_nan() {
+                r.worst_bound_ratio = ratio;
+                r.worst_bound_ratio_step = point.step;
+            }
+            within = within && free.q_diff <= free.q_bound && free.qd_diff <= free.qd_bound;
+        }
         if !within && r.first_failure.is_none() {
             r.first_failure = Some(point.clone());
             r.pass = false;
@@ -479,7 +747,7 @@ impl StepSink for TwinSink<'_> {
                 step.torque,
                 step.true_wrench,
             )
-            .map_err(|e| crate::Error::CheckFailed(format!("trajectory twin: {e}")))
+            .map_err(crate::Error::from)
     }
 }
 
@@ -594,9 +862,7 @@ pub fn run_excitation(
         qd.copy_from_slice(&sensors.qd);
         let wrench = excitation.wrench(t);
         excitation.torques(model, t, &q, &qd, &wrench, &mut tau);
-        comparison
-            .observe(step, &q, &qd, &tau, &wrench)
-            .map_err(|e| crate::Error::CheckFailed(format!("trajectory twin: {e}")))?;
+        comparison.observe(step, &q, &qd, &tau, &wrench)?;
         if step == steps {
             break;
         }
@@ -611,4 +877,58 @@ pub fn run_excitation(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::urdf_import;
+
+    fn fixture(name: &str) -> RobotModel {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures")
+            .join(name);
+        urdf_import::load(&path, None)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .model
+    }
+
+    #[test]
+    fn condition_number_of_a_mass_matrix() {
+        let m = DMatrix::from_row_slice(2, 2, &[4.0, 0.0, 0.0, 0.5]);
+        assert!((condition_number(&m) - 8.0).abs() < 1e-14);
+        assert_eq!(condition_number(&DMatrix::zeros(0, 0)), 1.0);
+        let singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(condition_number(&singular), f64::INFINITY);
+        let nan = DMatrix::from_row_slice(1, 1, &[f64::NAN]);
+        assert!(condition_number(&nan).is_nan());
+    }
+
+    #[test]
+    fn one_step_bound_is_the_floor_until_the_condition_raises_it() {
+        let bound = OneStepBound::default();
+        assert_eq!(bound.at(1.0), ONE_STEP_REL_BOUND);
+        // The Table 1 arm on the paper's path.
+        assert_eq!(bound.at(1.2e3), ONE_STEP_REL_BOUND);
+        let raised = bound.at(1e7);
+        assert_eq!(raised, CONDITION_FACTOR * f64::EPSILON * 1e7);
+        assert!(raised > ONE_STEP_REL_BOUND && raised < ONE_STEP_INFORMATIVE_BOUND);
+        assert!(bound.at(f64::NAN).is_nan());
+        assert_eq!(bound.at(f64::INFINITY), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_robot_without_a_moving_joint_is_an_error_not_a_panic() {
+        let model = fixture("fixed_only.urdf");
+        assert_eq!(model.dof_count(), 0);
+        let none = Wrench {
+            force: Vector3::zeros(),
+            moment: Vector3::zeros(),
+        };
+        assert_eq!(open_loop_growth_rate(&model, &[], &[], &[], &none), Ok(0.0));
+        let mut comparison = TwinComparison::new(&model, 1e-4, 10, 10, "test", "");
+        let error = comparison.observe(0, &[], &[], &[], &none).unwrap_err();
+        assert!(matches!(error, TwinError::NoMovingJoint { .. }), "{error}");
+        assert!(error.to_string().contains("'fixed_only'"), "{error}");
+    }
 }

@@ -26,12 +26,9 @@ impl Figure for TwinFigure<'_> {
                 r.steps, r.dt_s, r.mujoco_version, r.drive
             ),
             format!(
-                "after {} steps: |dq| = {:.2e}, |dq'| = {:.2e}; worst one-step {:.2e} (bound {:e})",
-                r.steps,
-                r.last.as_ref().map_or(f64::NAN, |p| p.q_diff),
-                r.last.as_ref().map_or(f64::NAN, |p| p.qd_diff),
-                r.one_step_rel_max,
-                r.one_step_rel_bound
+                "after {} steps: |dq| = {:.2e}, |dq'| = {:.2e}; worst one-step {:.2e} (bound up \
+                 to {:.2e})",
+                r.steps, r.q_diff_max, r.qd_diff_max, r.one_step_rel_max, r.one_step_rel_bound_max
             ),
         ];
         let body = draw_title_and_notes(
@@ -40,36 +37,32 @@ impl Figure for TwinFigure<'_> {
             &notes,
         )?;
         let t_max = r.series.last().map_or(1.0, |p| p.time_s).max(1e-9);
-        type Pick = fn(&crate::crosscheck::twin::TwinPoint) -> (f64, Option<f64>);
+        // A point's difference and bound in a panel; none once the free twin has stopped.
+        type Pick = fn(&crate::crosscheck::twin::TwinPoint) -> Option<(f64, f64)>;
         let panels: [(&str, &str, Pick); 3] = [
             ("free running |dq| and its bound", "log10 |dq| [rad]", |p| {
-                (p.q_diff, Some(p.q_bound))
+                p.free.as_ref().map(|f| (f.q_diff, f.q_bound))
             }),
             (
                 "free running |dq'| and its bound",
                 "log10 |dq'| [rad/s]",
-                |p| (p.qd_diff, Some(p.qd_bound)),
+                |p| p.free.as_ref().map(|f| (f.qd_diff, f.qd_bound)),
             ),
             (
                 "one step: relative q'' disagreement and its bound",
                 "log10 rel",
-                |p| (p.one_step_rel, None),
+                |p| Some((p.one_step_rel, p.one_step_rel_bound)),
             ),
         ];
         let log = |v: f64| v.max(FLOOR).log10();
         for (area, (caption, y_label, pick)) in body.split_evenly((3, 1)).iter().zip(panels) {
-            let mut values: Vec<f64> = r
+            let values: Vec<f64> = r
                 .series
                 .iter()
-                .flat_map(|p| {
-                    let (d, b) = pick(p);
-                    [Some(d), b].into_iter().flatten()
-                })
+                .filter_map(pick)
+                .flat_map(|(d, b)| [d, b])
                 .map(log)
                 .collect();
-            if is_one_step_panel(caption) {
-                values.push(log(r.one_step_rel_bound));
-            }
             let lo = values.iter().copied().fold(f64::INFINITY, f64::min).floor() - 0.5;
             let hi = values
                 .iter()
@@ -93,22 +86,19 @@ impl Figure for TwinFigure<'_> {
                 .label_style(("sans-serif", 14))
                 .light_line_style(RGBColor(235, 235, 235))
                 .draw()?;
-            let difference = r.series.iter().map(|p| (p.time_s, log(pick(p).0)));
+            let difference = r
+                .series
+                .iter()
+                .filter_map(|p| pick(p).map(|(d, _)| (p.time_s, log(d))));
             chart
                 .draw_series(LineSeries::new(difference, BLUE.stroke_width(2)))?
                 .label("difference")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLUE.stroke_width(3)));
-            let bound: Vec<(f64, f64)> = if is_one_step_panel(caption) {
-                vec![
-                    (0.0, log(r.one_step_rel_bound)),
-                    (t_max, log(r.one_step_rel_bound)),
-                ]
-            } else {
-                r.series
-                    .iter()
-                    .filter_map(|p| pick(p).1.map(|b| (p.time_s, log(b))))
-                    .collect()
-            };
+            let bound: Vec<(f64, f64)> = r
+                .series
+                .iter()
+                .filter_map(|p| pick(p).map(|(_, b)| (p.time_s, log(b))))
+                .collect();
             chart
                 .draw_series(DashedLineSeries::new(bound, 8, 5, RED.stroke_width(2)))?
                 .label("bound")
@@ -123,10 +113,6 @@ impl Figure for TwinFigure<'_> {
         }
         Ok(())
     }
-}
-
-fn is_one_step_panel(caption: &str) -> bool {
-    caption.starts_with("one step")
 }
 
 /// Writes the twin's plot to `path` (`.png` or `.svg`).
