@@ -223,3 +223,87 @@ fn the_one_step_bound_scales_with_the_mass_matrix_condition_and_is_reported() {
     assert!(text(&out).contains("one-step bound max(1e-10, 100 eps cond(M))"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The batch over a directory: one row per file (pass, or refused in one line), the same JSON
+/// rows and JUnit XML as the plain batch, exit 0 when nothing fails.
+#[test]
+fn a_directory_of_urdfs_gives_json_and_junit_rows_with_refusals() {
+    let dir = scratch("twin", "batch");
+    let urdfs = dir.join("urdfs");
+    std::fs::create_dir_all(urdfs.join("sub")).unwrap();
+    for (fixture, to) in [
+        ("world_link.urdf", "world_link.urdf"),
+        ("twin_tree.urdf", "sub/twin_tree.urdf"),
+        ("fixed_only.urdf", "fixed_only.urdf"),
+        ("massless_link.urdf", "massless_link.urdf"),
+    ] {
+        std::fs::copy(repo(&format!("tests/fixtures/{fixture}")), urdfs.join(to)).unwrap();
+    }
+    let (json, junit) = (dir.join("rows.json"), dir.join("rows.xml"));
+    let out = millsim(&[
+        "crosscheck",
+        "--trajectory",
+        "--urdf-dir",
+        urdfs.to_str().unwrap(),
+        "--steps",
+        "500",
+        "--json",
+        json.to_str().unwrap(),
+        "--junit",
+        junit.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("4 files: 2 pass, 0 fail, 2 refused"),
+        "{}",
+        text(&out)
+    );
+    let rows = report(&json);
+    let rows = rows.as_array().unwrap_or_else(|| panic!("{rows}"));
+    let verdicts: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|r| (r["file"].as_str().unwrap(), r["verdict"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        verdicts,
+        [
+            ("fixed_only.urdf", "refused"),
+            ("massless_link.urdf", "refused"),
+            ("sub/twin_tree.urdf", "pass"),
+            ("world_link.urdf", "pass"),
+        ]
+    );
+    for row in rows {
+        if row["verdict"] == "refused" {
+            let message = row["message"].as_str().unwrap_or("");
+            assert!(!message.is_empty() && !message.contains('\n'), "{row}");
+            assert!(row["report"].is_null(), "{row}");
+        } else {
+            assert_eq!(row["report"]["steps"], 500, "{row}");
+        }
+    }
+    // The refusals name the reason and the link.
+    assert!(rows[0]["message"]
+        .as_str()
+        .unwrap_or("")
+        .contains("no moving joint"));
+    assert!(rows[1]["message"].as_str().unwrap_or("").contains("'arm'"));
+    let xml = std::fs::read_to_string(&junit).unwrap_or_else(|e| panic!("{e}"));
+    assert!(xml.starts_with("<?xml"), "{xml}");
+    assert!(
+        xml.contains("tests=\"8\" failures=\"0\" errors=\"0\" skipped=\"4\""),
+        "{xml}"
+    );
+    assert!(
+        xml.contains("<testsuite name=\"fixed_only.urdf\" tests=\"2\" failures=\"0\" errors=\"0\" skipped=\"2\""),
+        "{xml}"
+    );
+    let refusal = "<skipped message=\"refused: trajectory twin: robot &apos;fixed_only&apos; has \
+                   no moving joint";
+    assert!(xml.contains(refusal), "{xml}");
+    assert!(
+        xml.contains("classname=\"sub/twin_tree.urdf\" name=\"one_step\""),
+        "{xml}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -25,7 +25,9 @@ use std::path::{Path, PathBuf};
         With --trajectory: the trajectory twin instead, our forward dynamics integrated with \
         MuJoCo's semi-implicit Euler beside MuJoCo for --steps steps under the same torques and \
         tip wrench (the Table 1 robot: the paper's IDPD-HC run; --model or --urdf: an \
-        excitation), failing above the stated bound (docs/twin_and_diff.md)."
+        excitation; --urdf-dir: every *.urdf below DIR, one row each, pass, fail or refused in \
+        one line, with --json and --junit reports as above), failing above the stated bound \
+        (docs/twin_and_diff.md)."
 )]
 pub struct Args {
     /// Robot file (TOML) to check [default: the built-in Table 1 robot]
@@ -65,7 +67,12 @@ pub struct Args {
     #[arg(long, default_value_t = 10_000, value_name = "N", requires = "trajectory", value_parser = clap::value_parser!(u64).range(1..))]
     steps: u64,
     /// Plot of the trajectory twin's differences and bounds (PNG or SVG)
-    #[arg(long, value_name = "FILE", requires = "trajectory")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "trajectory",
+        conflicts_with = "urdf_dir"
+    )]
     plot: Option<PathBuf>,
 }
 
@@ -81,9 +88,11 @@ pub fn run(args: Args) -> Result<(), Error> {
         return super::twin::run(super::twin::TwinArgs {
             model: args.model.as_deref(),
             urdf: args.urdf.as_deref(),
+            urdf_dir: args.urdf_dir.as_deref(),
             tool: args.tool.as_deref(),
             steps: args.steps,
             json: args.json.as_deref(),
+            junit: args.junit.as_deref(),
             plot: args.plot.as_deref(),
             scratch: scratch.path(),
         });

@@ -4,6 +4,8 @@
 //! URDF under the [`Excitation`].
 
 use crate::crosscheck::twin::{run_excitation, Excitation, TwinComparison, TwinReport, TwinSink};
+use crate::crosscheck::twin_batch::{self, TwinFileResult, TwinVerdict};
+use crate::crosscheck::urdf::find_urdfs;
 use crate::emit::{self, EmitOptions, Scene};
 use crate::lockstep::{self, Outcome};
 use crate::model::{one_line, robot_file, urdf_import, RobotModel};
@@ -25,14 +27,19 @@ const PRINTED_ROWS: usize = 10;
 pub(super) struct TwinArgs<'a> {
     pub model: Option<&'a Path>,
     pub urdf: Option<&'a Path>,
+    pub urdf_dir: Option<&'a Path>,
     pub tool: Option<&'a str>,
     pub steps: u64,
     pub json: Option<&'a Path>,
+    pub junit: Option<&'a Path>,
     pub plot: Option<&'a Path>,
     pub scratch: &'a Path,
 }
 
 pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
+    if let Some(dir) = args.urdf_dir {
+        return run_batch(dir, &args);
+    }
     let report = match args.urdf {
         Some(urdf) => {
             let model = urdf_import::load(urdf, args.tool)?.model;
@@ -87,7 +94,7 @@ fn failure_message(report: &TwinReport) -> String {
 }
 
 /// The reason, one line, when `error` says the twin has nothing it can compare on this robot
-/// (the robot, its file or its state); `None` for a failure.
+/// (see [`twin_batch`]); `None` for a failure.
 fn refusal_reason(error: &Error) -> Option<String> {
     let reason = match error {
         Error::Model(e) => format!("millsim's URDF import refused it: {e}"),
@@ -106,6 +113,104 @@ fn refused_or(file: &Path, error: Error) -> Error {
     match refusal_reason(&error) {
         Some(reason) => Error::Input(format!("{}: {reason}", file.display())),
         None => error,
+    }
+}
+
+/// Every `*.urdf` below `dir` under the excitation: one row each, the summary table, and
+/// the JSON and JUnit reports. Fails when any file fails; refusals do not.
+fn run_batch(dir: &Path, args: &TwinArgs) -> Result<(), Error> {
+    let files = find_urdfs(dir)?;
+    if files.is_empty() {
+        return Err(Error::Usage(format!(
+            "--urdf-dir {}: no *.urdf file below it",
+            dir.display()
+        )));
+    }
+    let mut results = Vec::with_capacity(files.len());
+    for (i, file) in files.iter().enumerate() {
+        let relative = file.strip_prefix(dir).unwrap_or(file).display().to_string();
+        let result = twin_file(file, &relative, args)?;
+        println!(
+            "[{}/{}] {relative}: {}",
+            i + 1,
+            files.len(),
+            match result.verdict {
+                TwinVerdict::Pass => "pass",
+                TwinVerdict::Fail => "FAIL",
+                TwinVerdict::Refused => "refused",
+            }
+        );
+        results.push(result);
+    }
+    print!("{}", twin_batch::format_summary(&results));
+    if let Some(out) = args.json {
+        let text = serde_json::to_string_pretty(&results)
+            .map_err(|e| Error::Usage(format!("cannot encode the twin reports as JSON: {e}")))?;
+        crate::output::write_file(out, (text + "\n").as_bytes())?;
+    }
+    if let Some(out) = args.junit {
+        crate::output::write_file(out, twin_batch::junit_xml(&results).as_bytes())?;
+    }
+    let failed: Vec<&str> = results
+        .iter()
+        .filter(|r| r.verdict == TwinVerdict::Fail)
+        .map(|r| r.file.as_str())
+        .collect();
+    if failed.is_empty() {
+        return Ok(());
+    }
+    Err(Error::CheckFailed(format!(
+        "trajectory twin failed on {} of {} files: {}",
+        failed.len(),
+        results.len(),
+        failed.join(", ")
+    )))
+}
+
+/// One file of a batch (its deepest link the tool). Only an interruption stops the batch.
+fn twin_file(urdf: &Path, relative: &str, args: &TwinArgs) -> Result<TwinFileResult, Error> {
+    let stem = urdf
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut row = TwinFileResult {
+        file: relative.to_string(),
+        robot: stem,
+        degrees_of_freedom: None,
+        verdict: TwinVerdict::Refused,
+        message: None,
+        warnings: Vec::new(),
+        report: None,
+    };
+    let imported = match urdf_import::load(urdf, None) {
+        Ok(imported) => imported,
+        Err(e) => {
+            row.message = refusal_reason(&e.into());
+            return Ok(row);
+        }
+    };
+    let model = imported.model;
+    match excitation_twin(&model, urdf, args) {
+        Ok(report) => Ok(TwinFileResult::of_report(
+            relative,
+            model.dof_count(),
+            imported.warnings,
+            report,
+        )),
+        Err(e @ Error::Interrupted(_)) => Err(e),
+        Err(e) => {
+            row.robot = model.name.clone();
+            row.degrees_of_freedom = Some(model.dof_count());
+            row.warnings = imported.warnings;
+            row.message = Some(match refusal_reason(&e) {
+                Some(reason) => reason,
+                None => {
+                    row.verdict = TwinVerdict::Fail;
+                    one_line(&e.to_string())
+                }
+            });
+            Ok(row)
+        }
     }
 }
 

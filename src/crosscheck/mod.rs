@@ -20,6 +20,7 @@ pub mod compare;
 pub mod reference;
 pub mod sampling;
 pub mod twin;
+pub mod twin_batch;
 pub mod urdf;
 
 use crate::dynamics::{bias_forces, gravity_forces, mass_matrix, rnea, Dynamics};

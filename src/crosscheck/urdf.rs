@@ -353,7 +353,7 @@ pub fn format_summary(results: &[FileResult], tolerance: f64) -> String {
     out
 }
 
-fn xml_escape(text: &str) -> String {
+pub(crate) fn xml_escape(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         match c {
