@@ -270,7 +270,9 @@ pub fn import(
     for body in bodies.iter().filter(|b| b.joint.kind != JointKind::Fixed) {
         if body.inertia.mass == 0.0 {
             warnings.push(format!(
-                "link '{}' moves (joint '{}') and has no mass, with the links welded to it:                  compared only against references that accept it (MuJoCo refuses moving                  bodies without mass)",
+                "link '{}' moves (joint '{}') and has no mass, with the links welded to it: \
+                 compared only against references that accept it (MuJoCo refuses moving \
+                 bodies without mass)",
                 body.name, body.joint.name
             ));
         }

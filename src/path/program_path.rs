@@ -306,7 +306,7 @@ pub fn load_part_program(
         if let Some(axes) = table.axes() {
             for (row, axis) in axes.iter().enumerate() {
                 let angle = axis.angle(&Vector3::z());
-                if !(angle <= AXIS_TOLERANCE_RAD) {
+                if angle.is_nan() || angle > AXIS_TOLERANCE_RAD {
                     return Err(PathError::ProgramFile {
                         file: label,
                         reason: format!(
