@@ -212,6 +212,7 @@ fn small_log(steps: u64) -> Vec<u8> {
                     position_error_norm: 1e-6,
                     ..Default::default()
                 }),
+                program_line: None,
             };
             let header = mcap::records::MessageHeader {
                 channel_id: channel,
