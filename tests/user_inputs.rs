@@ -210,7 +210,7 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
         (
             "a robot file as the arm",
             vec!["--robot", "models/table1_robot.toml"],
-            "must be a URDF (.urdf) or xacro",
+            "must be a URDF (.urdf, .xml) or xacro",
         ),
         (
             "three joints",

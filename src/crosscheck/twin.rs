@@ -509,31 +509,31 @@ impl<'m> TwinComparison<'m> {
             self.evaluate_rate_and_condition(step, q, qd, tau, wrench)?;
         }
         match self.previous.take() {
-            None => {
-                self.free.set_state(q, qd);
-                self.previous = Some(Previous {
-                    q: q.to_vec(),
-                    qd: qd.to_vec(),
-                    tau: tau.to_vec(),
-                    wrench: *wrench,
-                    growth_rate: self.growth_rate,
-                    condition: self.condition,
-                    one_step_bound: self.one_step_rel_bound,
-                });
-            }
-            Some(mut previous) => {
+            None => self.free.set_state(q, qd),
+            Some(previous) => {
                 let point = self.compare(step, &previous, q, qd)?;
                 self.record(point);
-                previous.q.copy_from_slice(q);
-                previous.qd.copy_from_slice(qd);
-                previous.tau.copy_from_slice(tau);
-                previous.wrench = *wrench;
-                previous.growth_rate = self.growth_rate;
-                previous.condition = self.condition;
-                previous.one_step_bound = self.one_step_rel_bound;
                 self.previous = Some(previous);
             }
         }
+        // This step, for the next one's comparison (buffers made on the first step, reused).
+        let n = q.len();
+        let previous = self.previous.get_or_insert_with(|| Previous {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            tau: vec![0.0; n],
+            wrench: Wrench::default(),
+            growth_rate: 0.0,
+            condition: 0.0,
+            one_step_bound: 0.0,
+        });
+        previous.q.copy_from_slice(q);
+        previous.qd.copy_from_slice(qd);
+        previous.tau.copy_from_slice(tau);
+        previous.wrench = *wrench;
+        previous.growth_rate = self.growth_rate;
+        previous.condition = self.condition;
+        previous.one_step_bound = self.one_step_rel_bound;
         self.step_free(step, tau, wrench)
     }
 

@@ -480,8 +480,8 @@ impl Scenario {
             return Err(bad(
                 "robot.file",
                 format!("{name:?}"),
-                "must be a URDF (.urdf) or xacro (.xacro, .urdf.xacro) file; the DH robot file \
-                 goes in scenario.model",
+                "must be a URDF (.urdf, .xml) or xacro (.xacro, .urdf.xacro) file; the DH robot \
+                 file goes in scenario.model",
             ));
         }
         if let Some(tip) = &robot.tool_tip_mm {
