@@ -47,8 +47,9 @@ pub struct RunMetrics {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub effort_limits: Option<EffortLimits>,
     /// For a part program: per program line, the steps spent on it and the tool position
-    /// error there (the whole run, transient included), in program order. Counted by the
-    /// run; a log does not recompute it.
+    /// error there (the whole run, transient included), in the order the path first reaches
+    /// the lines. Recomputed from a log as the other errors are (its `/step` carries the
+    /// line).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path_lines: Option<Vec<PathLineErrors>>,
 }
@@ -85,6 +86,8 @@ pub struct StepErrors<'a> {
     pub wrench_force_error_n: f64,
     pub wrench_moment_error_nm: f64,
     pub reconstruction_rel_error: Option<f64>,
+    /// The part-program line the path is on (`None`: the built-in spiral).
+    pub program_line: Option<u32>,
 }
 
 #[derive(Clone, Debug)]
@@ -106,6 +109,7 @@ pub struct MetricsAccumulator {
     moment_sq: f64,
     reconstruction_max: Option<f64>,
     final_time: f64,
+    path_lines: PathLineAccumulator,
 }
 
 impl MetricsAccumulator {
@@ -128,6 +132,7 @@ impl MetricsAccumulator {
             moment_sq: 0.0,
             reconstruction_max: None,
             final_time: 0.0,
+            path_lines: PathLineAccumulator::default(),
         }
     }
 
@@ -145,6 +150,9 @@ impl MetricsAccumulator {
         }
         if let Some(r) = step.reconstruction_rel_error {
             self.reconstruction_max = Some(self.reconstruction_max.map_or(r, |m: f64| m.max(r)));
+        }
+        if let Some(line) = step.program_line {
+            self.path_lines.add(line, step.tool_position_error_m);
         }
         if step.time < self.transient_s {
             return;
@@ -199,8 +207,47 @@ impl MetricsAccumulator {
             wrench_moment_error_rms_nm: rms(self.moment_sq, after),
             reconstruction_rel_error_max: self.reconstruction_max,
             effort_limits: None,
-            path_lines: None,
+            path_lines: self.path_lines.finish(),
         }
+    }
+}
+
+/// The tool position error per part-program line ([`PathLineErrors`]), lines in the order
+/// the path first reaches them.
+#[derive(Clone, Debug, Default)]
+struct PathLineAccumulator {
+    /// (line, steps, sum of squares m^2, max m).
+    lines: Vec<(u32, usize, f64, f64)>,
+    /// Where each line is in `lines`.
+    index: std::collections::HashMap<u32, usize>,
+}
+
+impl PathLineAccumulator {
+    fn add(&mut self, line: u32, position_error_m: f64) {
+        let next = self.lines.len();
+        let slot = *self.index.entry(line).or_insert(next);
+        if slot == next {
+            self.lines.push((line, 0, 0.0, 0.0));
+        }
+        let entry = &mut self.lines[slot];
+        entry.1 += 1;
+        entry.2 += position_error_m * position_error_m;
+        entry.3 = entry.3.max(position_error_m);
+    }
+
+    /// `None` when no step was on a program line (the built-in spiral).
+    fn finish(&self) -> Option<Vec<PathLineErrors>> {
+        (!self.lines.is_empty()).then(|| {
+            self.lines
+                .iter()
+                .map(|&(line, steps, sum_sq, max)| PathLineErrors {
+                    line,
+                    steps,
+                    tool_position_rms_mm: 1e3 * (sum_sq / steps as f64).sqrt(),
+                    tool_position_max_mm: 1e3 * max,
+                })
+                .collect()
+        })
     }
 }
 
@@ -219,6 +266,45 @@ mod tests {
     use super::*;
 
     #[test]
+    fn path_lines_in_the_order_first_reached_with_their_rms_and_max() {
+        let mut acc = MetricsAccumulator::new(1, 0.0);
+        // Line 7, then 3, then 7 again; the transient does not apply to the table.
+        for (k, (line, error)) in [(7, 3e-3), (7, 4e-3), (3, 1e-3), (7, 0.0)]
+            .iter()
+            .enumerate()
+        {
+            acc.add(&StepErrors {
+                time: k as f64,
+                joint_error: &[0.0],
+                tool_position_error_m: *error,
+                tool_orientation_error_rad: 0.0,
+                wrench_force_error_n: 0.0,
+                wrench_moment_error_nm: 0.0,
+                reconstruction_rel_error: None,
+                program_line: Some(*line),
+            });
+        }
+        let header = RunHeader {
+            controller: "x".into(),
+            plant_dt_s: 1.0,
+            control_period_steps: 1,
+            duration_s: 4.0,
+            outcome: "completed".into(),
+        };
+        let lines = acc.finish(header.clone()).path_lines.unwrap();
+        assert_eq!(lines.len(), 2);
+        assert_eq!((lines[0].line, lines[0].steps), (7, 3));
+        assert_eq!((lines[1].line, lines[1].steps), (3, 1));
+        // sqrt((9 + 16 + 0) / 3) mm; max 4 mm; line 3: 1 mm.
+        assert!((lines[0].tool_position_rms_mm - (25.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((lines[0].tool_position_max_mm - 4.0).abs() < 1e-12);
+        assert!((lines[1].tool_position_rms_mm - 1.0).abs() < 1e-12);
+        // No line on any step (the spiral): no table.
+        let spiral = MetricsAccumulator::new(1, 0.0);
+        assert!(spiral.finish(header).path_lines.is_none());
+    }
+
+    #[test]
     fn rms_max_and_convergence_of_a_decaying_error() {
         let mut acc = MetricsAccumulator::new(2, 0.5);
         for k in 0..100 {
@@ -232,6 +318,7 @@ mod tests {
                 wrench_force_error_n: 3.0,
                 wrench_moment_error_nm: 4.0,
                 reconstruction_rel_error: None,
+                program_line: None,
             });
         }
         let m = acc.finish(RunHeader {

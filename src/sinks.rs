@@ -3,7 +3,7 @@
 
 use crate::crosscheck::compare::rotation_angle;
 use crate::lockstep::{StepRecord, StepSink};
-use crate::metrics::{EffortLimits, MetricsAccumulator, PathLineErrors, StepErrors};
+use crate::metrics::{EffortLimits, MetricsAccumulator, StepErrors};
 use crate::model::RobotModel;
 use nalgebra::Isometry3;
 
@@ -47,6 +47,7 @@ impl StepSink for MetricsSink {
             wrench_force_error_n: (estimate.force - step.true_wrench.force).norm(),
             wrench_moment_error_nm: (estimate.moment - step.true_wrench.moment).norm(),
             reconstruction_rel_error: step.reconstruction_rel_error,
+            program_line: step.line,
         });
         Ok(())
     }
@@ -174,48 +175,6 @@ impl StepSink for EffortLimitSink {
                 self.worst = (ratio, i, step.time);
             }
         }
-        Ok(())
-    }
-}
-
-/// The tool position error per part-program line ([`PathLineErrors`]), lines in the order
-/// the path first reaches them.
-#[derive(Default)]
-pub struct PathLineSink {
-    /// (line, steps, sum of squares m^2, max m).
-    lines: Vec<(u32, usize, f64, f64)>,
-    index: std::collections::HashMap<u32, usize>,
-}
-
-impl PathLineSink {
-    pub fn finish(&self) -> Vec<PathLineErrors> {
-        self.lines
-            .iter()
-            .map(|&(line, steps, sum_sq, max)| PathLineErrors {
-                line,
-                steps,
-                tool_position_rms_mm: 1e3 * (sum_sq / steps.max(1) as f64).sqrt(),
-                tool_position_max_mm: 1e3 * max,
-            })
-            .collect()
-    }
-}
-
-impl StepSink for PathLineSink {
-    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
-        let Some(line) = step.line else {
-            return Ok(());
-        };
-        let (position, _) = tool_pose_errors(step.tool_actual, step.tool_desired);
-        let next = self.lines.len();
-        let slot = *self.index.entry(line).or_insert(next);
-        if slot == next {
-            self.lines.push((line, 0, 0.0, 0.0));
-        }
-        let entry = &mut self.lines[slot];
-        entry.1 += 1;
-        entry.2 += position * position;
-        entry.3 = entry.3.max(position);
         Ok(())
     }
 }

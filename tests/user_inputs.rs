@@ -445,6 +445,21 @@ fn a_gcode_program_is_planned_on_its_geometry_and_milled_with_a_table_per_line()
     .unwrap();
     assert_eq!(logged, [30, 40, 50, 60, 70, 80, 90, 100, 110]);
     assert_eq!(load_off_cut, 0.0);
+    // `report` recomputes the per-line table from the log alone, bit for bit.
+    let json = dir.join("report.json");
+    let report = millsim(&[
+        "report",
+        out.join("idpd-hc.mcap").to_str().unwrap(),
+        "--no-plot",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(report.status.success(), "{}", text(&report));
+    let from_log: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        from_log["runs"]["idpd-hc"]["path_lines"], hc["path_lines"],
+        "{from_log}"
+    );
 }
 
 #[test]

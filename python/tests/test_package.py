@@ -70,6 +70,27 @@ def test_compare_records_a_divergence_and_crosscheck_passes(tmp_path):
     assert report["pass"] and report["samples"] == 5
 
 
+def test_a_urdf_arm_along_a_part_program_by_name_equals_the_cli(tmp_path):
+    root = Path(sys.prefix) / "lib/python3.11/site-packages/cmeel.prefix/share"
+    ur10 = root / "example-robot-data/robots/ur_description/urdf/ur10_robot.urdf"
+    if not ur10.exists():
+        pytest.skip(f"{ur10} missing: python/setup.sh --test installs example-robot-data")
+    pocket = REPO / "tests/fixtures/gcode/pocket.nc"
+    overrides = {"timing.duration_s": 0.3}
+    r = millsim.run(controller="idpd-hc", overrides=overrides, out=tmp_path / "py",
+                    robot=ur10, tool_link="tool0", path=pocket)
+    done = cli("run", "--controller", "idpd-hc", "--no-log", "--robot", str(ur10),
+               "--tool-link", "tool0", "--path", str(pocket), "--set", "timing.duration_s=0.3",
+               "--out", str(tmp_path / "cli"))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert r.metrics_json == (tmp_path / "cli" / "metrics.json").read_text()
+    # The path is the program's (its N numbers) and the plant is MuJoCo's import of UR10.
+    assert [l["line"] for l in r.metrics["path_lines"]][:2] == [30, 40]
+    assert (tmp_path / "py" / "ur10_robot_plant.xml").exists()
+    with pytest.raises(TypeError, match="tool_link: expected a str, got int"):
+        millsim.run(robot=ur10, tool_link=0, out=tmp_path / "bad")
+
+
 def test_refusals_name_the_key(tmp_path):
     with pytest.raises(millsim.MillsimError, match="timing.duration"):
         millsim.run(overrides={"timing.duration": 1.0}, out=tmp_path)

@@ -61,7 +61,16 @@ pub fn digest_reader(
             step.cutting.unwrap_or_default(),
             step.tool.unwrap_or_default(),
         );
-        metrics.add(info, k, step.time, &joints, &control, &cutting, &tool)?;
+        metrics.add(
+            info,
+            k,
+            step.time,
+            &joints,
+            &control,
+            &cutting,
+            &tool,
+            step.program_line,
+        )?;
         if k as u64 % *every == 0 {
             plot_time_s.push(step.time);
             plot_errors.push(first_joints(&joints.error));
@@ -123,6 +132,7 @@ impl StepMetrics {
         control: &proto::Control,
         cutting: &proto::Cutting,
         tool: &proto::Tool,
+        program_line: Option<u32>,
     ) -> Result<(), LogError> {
         if joints.error.len() != self.dof {
             return Err(info.content(format!(
@@ -148,6 +158,7 @@ impl StepMetrics {
             wrench_force_error_n: (estimate_force - true_force).norm(),
             wrench_moment_error_nm: (estimate_moment - true_moment).norm(),
             reconstruction_rel_error: control.reconstruction_rel_error,
+            program_line,
         });
         Ok(())
     }

@@ -25,6 +25,8 @@ pub struct LoggedRun {
     pub control: Vec<proto::Control>,
     pub cutting: Vec<proto::Cutting>,
     pub tool: Vec<proto::Tool>,
+    /// The part-program line of each step (`None`: the built-in spiral).
+    pub program_line: Vec<Option<u32>>,
 }
 
 impl std::ops::Deref for LoggedRun {
@@ -47,6 +49,7 @@ pub fn read_log(path: &Path) -> Result<LoggedRun, LogError> {
         run.control.push(step.control.unwrap_or_default());
         run.cutting.push(step.cutting.unwrap_or_default());
         run.tool.push(step.tool.unwrap_or_default());
+        run.program_line.push(step.program_line);
         Ok(())
     })?;
     if let Some(why) = run.info.unfinished() {
@@ -77,6 +80,7 @@ impl LoggedRun {
                 &self.control[k],
                 &self.cutting[k],
                 &self.tool[k],
+                self.program_line[k],
             )?;
         }
         metrics.finish(&self.info)

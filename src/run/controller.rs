@@ -10,7 +10,7 @@ use crate::log::{
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::plant::MujocoPlant;
 use crate::scenario::Scenario;
-use crate::sinks::{EffortLimitSink, MetricsSink, PathLineSink, ProgressSink};
+use crate::sinks::{EffortLimitSink, MetricsSink, ProgressSink};
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -174,12 +174,6 @@ pub fn run_controller_with(
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut progress = options.progress.then(|| ProgressSink::new(name, steps));
     let mut effort = EffortLimitSink::new(model);
-    let mut path_lines = prepared
-        .path
-        .spec
-        .program
-        .is_some()
-        .then(PathLineSink::default);
     let mut series = options
         .series_every
         .map(|every| SeriesSink::every(model.dof_count(), steps, every));
@@ -207,9 +201,6 @@ pub fn run_controller_with(
         }
         if let Some(effort) = effort.as_mut() {
             sinks.push(effort);
-        }
-        if let Some(lines) = path_lines.as_mut() {
-            sinks.push(lines);
         }
         if let Some(series) = series.as_mut() {
             sinks.push(series);
@@ -264,7 +255,6 @@ pub fn run_controller_with(
     };
     let mut run_metrics = metrics.accumulator.finish(header.clone());
     run_metrics.effort_limits = effort.as_ref().map(EffortLimitSink::finish);
-    run_metrics.path_lines = path_lines.as_ref().map(PathLineSink::finish);
     Ok(Finished {
         logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header)),
         metrics: run_metrics,

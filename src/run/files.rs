@@ -70,11 +70,10 @@ pub fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<
     }
     let from_log = &logged.metrics;
     // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
-    // The effort-limit counts are the run's alone (a log does not recompute them).
+    // The effort-limit counts are the run's alone (a log does not hold the limits).
     let text = |m: &RunMetrics| {
         let mut m = m.clone();
         m.effort_limits = None;
-        m.path_lines = None;
         serde_json::to_string(&m).unwrap_or_default()
     };
     if text(from_log) != text(metrics) {

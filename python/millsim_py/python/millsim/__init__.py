@@ -44,8 +44,28 @@ def _toml(value: Any, key: str) -> str:
     raise MillsimError(f"overrides: `{key}` = {value!r}: not a number, bool, string or list")
 
 
-def _settings(overrides: Mapping[str, Any] | None) -> list[str]:
-    return [f"{k}={_toml(v, k)}" for k, v in (overrides or {}).items()]
+def _settings(
+    overrides: Mapping[str, Any] | None,
+    robot: str | os.PathLike[str] | None = None,
+    tool_link: str | None = None,
+    path: str | os.PathLike[str] | None = None,
+) -> list[str]:
+    """``--set`` arguments: the named ones first (as the CLI's ``--robot``, ``--tool-link``
+    and ``--path``, which ``--set`` can still change), then the overrides. Paths are taken
+    relative to the current directory, as on the command line."""
+    settings = {}
+    for name, key, value, types in [
+        ("robot", "robot.file", robot, (str, os.PathLike)),
+        ("tool_link", "robot.tool_link", tool_link, (str,)),
+        ("path", "path.file", path, (str, os.PathLike)),
+    ]:
+        if value is None:
+            continue
+        if not isinstance(value, types):
+            expected = "a str or os.PathLike" if len(types) > 1 else "a str"
+            raise TypeError(f"{name}: expected {expected}, got {type(value).__name__} ({value!r})")
+        settings[key] = os.fspath(value)
+    return [f"{k}={_toml(v, k)}" for k, v in {**settings, **(overrides or {})}.items()]
 
 
 def _path(p: str | os.PathLike[str] | None) -> str | None:
@@ -126,12 +146,20 @@ def run(
     out: str | os.PathLike[str] | None = None,
     every: int = 1,
     bridge: str = "direct",
+    *,
+    robot: str | os.PathLike[str] | None = None,
+    tool_link: str | None = None,
+    path: str | os.PathLike[str] | None = None,
 ) -> Run:
     """Run one controller in lockstep with the MuJoCo plant, as ``millsim run`` does.
 
     scenario: a scenario file (default: the paper's, ``models/paper_scenario.toml``).
     controller: idpd, idpd-hc, idpd-hc-plus, idpd-dob or idpd-rls.
     overrides: dotted scenario keys to values, as ``--set`` (``{"timing.duration_s": 1.0}``).
+    robot: a URDF or xacro arm instead of the scenario's robot (``--robot``); tool_link: the
+        link the tool is mounted on (``--tool-link``); path: a G-code program or a CSV of
+        tool poses instead of the spiral (``--path``). Paths relative to the current
+        directory; they are the keys ``robot.file``, ``robot.tool_link``, ``path.file``.
     log: the MCAP log of every step (None: no log).
     out: the output directory (``metrics.json``, the emitted MJCF); default
         ``logs/<scenario name>`` in the checkout, as the CLI's.
@@ -142,7 +170,8 @@ def run(
     names the step and the value).
     """
     report = _native.run(
-        _path(scenario), [controller], _settings(overrides), _path(out), _path(log),
+        _path(scenario), [controller], _settings(overrides, robot, tool_link, path),
+        _path(out), _path(log),
         every, bridge, False, None,
     )
     return _runs(report)[controller]
@@ -157,17 +186,23 @@ def compare(
     out: str | os.PathLike[str] | None = None,
     every: int = 1,
     bridge: str = "direct",
+    *,
+    robot: str | os.PathLike[str] | None = None,
+    tool_link: str | None = None,
+    path: str | os.PathLike[str] | None = None,
 ) -> Comparison:
     """Run several controllers on one scenario, as ``millsim compare`` does.
 
     A controller that diverges does not stop the others: it is in ``diverged`` with its
     message. logs: write ``DIR/<controller>.mcap`` for each; plot: draw Fig. 7 from those
-    logs (needs ``logs=True``) after checking that they reproduce the metrics.
+    logs (needs ``logs=True``) after checking that they reproduce the metrics. robot,
+    tool_link, path: as in :func:`run`.
     """
     if plot is not None and not logs:
         raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
     report = _native.run(
-        _path(scenario), list(controllers), _settings(overrides), _path(out),
+        _path(scenario), list(controllers), _settings(overrides, robot, tool_link, path),
+        _path(out),
         "dir" if logs else None, every, bridge, True, _path(plot),
     )
     return Comparison(
