@@ -5,9 +5,7 @@
 //!
 //! Needs the project venv (`python/setup.sh`).
 
-mod common;
-
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 /// The three numbers of `median [min, max]` at the end of a row, when it has them.
 fn paired_ratio(line: &str) -> Option<(f64, f64, f64)> {

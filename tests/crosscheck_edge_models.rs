@@ -9,7 +9,7 @@
 //! universe joint of a model without dofs. They need the test set (`python/setup.sh
 //! --test`) and are skipped, with the reason printed, when Pinocchio is not installed.
 
-mod common;
+use crate::common;
 
 use millsim::plant::{pinocchio_available, venv_path};
 use std::os::unix::process::ExitStatusExt;

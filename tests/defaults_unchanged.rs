@@ -8,8 +8,7 @@
 //! security question). Regenerate them only for an intended change of the default run, by
 //! running this test with `MILLSIM_PRINT_DIGESTS=1` and saying why in the commit.
 
-mod common;
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 use std::path::Path;
 

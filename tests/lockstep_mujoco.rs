@@ -2,8 +2,7 @@
 //! runs): the paper's comparison on a short scenario, the regression gate, matched
 //! coefficients, divergence and bad scenarios.
 
-mod common;
-use common::{diverging_run, millsim, scenario_with, scratch, text};
+use crate::common::{diverging_run, millsim, scenario_with, scratch, text};
 
 use serde_json::Value;
 use std::path::Path;

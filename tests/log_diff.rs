@@ -1,9 +1,7 @@
 //! `millsim diff`: run logs compared step by step, on real runs of `millsim compare` and
 //! `millsim run` (MuJoCo; needs the project venv, `python/setup.sh`).
 
-mod common;
-
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 

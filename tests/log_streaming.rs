@@ -4,8 +4,7 @@
 //! run's metrics (of the logged steps) bit for bit; and (ignored: it writes ~190 MB and
 //! measures memory) `report`'s peak RSS does not grow with the log's length.
 
-mod common;
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 use millsim::log::schema;
 use serde_json::Value;

@@ -5,8 +5,7 @@
 //! one line of stderr for exit 1 (clap adds its usage lines to a code-2 error), no panic,
 //! no Python traceback, and no output file left at a final name.
 
-mod common;
-use common::{millsim, model_with_line, scenario_with, scratch, text};
+use crate::common::{millsim, model_with_line, scenario_with, scratch, text};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

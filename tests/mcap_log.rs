@@ -2,8 +2,7 @@
 //! `compare`'s metrics and table bit for bit from the logs alone, and a diverging run keeps
 //! its log up to the bad step with no NaN in it.
 
-mod common;
-use common::{diverging_run, millsim, scratch, text};
+use crate::common::{diverging_run, millsim, scratch, text};
 
 use millsim::log::schema;
 use millsim::log::{read_log, LoggedRun};

@@ -3,8 +3,7 @@
 //! command leaves no temporary file, and a write that fails (the file size limit here; a full
 //! disk when a small file system is given) names the log and keeps its complete part readable.
 
-mod common;
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 use millsim::log::{read_log, schema};
 use millsim::output::LOCK_FILE;

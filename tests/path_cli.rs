@@ -2,7 +2,7 @@
 //! workpiece out of reach, bad path parameters): non-zero exit, a message naming the key,
 //! no panic.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

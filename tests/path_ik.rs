@@ -6,9 +6,7 @@
 //! acceptance bound; Newton stops at 1e-12, so the margin covers the table's interpolation
 //! between nodes too.
 
-mod common;
-
-use common::model_with_line;
+use crate::common::model_with_line;
 use millsim::model::robot_file::{self, RobotFile};
 use millsim::path::{plan, PathError, PathSpec, PlannedPath, PoseIk, ToolHeading};
 use nalgebra::Isometry3;

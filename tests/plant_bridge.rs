@@ -474,12 +474,11 @@ fn missing_venv_error_names_setup_script() {
         return;
     }
     let missing = std::env::temp_dir().join("millsim-no-such-venv");
+    // The test's name in this binary: its module path without the crate's name.
+    let module = module_path!().split_once("::").map_or("", |(_, m)| m);
+    let name = format!("{module}::missing_venv_error_names_setup_script");
     let out = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "missing_venv_error_names_setup_script",
-            "--nocapture",
-        ])
+        .args(["--exact", &name, "--nocapture"])
         .env(CHILD, "1")
         .env("MILLSIM_VENV", &missing)
         .output()

@@ -7,8 +7,7 @@
 // Joint loops index several per-joint arrays at once: `i` reads as the joint number.
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 use millsim::log::{read_log, LoggedRun};
 use serde_json::Value;

@@ -2,8 +2,7 @@
 //! point bit for bit, a sweep killed midway and rerun computes only the missing points, the
 //! table is the same whatever was resumed, and a failing point is a row, not a stop.
 
-mod common;
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -9,9 +9,7 @@
 //! the tests assert the levels measured (rounding: |dq'| ~1e-12 rad/s after 10 000 steps), with
 //! a factor 100 of room so that another BLAS or MuJoCo build does not fail them.
 
-mod common;
-
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 use millsim::crosscheck::twin::{
     run_excitation, TwinComparison, CONDITION_FACTOR, ONE_STEP_REL_BOUND,
 };

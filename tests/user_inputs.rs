@@ -16,9 +16,7 @@
 //! the bound 1e-10 leaves two orders for the conditioning of M, and a wrong mass, frame or
 //! axis in either import gives O(1e-2) and more).
 
-mod common;
-
-use common::{millsim, scratch, text};
+use crate::common::{millsim, scratch, text};
 use millsim::plant::venv_path;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
