@@ -4,6 +4,37 @@ fn main() {
     compile_mujoco_guard();
     compile_log_schema();
     record_git_commit();
+    link_libpython();
+}
+
+/// The binary (and this package's tests and examples) embed CPython, so they link libpython;
+/// the Python extension (python/millsim_py) must not, and links the same compiled library.
+/// pyo3 is therefore configured as for an extension module everywhere
+/// (`PYO3_BUILD_EXTENSION_MODULE` in `.cargo/config.toml`: it then links nothing), and the
+/// link is added here, for this package's own executables only (`rustc-link-arg` does not
+/// reach dependents). One pyo3 configuration means `maturin build` reuses the crate that
+/// `cargo build --release` compiled instead of compiling it a second time. The library is
+/// the one of `PYO3_PYTHON`, the interpreter pyo3 is configured with.
+fn link_libpython() {
+    println!("cargo:rerun-if-env-changed=PYO3_PYTHON");
+    let python = std::env::var("PYO3_PYTHON").unwrap_or_else(|_| "python3".to_string());
+    let output = std::process::Command::new(&python)
+        .args([
+            "-c",
+            "import sysconfig as s; print(s.get_config_var('LIBDIR')); print(s.get_config_var('LDVERSION'))",
+        ])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {python} (PYO3_PYTHON) to find libpython: {e}"));
+    let text = String::from_utf8_lossy(&output.stdout);
+    let mut lines = text.lines();
+    let (Some(lib_dir), Some(version)) = (lines.next(), lines.next()) else {
+        panic!(
+            "{python} (PYO3_PYTHON) did not print its LIBDIR and LDVERSION: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    };
+    println!("cargo:rustc-link-arg=-L{lib_dir}");
+    println!("cargo:rustc-link-arg=-lpython{version}");
 }
 
 /// The C error guard of the direct MuJoCo bridge (`src/plant/mj_guard.c`, see

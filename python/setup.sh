@@ -167,7 +167,7 @@ command -v cargo >/dev/null || die "cargo not found: the Python package millsim 
 wheels="$repo_dir/target/wheels"
 rm -f "$wheels"/millsim-*.whl
 PYO3_PYTHON="$BASE_PYTHON" "$venv/bin/maturin" build --release --quiet \
-    --manifest-path "$python_dir/millsim_py/Cargo.toml" --interpreter "$venv_python" \
+    --manifest-path "$python_dir/millsim_py/Cargo.toml" --interpreter "$BASE_PYTHON" \
     --out "$wheels" >&2 ||
     die "maturin could not build python/millsim_py (see the cargo output above)"
 wheel="$(ls "$wheels"/millsim-*.whl 2>/dev/null | head -n 1)"

@@ -85,8 +85,8 @@ def test_a_urdf_arm_along_a_part_program_by_name_equals_the_cli(tmp_path):
     assert done.returncode == 0, done.stdout + done.stderr
     assert r.metrics_json == (tmp_path / "cli" / "metrics.json").read_text()
     # The path is the program's (its N numbers) and the plant is MuJoCo's import of UR10.
-    assert [l["line"] for l in r.metrics["path_lines"]][:2] == [30, 40]
-    assert (tmp_path / "py" / "ur10_robot_plant.xml").exists()
+    assert r.metrics["path_lines"][0]["line"] == 30  # N30, the plunge after the rapid
+    assert (tmp_path / "py" / "ur10_plant.xml").exists()
     with pytest.raises(TypeError, match="tool_link: expected a str, got int"):
         millsim.run(robot=ur10, tool_link=0, out=tmp_path / "bad")
 

@@ -43,7 +43,9 @@ pub use self::direct::{
 };
 pub use self::mujoco::MujocoPlant;
 pub use self::pinocchio::{pinocchio_available, pinocchio_loads, pinocchio_reference};
-pub use self::python_env::{python_env, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR};
+pub use self::python_env::{
+    python_env, run_in_host_interpreter, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR,
+};
 pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
 
 /// How the stepping API reaches MuJoCo ([`MujocoPlant::set_bridge`]). Both step the same

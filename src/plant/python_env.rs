@@ -20,11 +20,10 @@
 //!
 //! Every failure names the fix (usually `python/setup.sh`).
 
-#[cfg(feature = "embed")]
 use std::ffi::{CStr, CString};
-#[cfg(feature = "embed")]
 use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
 use pyo3::ffi;
@@ -41,7 +40,6 @@ pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
 /// The runtime pins; the start-up guard compares the imported mujoco with its pin.
 const RUNTIME_REQUIREMENTS: &str = include_str!("../../python/requirements.txt");
 
-#[cfg(feature = "embed")]
 /// The interpreter pyo3 was configured with when this crate was compiled (cargo `[env]`).
 const BUILD_PYTHON: Option<&str> = option_env!("PYO3_PYTHON");
 
@@ -72,24 +70,42 @@ pub fn venv_path() -> PathBuf {
     std::path::absolute(&path).unwrap_or(path)
 }
 
+/// Whether this process's interpreter is a host's (the extension module `millsim._native`
+/// loaded by the user's Python) rather than one millsim starts.
+static HOSTED: AtomicBool = AtomicBool::new(false);
+
+/// Declares that the interpreter is the host's: called by the extension module when Python
+/// imports it, before any plant exists. From then on [`python_env`] starts nothing and checks
+/// only `mujoco` and the adapters. One compiled library serves the binary and the extension
+/// (the binary links libpython, the extension must not: that is the link step's business,
+/// `build.rs`), so the mode is this flag, not a build feature.
+pub fn run_in_host_interpreter() {
+    HOSTED.store(true, Ordering::SeqCst);
+}
+
 /// Starts the interpreter (first call only) and returns what the start-up guard found.
 /// Every later call returns the first outcome: CPython cannot be re-initialised.
 pub fn python_env() -> Result<&'static PythonEnv, PlantError> {
     PYTHON_ENV
-        .get_or_init(|| start(&venv_path()))
+        .get_or_init(|| {
+            if HOSTED.load(Ordering::SeqCst) {
+                start_hosted()
+            } else {
+                start_embedded(&venv_path())
+            }
+        })
         .as_ref()
         .map_err(Clone::clone)
 }
 
-/// Inside an extension module (`embed` off) the host interpreter is already running: it is
-/// whatever the user started, so only `mujoco` and the adapters' path are checked.
-#[cfg(not(feature = "embed"))]
-fn start(_venv: &Path) -> Result<PythonEnv, PlantError> {
+/// Inside the extension module the host interpreter is already running: it is whatever the
+/// user started, so only `mujoco` and the adapters' path are checked.
+fn start_hosted() -> Result<PythonEnv, PlantError> {
     // SAFETY: Py_IsInitialized may be called at any time.
     if unsafe { ffi::Py_IsInitialized() } == 0 {
         return Err(PlantError::InterpreterInit {
             venv: venv_path(),
-            message: "millsim was built as an extension module (without the `embed` feature): it runs inside a Python interpreter, it does not start one".into(),
+            message: "millsim runs as an extension module here: inside a Python interpreter, which it does not start".into(),
         });
     }
     Python::attach(|py| {
@@ -114,8 +130,8 @@ fn start(_venv: &Path) -> Result<PythonEnv, PlantError> {
     })
 }
 
-#[cfg(feature = "embed")]
-fn start(venv: &Path) -> Result<PythonEnv, PlantError> {
+/// The binary's interpreter: started here as the project venv's, then guarded.
+fn start_embedded(venv: &Path) -> Result<PythonEnv, PlantError> {
     let program = venv.join("bin").join("python");
     if !program.exists() || !venv.join("pyvenv.cfg").is_file() {
         return Err(PlantError::VenvMissing {
@@ -130,7 +146,6 @@ fn start(venv: &Path) -> Result<PythonEnv, PlantError> {
     Python::attach(|py| guard(py, venv))
 }
 
-#[cfg(feature = "embed")]
 /// `Py_InitializeFromConfig` with program name `<venv>/bin/python`, then release the GIL
 /// (`PyEval_SaveThread`) so `Python::attach` works from any thread.
 fn initialize_from_config(venv: &Path, program: &Path) -> Result<(), PlantError> {
@@ -174,7 +189,6 @@ fn initialize_from_config(venv: &Path, program: &Path) -> Result<(), PlantError>
     Ok(())
 }
 
-#[cfg(feature = "embed")]
 fn status_message(status: &ffi::PyStatus) -> String {
     let text = |ptr: *const std::ffi::c_char| {
         if ptr.is_null() {
@@ -199,7 +213,6 @@ fn canonical(path: &Path) -> PathBuf {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
-#[cfg(feature = "embed")]
 /// The libpython shared objects mapped into this process (canonical, deduplicated).
 fn mapped_libpythons() -> Result<Vec<PathBuf>, PlantError> {
     let maps = std::fs::read_to_string("/proc/self/maps").map_err(|e| PlantError::Guard {
@@ -228,7 +241,6 @@ fn mapped_libpythons() -> Result<Vec<PathBuf>, PlantError> {
     Ok(found)
 }
 
-#[cfg(feature = "embed")]
 /// `major.minor` from a libpython file name (`libpython3.11.so.1.0` -> `3.11`).
 fn soname_version(libpython: &Path) -> Option<String> {
     let name = libpython.file_name()?.to_str()?;
@@ -252,7 +264,6 @@ fn pinned_version<'a>(requirements: &'a str, package: &str) -> Option<&'a str> {
     })
 }
 
-#[cfg(feature = "embed")]
 fn guard(py: Python<'_>, venv: &Path) -> Result<PythonEnv, PlantError> {
     let py_err = |during: &str| {
         let during = during.to_owned();

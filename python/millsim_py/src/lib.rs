@@ -167,6 +167,8 @@ fn version() -> (&'static str, &'static str) {
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The interpreter is the user's: the library must not start one.
+    millsim::plant::run_in_host_interpreter();
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(crosscheck, m)?)?;
     m.add_function(wrap_pyfunction!(run_task, m)?)?;
