@@ -104,16 +104,64 @@ fi
 venv_python="$venv/bin/python"
 interp_id="$base_home $base_version"
 
+stamp_of() {
+    (printf '%s\n' "$interp_id"; cat "$@") | sha256sum | cut -d' ' -f1
+}
+# stamp_current NAME HASHED_FILES...: whether the packages of NAME are installed from these.
+stamp_current() {
+    local stamp="$venv/.millsim-$1.stamp"
+    shift
+    [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$(stamp_of "$@")" ]
+}
+
+# While pip downloads (network-bound, 1-2 min on a fresh venv), the crate compiles in the
+# background (CPU-bound): what the next command needs, `cargo build --release` for the main
+# command and the package, the test build for --test. Only when pip has something to do and
+# cargo is there; the next cargo command finds it built (the package's maturin build reuses
+# it: docs/python.md). Its output goes to a log, shown if it fails.
+target_dir="${CARGO_TARGET_DIR:-$repo_dir/target}"
+case "$target_dir" in
+    /*) ;;
+    *) target_dir="$repo_dir/$target_dir" ;;
+esac
+build_log="$target_dir/setup-build.log"
+build_pid=""
+start_background_build() {
+    command -v cargo >/dev/null || return 0
+    local args=(build --release)
+    [ "$with_test" = 1 ] && args=(test --release --no-run)
+    mkdir -p "$target_dir"
+    note "compiling the crate while pip installs: cargo ${args[*]} (log: $build_log)"
+    (cd "$repo_dir" && exec cargo "${args[@]}" >"$build_log" 2>&1) &
+    build_pid=$!
+}
+wait_background_build() {
+    [ -n "$build_pid" ] || return 0
+    local pid="$build_pid"
+    build_pid=""
+    if ! wait "$pid"; then
+        cat "$build_log" >&2
+        die "the background cargo build failed (its output above, also in $build_log)"
+    fi
+}
+pip_pending=0
+stamp_current runtime "$runtime_req" || pip_pending=1
+[ "$with_ray" = 1 ] && ! stamp_current ray "$runtime_req" "$ray_req" && pip_pending=1
+[ "$with_test" = 1 ] && ! stamp_current test "$runtime_req" "$test_req" && pip_pending=1
+[ "$pip_pending" = 1 ] && start_background_build
+# A failed pip (die) must not leave the build running unseen.
+trap '[ -n "$build_pid" ] && kill "$build_pid" 2>/dev/null' EXIT
+
 # install NAME REQUIREMENTS_FILE HASHED_FILES...: pip-install unless the stamp matches.
 install() {
     local name="$1" req="$2"
     shift 2
     local stamp="$venv/.millsim-$name.stamp"
-    local want
-    want="$( (printf '%s\n' "$interp_id"; cat "$@") | sha256sum | cut -d' ' -f1)"
-    if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+    if stamp_current "$name" "$@"; then
         return 0
     fi
+    local want
+    want="$(stamp_of "$@")"
     note "installing $name packages from ${req#"$repo_dir"/}"
     rm -f "$stamp"
     "$venv_python" -m pip install --disable-pip-version-check --quiet -r "$req" ||
@@ -147,6 +195,7 @@ if [ "$with_test" = 1 ]; then
     fi
 fi
 
+wait_background_build
 [ "$with_package" = 1 ] || exit 0
 
 # The Python package: the extension module built by maturin from python/millsim_py (cargo

@@ -156,7 +156,11 @@ def test_a_ray_sweep_that_cannot_join_its_cluster_says_so_in_one_line(tmp_path):
 
 def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
     pytest.importorskip("ray")
-    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 41)))
+    # 16 points, 32 runs: enough that the interrupt after 3 rows lands mid-sweep (the rest
+    # takes seconds on two workers), few enough that the two local sweeps below are short.
+    points = 16
+    runs = 2 * points
+    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, points + 1)))
     out = tmp_path / "out"
     sweep = ray_sweep_until(spec, out, rows=3)
     table = out / "results.csv"
@@ -164,7 +168,7 @@ def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
     stdout, stderr = sweep.communicate(timeout=120)
     assert sweep.returncode == 130, stdout + stderr
     rows = table.read_text().splitlines()[1:]
-    assert 3 <= len(rows) < 80, stderr
+    assert 3 <= len(rows) < runs, stderr
     finished = [p for p in (out / "points").iterdir() if (p / "result.json").is_file()]
     assert len(finished) == len(rows)
     for row in rows:
@@ -174,7 +178,7 @@ def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
     # The local pool computes the rest, and the whole table is a fresh local sweep's.
     rest = cli("sweep", str(spec), "--out", str(out))
     assert rest.returncode == 0, rest.stdout + rest.stderr
-    assert f"{80 - len(rows)} computed now, {len(rows)} finished before" in rest.stdout
+    assert f"{runs - len(rows)} computed now, {len(rows)} finished before" in rest.stdout
     fresh = cli("sweep", str(spec), "--out", str(tmp_path / "fresh"))
     assert fresh.returncode == 0, fresh.stdout + fresh.stderr
     assert table.read_text() == (tmp_path / "fresh" / "results.csv").read_text()
@@ -194,7 +198,10 @@ def test_the_example_script_runs(tmp_path):
 
 def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
     pytest.importorskip("ray")
-    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, 31)))
+    # 12 points, 24 runs: the kill after 3 rows leaves about 20 queued behind the actor.
+    points = 12
+    runs = 2 * points
+    spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, points + 1)))
     out = tmp_path / "out"
     sweep = ray_sweep_until(spec, out, rows=3)
     table = out / "results.csv"
@@ -205,7 +212,7 @@ def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
     stdout, stderr = sweep.communicate(timeout=300)
     assert sweep.returncode == 0, stdout + stderr
     rows = table.read_text().splitlines()[1:]
-    assert len(rows) == 60
+    assert len(rows) == runs
     outcomes = [next(o for o in ("completed", "crashed") if f",{o}," in row) for row in rows]
     # The run the actor held crashed; the call queued behind it ran on the restarted actor.
     assert outcomes.count("crashed") <= 1, rows
@@ -215,7 +222,7 @@ def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
     if crashed:
         message = next(row for row in rows if ",crashed," in row)
         assert "the Ray actor died during this run" in message, message
-    assert f"{crashed} computed now, {60 - crashed} finished before" in rerun.stdout
+    assert f"{crashed} computed now, {runs - crashed} finished before" in rerun.stdout
 
 
 def test_the_notebook_runs_headless(tmp_path):
