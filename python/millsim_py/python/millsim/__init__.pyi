@@ -41,6 +41,10 @@ def run(
     out: str | os.PathLike[str] | None = ...,
     every: int = ...,
     bridge: str = ...,
+    *,
+    robot: str | os.PathLike[str] | None = ...,
+    tool_link: str | None = ...,
+    path: str | os.PathLike[str] | None = ...,
 ) -> Run: ...
 def compare(
     scenario: str | os.PathLike[str] | None = ...,
@@ -51,6 +55,10 @@ def compare(
     out: str | os.PathLike[str] | None = ...,
     every: int = ...,
     bridge: str = ...,
+    *,
+    robot: str | os.PathLike[str] | None = ...,
+    tool_link: str | None = ...,
+    path: str | os.PathLike[str] | None = ...,
 ) -> Comparison: ...
 def crosscheck(
     model: str | os.PathLike[str] | None = ...,
