@@ -63,6 +63,10 @@ pub(super) enum GCode {
     NoOp,
     /// Harmless here: ignored with this warning text.
     Ignored(&'static str),
+    /// A move in the machine's frame (`G53`) or to its reference point (`G28`, `G30`),
+    /// frames a robot cell does not have: the line's axis words are skipped, with this
+    /// warning; its other words apply.
+    SkipMotion(&'static str),
 }
 
 /// Why a code is refused, and the fix.
@@ -113,7 +117,16 @@ pub(super) fn classify_g(value: f64) -> Result<GCode, Refusal> {
         400 => {
             GCode::Ignored("cutter compensation cancel has no effect (compensation is never on)")
         }
-        490 => GCode::Ignored("length offset cancel has no effect (offsets are never on)"),
+        490 => GCode::Ignored("length offset cancel has no effect (Z is always the tool tip's)"),
+        // With the offset on, the program's Z is the tool tip's: how this reader takes every
+        // program (the tip is the scenario's tool tip). Its H word is ignored with it.
+        430 => GCode::Ignored("tool length offset: Z is taken as the tool tip's, as the offset makes it"),
+        530 => GCode::SkipMotion(
+            "move in machine coordinates skipped: the robot cell has no machine frame; the next move starts where the tool is",
+        ),
+        280 | 300 => GCode::SkipMotion(
+            "reference-point return skipped: the robot cell has no machine reference; the next move starts where the tool is",
+        ),
         540 | 550 | 560 | 570 | 580 | 590 | 591 | 592 | 593 => {
             GCode::Ignored("work offset ignored: coordinates are taken as program coordinates")
         }
@@ -130,7 +143,7 @@ pub(super) fn classify_g(value: f64) -> Result<GCode, Refusal> {
             ));
         }
         410 | 411 | 420 | 421 => return Err(COMP),
-        430 | 431 | 432 | 440 => return Err(LENGTH),
+        431 | 432 | 440 => return Err(LENGTH),
         730 | 740 | 760 | 810..=890 => return Err(CYCLE),
         930 => {
             return Err((
@@ -150,7 +163,7 @@ pub(super) fn classify_g(value: f64) -> Result<GCode, Refusal> {
                 "use incremental I/J/K (G91.1, the default)",
             ))
         }
-        100 | 280 | 281 | 300 | 301 | 530 | 920..=923 | 520 => return Err(COORD),
+        100 | 281 | 301 | 920..=923 | 520 => return Err(COORD),
         50 | 51 | 52 | 53 | 70 | 80 | 330 | 331 | 380..=385 | 510 | 160 | 680 => {
             return Err((
                 "this G code changes the geometry and is not in the supported subset",
@@ -220,7 +233,7 @@ pub(super) fn classify_letter(letter: char) -> Letter {
         'S' => Letter::Speed,
         'N' => Letter::LineNumber,
         'T' => Letter::Ignored("tool select ignored: the tool is not modelled here"),
-        'H' => Letter::Ignored("length offset number ignored (G43 is not supported)"),
+        'H' => Letter::Ignored("length offset number ignored (Z is always the tool tip's)"),
         'D' => Letter::Ignored("radius offset number ignored (G41/G42 are not supported)"),
         'O' => Letter::Ignored("program number ignored"),
         'A' | 'B' | 'C' | 'U' | 'V' | 'W' => Letter::Refused((
@@ -245,8 +258,15 @@ mod tests {
         assert_eq!(classify_g(0.0), Ok(GCode::Motion(Motion::Rapid)));
         assert_eq!(classify_g(91.1), Ok(GCode::NoOp));
         assert!(matches!(classify_g(64.0), Ok(GCode::Ignored(_))));
+        assert!(matches!(classify_g(43.0), Ok(GCode::Ignored(_))));
+        for skipped in [53.0, 28.0, 30.0] {
+            assert!(
+                matches!(classify_g(skipped), Ok(GCode::SkipMotion(_))),
+                "G{skipped}"
+            );
+        }
         for refused in [
-            4.0, 41.0, 42.0, 43.0, 81.0, 89.0, 93.0, 95.0, 28.0, 90.1, 1.5, -1.0, 1e9,
+            4.0, 41.0, 42.0, 43.1, 44.0, 81.0, 89.0, 93.0, 95.0, 28.1, 92.0, 90.1, 1.5, -1.0, 1e9,
         ] {
             assert!(classify_g(refused).is_err(), "G{refused}");
         }

@@ -25,13 +25,17 @@
 //! # Warnings and errors
 //! Words that do not change the geometry or timing are ignored with a
 //! warning (`Program::warnings`, each `file:line:column: ignored `word`:
-//! why`): `T`, `H`, `D`, `O`, `M0 M1 M6 M7 M8 M9 M48 M49`, `G40 G49 G54..G59
-//! G59.x G61 G61.1 G64 G80 G98 G99 G15 G50 G69`. Everything else is an
+//! why`): `T`, `H`, `D`, `O`, `M0 M1 M6 M7 M8 M9 M48 M49`, `G40 G43 G49 G54..G59
+//! G59.x G61 G61.1 G64 G80 G98 G99 G15 G50 G69` (`G43`: the program's Z is
+//! taken as the tool tip's, which is what the offset makes it). The axis
+//! words of a `G53` (machine coordinates), `G28` or `G30` (reference return)
+//! line are skipped with a warning, its other words apply: a robot cell has
+//! no machine frame. Everything else is an
 //! error ([`GcodeError`], one line naming `file:line:column`, the problem,
-//! the offending text and the fix): cutter compensation `G41/G42` and tool
-//! length offsets `G43/G44` (they move the path by values we do not know),
+//! the offending text and the fix): cutter compensation `G41/G42` and the
+//! length offsets `G43.1 G43.2 G44` (they move the path by values we do not know),
 //! canned cycles `G73..G89`, `G93/G95` feed modes, `G4` dwell (its `P`
-//! units differ between controllers), `G28/G30/G53/G92/G10`, `G90.1`,
+//! units differ between controllers), `G28.1/G30.1/G92/G10/G52`, `G90.1`,
 //! `A B C U V W`, `P Q L`, unknown letters and codes, malformed numbers
 //! (including exponents, NaN and overflow), a letter twice on a line, two
 //! codes of one modal group on a line, feed moves without a feed, `F <= 0`,
@@ -39,12 +43,14 @@
 //! a program without motion.
 //!
 //! # Start point
-//! The position before a program is unknown, so the first motion line must
-//! define it: it must be a `G0` or `G1` in `G90` giving all of `X`, `Y`
-//! and `Z` (what CAM posts emit: a rapid to a safe height), else
-//! [`GcodeError::StartUndefined`] names the line (a `G1` there also needs a
-//! feed, as any `G1`). That line takes no time: [`Program::start`] is its
-//! end point and the first [`Move`] starts there.
+//! The position before a program is unknown, so the first motions define
+//! it: `G0` lines in `G90` give the axes one or more at a time (CAM posts
+//! give X Y, then Z with the length offset), and the start point is where
+//! all of `X`, `Y` and `Z` are known; a `G1` giving all three defines it
+//! too. An arc, `G91`, or a feed move before all three are known is
+//! [`GcodeError::StartUndefined`], naming the line. Those lines take no
+//! time: [`Program::start`] is the point they define and the first [`Move`]
+//! starts there.
 //!
 //! # Arcs
 //! With `I J K` the distance from the centre to the end point may differ

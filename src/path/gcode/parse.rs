@@ -29,6 +29,9 @@ struct Modal {
     feed: Option<f64>,
     rpm: Option<f64>,
     spindle: Spindle,
+    /// Before the start point is known: the absolute X, Y, Z the rapids gave so far (CAM
+    /// posts often give X Y on one line and Z on the next, after the tool length offset).
+    start_axes: [Option<f64>; 3],
 }
 
 /// The words of one line, sorted by meaning.
@@ -46,6 +49,8 @@ struct LineWords<'w, 'a> {
     feed: Option<&'w Word<'a>>,
     speed: Option<&'w Word<'a>>,
     number: Option<&'w Word<'a>>,
+    /// The line's axis words are not a move of the program (`G53`, `G28`, `G30`): skipped.
+    skip_motion: bool,
 }
 
 /// Reads a program. See the module documentation for the subset.
@@ -58,6 +63,7 @@ pub fn parse_program(text: &str, file: &str) -> Result<Program, GcodeError> {
         feed: None,
         rpm: None,
         spindle: Spindle::Off,
+        start_axes: [None; 3],
     };
     let mut program = Program {
         moves: Vec::new(),
@@ -184,6 +190,9 @@ impl Ctx<'_> {
         if let Some((motion, _)) = line.motion {
             modal.motion = Some(motion);
         }
+        if line.skip_motion {
+            return Ok(()); // its modal words are applied above, its axes are not a move
+        }
         let geometry = line.axes.iter().chain(&line.offsets).chain([&line.radius]);
         let Some(first) = geometry.flatten().next() else {
             return Ok(()); // no motion on this line
@@ -210,7 +219,11 @@ impl Ctx<'_> {
                 text: self.line_text(),
             });
         }
-        let base = programmed.unwrap_or_else(Vector3::zeros);
+        // Before the start point: the axes the rapids gave so far, the others unknown (0 here,
+        // never used: the start waits for them).
+        let base = programmed.unwrap_or_else(|| {
+            Vector3::from_iterator(modal.start_axes.iter().map(|a| a.unwrap_or(0.0)))
+        });
         let mut target = base;
         for (axis, word) in line.axes.iter().enumerate() {
             let (Some(word), Some(slot)) = (word, target.get_mut(axis)) else {
@@ -235,8 +248,6 @@ impl Ctx<'_> {
                 Some("it is an arc")
             } else if modal.incremental {
                 Some("it is incremental (G91)")
-            } else if line.axes.iter().any(Option::is_none) {
-                Some("it does not give all of X, Y and Z")
             } else {
                 None
             };
@@ -247,9 +258,26 @@ impl Ctx<'_> {
                     reason,
                 });
             }
-            *programmed = Some(target);
-            *tool = target;
-            program.start = target;
+            for ((known, word), value) in modal.start_axes.iter_mut().zip(&line.axes).zip(&target) {
+                if known.is_some() || word.is_some() {
+                    *known = Some(*value);
+                }
+            }
+            let [Some(x), Some(y), Some(z)] = modal.start_axes else {
+                if motion == Motion::Rapid {
+                    return Ok(()); // the start waits for the axes still missing
+                }
+                return Err(GcodeError::StartUndefined {
+                    at: self.at(anchor),
+                    text: self.line_text(),
+                    reason:
+                        "it is a feed move and the lines up to it do not give all of X, Y and Z",
+                });
+            };
+            let start = Vector3::new(x, y, z);
+            *programmed = Some(start);
+            *tool = start;
+            program.start = start;
             return Ok(());
         }
         let kind = match motion {
@@ -397,6 +425,10 @@ fn sort_words<'w, 'a>(
                 GCode::Incremental(i) => modal_slot(&mut line.incremental, i, w, ctx)?,
                 GCode::NoOp => {}
                 GCode::Ignored(why) => warn(why),
+                GCode::SkipMotion(why) => {
+                    warn(why);
+                    line.skip_motion = true;
+                }
             },
             'M' => match classify_m(w.value).map_err(|r| refuse(w, r))? {
                 MCode::Spindle(s) => modal_slot(&mut line.spindle, s, w, ctx)?,

@@ -300,7 +300,7 @@ fn malformed_programs() {
             "compensation"
         ),
         case!(
-            format!("{S}G43 H1 Z5\n"),
+            format!("{S}G44 H1 Z5\n"),
             Unsupported,
             "bad.nc:2:1",
             "length offset"
@@ -317,7 +317,7 @@ fn malformed_programs() {
             "bad.nc:1:1",
             "G94"
         ),
-        case!(format!("{S}G28\n"), Unsupported, "bad.nc:2:1", "`G28`"),
+        case!(format!("{S}G92 X0\n"), Unsupported, "bad.nc:2:1", "`G92`"),
         case!(format!("{S}G4 P1\n"), Unsupported, "bad.nc:2:1", "dwell"),
         case!(format!("{S}G90.1\n"), Unsupported, "bad.nc:2:1", "G91.1"),
         case!(format!("{S}M98 P100\n"), Unsupported, "bad.nc:2:1", "`M98`"),
@@ -380,7 +380,7 @@ fn malformed_programs() {
         case!(
             "G0 X0 Y0\nG1 X1 F100\n".to_string(),
             StartUndefined,
-            "bad.nc:1:1",
+            "bad.nc:2:1",
             "all of X, Y and Z"
         ),
         case!(
@@ -417,6 +417,35 @@ fn malformed_programs() {
         assert!(
             shown.contains("fix:") || matches!(err, GcodeError::Planning { .. }),
             "{shown}"
+        );
+    }
+}
+
+#[test]
+fn a_cam_posts_preamble_starts_where_its_rapids_give_all_three_axes() {
+    // As a Fanuc-style post writes it: a machine-coordinate retract, X Y first, then Z with
+    // the tool length offset; a reference return with G91 at the end.
+    let text = "G90 G94 G17 G21\nG53 G0 Z0.\nT1 M6\nS1000 M3\nG54\nG0 X-20. Y-10.\n\
+                G43 Z15. H1\nG1 Z-2. F300.\nX10.\nG28 G91 Z0.\nG90\nG0 Z20.\nM30\n";
+    let p = parse_program(text, "cam.nc").unwrap();
+    assert!(
+        (p.start - mm(-20., -10., 15.)).norm() < GEOM,
+        "{:?}",
+        p.start
+    );
+    // The plunge, the cut and the final rapid; nothing for G53 or G28.
+    assert_eq!(p.moves.len(), 3);
+    assert!((p.moves[0].end - mm(-20., -10., -2.)).norm() < GEOM);
+    assert!((p.moves[1].end - mm(10., -10., -2.)).norm() < GEOM);
+    // G28's G91 applied (modal) and cancelled by G90 before the last rapid: Z20 absolute.
+    assert!((p.moves[2].end - mm(10., -10., 20.)).norm() < GEOM);
+    for (word, line) in [("G53", 2), ("G43", 7), ("G28", 10)] {
+        assert!(
+            p.warnings
+                .iter()
+                .any(|w| w.starts_with(&format!("cam.nc:{line}:")) && w.contains(word)),
+            "{word}: {:?}",
+            p.warnings
         );
     }
 }
