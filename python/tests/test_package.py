@@ -214,8 +214,10 @@ def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
     rows = table.read_text().splitlines()[1:]
     assert len(rows) == runs
     outcomes = [next(o for o in ("completed", "crashed") if f",{o}," in row) for row in rows]
-    # The run the actor held crashed; the call queued behind it ran on the restarted actor.
-    assert outcomes.count("crashed") <= 1, rows
+    # The runs the actor held crashed: the one running and the one queued behind it
+    # (millsim_ray.DEPTH = 2 calls per actor) when Ray had already pushed it to the actor,
+    # which depends on timing; every other run completed on the restarted actor.
+    assert outcomes.count("crashed") <= 2, rows
     rerun = cli("sweep", str(spec), "--out", str(out))
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     crashed = outcomes.count("crashed")
