@@ -15,6 +15,8 @@
 # A venv built from any other interpreter is rebuilt. Packages are installed again only when
 # a requirements file changed: a stamp holding the hash of the requirements (and of the
 # interpreter) is kept inside the venv. Safe to run any number of times, from any directory.
+# While pip installs, the crate compiles in the background (what the next command needs:
+# `cargo build --release`, or the test build with --test; log in target/setup-build.log).
 set -euo pipefail
 
 readonly BASE_PYTHON=/usr/bin/python3.11
@@ -36,7 +38,7 @@ for arg in "$@"; do
         --ray) with_ray=1 with_package=1 ;;
         --package) with_package=1 ;;
         -h | --help)
-            sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+            sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
             exit 0
             ;;
         *) die "unknown argument '$arg' (usage: python/setup.sh [--package] [--ray] [--test])" ;;
