@@ -217,9 +217,12 @@ rm -f "$package_stamp"
 command -v cargo >/dev/null || die "cargo not found: the Python package millsim is built from the Rust crate (install Rust)"
 wheels="$repo_dir/target/wheels"
 rm -f "$wheels"/millsim-*.whl
-PYO3_PYTHON="$BASE_PYTHON" "$venv/bin/maturin" build --release --quiet \
+# From the repository, so that cargo reads .cargo/config.toml (found from the current
+# directory, not from --manifest-path): its pyo3 settings are what lets this build reuse the
+# crate `cargo build --release` compiled, and keep libpython out of the module.
+(cd "$repo_dir" && PYO3_PYTHON="$BASE_PYTHON" exec "$venv/bin/maturin" build --release --quiet \
     --manifest-path "$python_dir/millsim_py/Cargo.toml" --interpreter "$BASE_PYTHON" \
-    --out "$wheels" >&2 ||
+    --out "$wheels") >&2 ||
     die "maturin could not build python/millsim_py (see the cargo output above)"
 wheel="$(ls "$wheels"/millsim-*.whl 2>/dev/null | head -n 1)"
 [ -n "$wheel" ] || die "maturin wrote no wheel into $wheels"
