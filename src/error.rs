@@ -16,6 +16,13 @@ pub enum Error {
     Path(Box<crate::path::PathError>),
     #[error(transparent)]
     Control(#[from] crate::control::ControlError),
+    /// A controller's update failed during a run: where in the run.
+    #[error("{source} (at plant step {step}, t = {time:.6} s)")]
+    ControlStep {
+        step: usize,
+        time: f64,
+        source: crate::control::ControlError,
+    },
     #[error(transparent)]
     Log(#[from] crate::log::LogError),
     #[error(transparent)]

@@ -116,7 +116,7 @@ fn lockstep_run(
         plant_cutting,
         mut controller,
         mut sensing,
-    } = prepared.run_parts(controller_name)?;
+    } = prepared.run_parts(controller_name, None)?;
     let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut logger = match log {

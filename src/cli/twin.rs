@@ -227,7 +227,7 @@ fn paper_twin(args: &TwinArgs) -> Result<TwinReport, Error> {
         plant_cutting,
         mut controller,
         mut sensing,
-    } = prepared.run_parts(PAPER_CONTROLLER)?;
+    } = prepared.run_parts(PAPER_CONTROLLER, None)?;
     let mut plant = rigid_plant(&prepared.plant_mjcf, dt)?;
     let model = &prepared.file.robot;
     let setup = prepared.run_setup(&plant_cutting, loop_steps as usize);

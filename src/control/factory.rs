@@ -1,6 +1,7 @@
 //! Controllers by name: the one place that knows every controller type, so a new one is
 //! added here and in nothing else (the loop calls them through [`Controller`]).
 
+use super::extension::{ControllerContext, ControllerSpec};
 use super::idpd_dob::DEFAULT_DOB_GAIN;
 use super::idpd_rls::{DEFAULT_RLS_COVARIANCE, DEFAULT_RLS_FORGETTING};
 use super::{ControlError, Controller, Gains, Idpd, IdpdDob, IdpdHc, IdpdHcPlus, IdpdRls};
@@ -47,5 +48,26 @@ pub fn controller_by_name(
             name: other.to_string(),
             known: CONTROLLER_NAMES.join(", "),
         }),
+    }
+}
+
+/// Builds the controller a name stands for ([`ControllerSpec`]): a built-in, a Python class,
+/// or a plug-in library.
+pub fn build_controller(
+    spec: &ControllerSpec,
+    context: ControllerContext,
+) -> Result<Box<dyn Controller>, ControlError> {
+    match spec {
+        ControllerSpec::Builtin(name) => controller_by_name(
+            name,
+            context.model,
+            context.gains,
+            context.cutting,
+            &context.tuning,
+        ),
+        ControllerSpec::Python { module, class } => {
+            super::python::load_class(module, class, context)
+        }
+        ControllerSpec::Plugin { path } => super::plugin::load_plugin(path, context),
     }
 }

@@ -23,7 +23,7 @@ impl Idpd {
 }
 
 impl Controller for Idpd {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "idpd"
     }
 
@@ -40,7 +40,7 @@ impl Controller for Idpd {
         Ok(())
     }
 
-    fn load_estimate(&self) -> &LoadEstimate {
-        self.law.estimate()
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        Some(self.law.estimate())
     }
 }

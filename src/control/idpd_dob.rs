@@ -85,7 +85,7 @@ impl IdpdDob {
 }
 
 impl Controller for IdpdDob {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "idpd-dob"
     }
 
@@ -156,7 +156,7 @@ impl Controller for IdpdDob {
         Ok(())
     }
 
-    fn load_estimate(&self) -> &LoadEstimate {
-        self.law.estimate()
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        Some(self.law.estimate())
     }
 }

@@ -35,7 +35,7 @@ impl IdpdHc {
 }
 
 impl Controller for IdpdHc {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "idpd-hc"
     }
 
@@ -63,8 +63,8 @@ impl Controller for IdpdHc {
         Ok(())
     }
 
-    fn load_estimate(&self) -> &LoadEstimate {
-        self.law.estimate()
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        Some(self.law.estimate())
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {

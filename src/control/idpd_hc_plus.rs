@@ -38,7 +38,7 @@ impl IdpdHcPlus {
 }
 
 impl Controller for IdpdHcPlus {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "idpd-hc-plus"
     }
 
@@ -75,8 +75,8 @@ impl Controller for IdpdHcPlus {
         Ok(())
     }
 
-    fn load_estimate(&self) -> &LoadEstimate {
-        self.law.estimate()
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        Some(self.law.estimate())
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {

@@ -128,7 +128,7 @@ impl IdpdRls {
 }
 
 impl Controller for IdpdRls {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "idpd-rls"
     }
 
@@ -177,8 +177,8 @@ impl Controller for IdpdRls {
         Ok(())
     }
 
-    fn load_estimate(&self) -> &LoadEstimate {
-        self.law.estimate()
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        Some(self.law.estimate())
     }
 
     fn reconstructed_load(&self) -> Option<&[f64]> {

@@ -18,16 +18,20 @@
 //! A controller sees [`Measurement`]s only, never the plant's truth. With the exact model and
 //! load, eq. (9) holds per joint: `e'' + k_D e' + k_P e = 0`.
 
+pub mod extension;
 pub mod factory;
 pub mod idpd;
 pub mod idpd_dob;
 pub mod idpd_hc;
 pub mod idpd_hc_plus;
 pub mod idpd_rls;
+pub mod plugin;
+pub mod python;
 pub mod reconstruct;
 pub mod split_law;
 
-pub use factory::{controller_by_name, CONTROLLER_NAMES};
+pub use extension::{ControllerContext, ControllerFactory, ControllerSpec};
+pub use factory::{build_controller, controller_by_name, CONTROLLER_NAMES};
 pub use idpd::Idpd;
 pub use idpd_dob::IdpdDob;
 pub use idpd_hc::IdpdHc;
@@ -113,22 +117,42 @@ pub struct LoadEstimate {
     pub reconstructed: bool,
 }
 
+impl LoadEstimate {
+    /// What the log and the metrics hold for a controller that reports no estimate: NaN
+    /// (never a number that could be read as one).
+    pub fn not_reported(n: usize) -> Self {
+        let nan = nalgebra::Vector3::repeat(f64::NAN);
+        Self {
+            wrench: Wrench {
+                force: nan,
+                moment: nan,
+            },
+            generalized: vec![f64::NAN; n],
+            reconstructed: false,
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ControlError {
     #[error("controller '{controller}': the tool Jacobian is singular at t = {time} s (smallest |pivot| {pivot:e}): J^-T cannot reconstruct the cutting wrench")]
     SingularJacobian {
-        controller: &'static str,
+        controller: String,
         time: f64,
         pivot: f64,
     },
     #[error("controller '{controller}' needs a {expected}-DOF robot, the model has {got}")]
     Dimension {
-        controller: &'static str,
+        controller: String,
         expected: usize,
         got: usize,
     },
     #[error("unknown controller '{name}' (known: {known})")]
     UnknownController { name: String, known: String },
+    /// A controller of the user's (Python, a plug-in, a Rust type outside the crate) failed:
+    /// `message` is its own words (a Python exception's text, the plug-in's status).
+    #[error("controller '{controller}': {message}")]
+    Failed { controller: String, message: String },
     #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
     BadGain {
         name: &'static str,
@@ -137,10 +161,17 @@ pub enum ControlError {
     },
 }
 
-/// A controller the lockstep loop calls: one update per control period.
+/// A controller the lockstep loop calls: one update per control period. This is the
+/// extension point for a controller of one's own (docs/controllers.md): implement it, and
+/// hand the run a [`ControllerFactory`] that builds it from the run's [`ControllerContext`]
+/// (`RunRequest::with_controller`).
+///
+/// Timing: `update` is called at plant steps 0, p, 2p, ... (p = `control_period_steps`),
+/// and the torque it writes is held by the plant until the next call.
 pub trait Controller {
-    /// `idpd`, `idpd-hc`, ...: the key of the run in logs and metrics.
-    fn name(&self) -> &'static str;
+    /// `idpd`, `idpd-hc`, ...: a label for messages. The key of the run in logs and
+    /// metrics is the name the run was asked for.
+    fn name(&self) -> &str;
     /// Computes U into `torque` (length n).
     fn update(
         &mut self,
@@ -148,8 +179,11 @@ pub trait Controller {
         desired: &Desired,
         torque: &mut [f64],
     ) -> Result<(), ControlError>;
-    /// The load estimate of the last update.
-    fn load_estimate(&self) -> &LoadEstimate;
+    /// The load estimate of the last update; `None` for a controller that does not report
+    /// one (the log then holds NaN for it and says so in its metadata).
+    fn load_estimate(&self) -> Option<&LoadEstimate> {
+        None
+    }
     /// For a controller that reconstructs the load from the previous step (IDPD-HC): the
     /// generalized load `Q_{k-1}` of eq. (10) found in the last update, for the loop's
     /// self-check against what the plant applied. `None` otherwise or on the first step.
@@ -176,7 +210,7 @@ pub(crate) fn check_gains(gains: &Gains, dof: usize) -> Result<(), ControlError>
     for (name, values) in [("K_P", &gains.kp), ("K_D", &gains.kd)] {
         if values.len() != dof {
             return Err(ControlError::Dimension {
-                controller: "gains",
+                controller: "gains".into(),
                 expected: dof,
                 got: values.len(),
             });

@@ -85,7 +85,7 @@ pub fn wrench_of_load(
     let (solution, pivot) = solve_transposed(law.jacobian.as_slice(), load);
     let Some(solution) = solution else {
         return Err(ControlError::SingularJacobian {
-            controller,
+            controller: controller.into(),
             time,
             pivot,
         });

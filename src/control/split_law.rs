@@ -67,7 +67,7 @@ impl SplitLaw {
         let n = model.dof_count();
         if n != 6 {
             return Err(ControlError::Dimension {
-                controller,
+                controller: controller.into(),
                 expected: 6,
                 got: n,
             });

@@ -143,6 +143,8 @@ pub fn run(
     sensing.reset(&motor0, &qd0);
 
     let mut torque = vec![0.0; n];
+    // What the sinks see of a controller that reports no load estimate.
+    let unreported = LoadEstimate::not_reported(n);
     let mut true_load = vec![0.0; n];
     let mut previous_true_load: Option<Vec<f64>> = None;
     let mut last_step: Option<LastStep> = None;
@@ -195,7 +197,9 @@ pub fn run(
                 feed_in_tool,
                 cutting: tool_reference.cutting,
             };
-            controller.update(&measurement, &reference, &mut torque)?;
+            controller
+                .update(&measurement, &reference, &mut torque)
+                .map_err(|source| crate::Error::ControlStep { step, time, source })?;
             if let Some(bad) = torque.iter().position(|u| !u.is_finite()) {
                 return Ok(Outcome::Diverged {
                     step,
@@ -239,7 +243,7 @@ pub fn run(
             identified_coefficients: controller.identified_coefficients(),
             desired: &desired,
             torque: &torque,
-            estimate: controller.load_estimate(),
+            estimate: controller.load_estimate().unwrap_or(&unreported),
             true_wrench: &true_wrench,
             true_load: &true_load,
             spindle_angle: setup.plant_cutting.spindle().angle_at(time),

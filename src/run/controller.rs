@@ -3,6 +3,7 @@
 
 use super::prepare::{Prepared, RunParts};
 use super::series::{RunSeries, SeriesSink};
+use crate::control::ControllerFactory;
 use crate::lockstep::{self, Outcome, StepSink};
 use crate::log::{
     LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WrittenLog,
@@ -69,8 +70,11 @@ impl<S: StepSink> StepSink for Decimated<S> {
 }
 
 /// How one controller's run is watched, besides its metrics.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy)]
 pub struct RunOptions<'a> {
+    /// The caller's own controller (the run's name its key); `None`: the one the name
+    /// stands for.
+    pub custom: Option<&'a dyn ControllerFactory>,
     /// The MCAP log of every step, when given.
     pub log: Option<&'a Path>,
     pub format: LogFormat,
@@ -83,6 +87,7 @@ pub struct RunOptions<'a> {
 impl Default for RunOptions<'_> {
     fn default() -> Self {
         Self {
+            custom: None,
             log: None,
             format: LogFormat::default(),
             series_every: None,
@@ -165,7 +170,8 @@ pub fn run_controller_with(
         plant_cutting,
         mut controller,
         mut sensing,
-    } = prepared.run_parts(name)?;
+    } = prepared.run_parts(name, options.custom)?;
+    let reports_estimate = controller.load_estimate().is_some();
     let mut plant = prepared.load_plant()?;
     plant.set_timestep(s.timing.plant_dt_s)?;
     plant.set_bridge(prepared.bridge)?;
@@ -180,6 +186,13 @@ pub fn run_controller_with(
     let mut logger = match options.log {
         Some(path) => {
             let mut settings = log_settings(prepared, name, &plant, path);
+            if !reports_estimate {
+                settings.metadata.insert(
+                    "load_estimate".into(),
+                    "not reported by the controller: NaN in /step's estimated load and wrench"
+                        .into(),
+                );
+            }
             settings.compression = options.format.compression;
             settings.every = options.format.every;
             settings.fields = options.format.fields;

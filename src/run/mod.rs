@@ -31,8 +31,8 @@ pub use files::{
 };
 pub use prepare::{prepare_scenario, Prepared, RunParts, PATH_NODES_PER_SECOND};
 pub use request::{
-    default_log, default_out, execute, resolve_scenario, Logs, OnDivergence, RunReport, RunRequest,
-    ScenarioSource, TimingOverrides,
+    default_log, default_out, execute, resolve_scenario, CustomController, Logs, OnDivergence,
+    RunReport, RunRequest, ScenarioSource, TimingOverrides,
 };
 pub use series::{RunSeries, SeriesSink};
 pub use signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};

@@ -1,7 +1,9 @@
 //! Loading a scenario's robot, path and models once, before any controller runs.
 
 use super::arm::{load_scenario_arm, plant_mount, PlantSource, ScenarioArm};
-use crate::control::{controller_by_name, Controller};
+use crate::control::{
+    build_controller, Controller, ControllerContext, ControllerFactory, ControllerSpec,
+};
 use crate::cutting::CuttingModel;
 use crate::emit::{self, EmitOptions};
 use crate::lockstep::RunSetup;
@@ -80,25 +82,21 @@ impl Prepared {
         })
     }
 
-    /// The cutting models and controller `name` of the scenario.
-    pub fn run_parts(&self, name: &str) -> Result<RunParts, Error> {
+    /// The cutting models and controller `name` of the scenario: the caller's own when
+    /// `custom` is given (built by it, `name` its key), else the one `name` stands for
+    /// ([`ControllerSpec`]).
+    pub fn run_parts(
+        &self,
+        name: &str,
+        custom: Option<&dyn ControllerFactory>,
+    ) -> Result<RunParts, Error> {
         let s = &self.scenario;
         let plant_cutting = CuttingModel::new(&self.process, s.plant.cutting_case)?;
-        let mut controller_cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
-        if let Some(scale) = s.controller.coefficient_scale {
-            let scaled = controller_cutting
-                .coefficients()
-                .as_array()
-                .map(|k| k * scale);
-            controller_cutting.set_coefficients(CuttingCoefficients::from_array(scaled));
-        }
-        let controller = controller_by_name(
-            name,
-            self.file.robot.clone(),
-            s.gains(),
-            controller_cutting,
-            &s.controller,
-        )?;
+        let context = self.controller_context()?;
+        let controller = match custom {
+            Some(factory) => factory.build(context)?,
+            None => build_controller(&ControllerSpec::parse(name)?, context)?,
+        };
         let sensing = JointSensing::new(
             s.sensing.as_ref(),
             self.file.robot.dof_count(),
@@ -109,6 +107,24 @@ impl Prepared {
             plant_cutting,
             controller,
             sensing,
+        })
+    }
+
+    /// What a controller of this scenario is built from.
+    pub fn controller_context(&self) -> Result<ControllerContext, Error> {
+        let s = &self.scenario;
+        let mut cutting = CuttingModel::new(&self.process, s.controller.cutting_case)?;
+        if let Some(scale) = s.controller.coefficient_scale {
+            let scaled = cutting.coefficients().as_array().map(|k| k * scale);
+            cutting.set_coefficients(CuttingCoefficients::from_array(scaled));
+        }
+        Ok(ControllerContext {
+            model: self.file.robot.clone(),
+            gains: s.gains(),
+            plant_dt_s: s.timing.plant_dt_s,
+            control_period_steps: s.timing.control_period_steps,
+            cutting,
+            tuning: s.controller.clone(),
         })
     }
 

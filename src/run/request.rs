@@ -5,7 +5,8 @@ use super::controller::{diverged, run_controller_with, Finished, LogFormat, RunO
 use super::files::{check_log_reproduces, draw_fig7, metrics_text, PLOT_POINTS};
 use super::prepare::{prepare_scenario, Prepared};
 use super::signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};
-use crate::control::CONTROLLER_NAMES;
+use crate::control::extension::check_custom_name;
+use crate::control::{ControllerFactory, ControllerSpec};
 use crate::lockstep::Outcome;
 use crate::log::digest_log;
 use crate::metrics::RunMetrics;
@@ -15,6 +16,7 @@ use crate::scenario::{Scenario, DEFAULT_SCENARIO};
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Where the scenario comes from.
 #[derive(Clone, Debug)]
@@ -76,8 +78,12 @@ pub struct RunRequest {
     /// `--set KEY=VALUE` settings, in order.
     pub settings: Vec<Setting>,
     pub overrides: TimingOverrides,
-    /// Run in this order; names must be distinct.
+    /// Run in this order; names must be distinct. A built-in's name, `python:MODULE:CLASS`,
+    /// `plugin:PATH`, or the name of one of `custom_controllers`.
     pub controllers: Vec<String>,
+    /// The caller's own controllers, by the names `controllers` gives them
+    /// ([`RunRequest::with_controller`]).
+    pub custom_controllers: Vec<CustomController>,
     /// The output directory; `None`: `logs/<scenario name>` in the checkout.
     pub out: Option<PathBuf>,
     pub logs: Logs,
@@ -104,6 +110,7 @@ impl Default for RunRequest {
             settings: Vec::new(),
             overrides: TimingOverrides::default(),
             controllers: vec!["idpd-hc".into()],
+            custom_controllers: Vec::new(),
             out: None,
             logs: Logs::None,
             log_format: LogFormat::default(),
@@ -114,6 +121,45 @@ impl Default for RunRequest {
             progress: true,
             handle_signals: true,
         }
+    }
+}
+
+/// A controller of the caller's: its name (the key of its run, its log's file stem) and
+/// what builds it.
+#[derive(Clone)]
+pub struct CustomController {
+    pub name: String,
+    pub factory: Arc<dyn ControllerFactory>,
+}
+
+impl std::fmt::Debug for CustomController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "CustomController({})", self.name)
+    }
+}
+
+impl RunRequest {
+    /// Adds a controller of one's own to the request's controllers, run under `name`
+    /// (letters, digits, `-`, `_`, `.`; not a built-in's name).
+    pub fn with_controller(
+        mut self,
+        name: impl Into<String>,
+        factory: impl ControllerFactory + 'static,
+    ) -> Self {
+        let name = name.into();
+        self.controllers.push(name.clone());
+        self.custom_controllers.push(CustomController {
+            name,
+            factory: Arc::new(factory),
+        });
+        self
+    }
+
+    fn custom(&self, name: &str) -> Option<&dyn ControllerFactory> {
+        self.custom_controllers
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| c.factory.as_ref())
     }
 }
 
@@ -184,22 +230,33 @@ pub fn default_out(scenario: &Scenario) -> PathBuf {
         .join(&scenario.scenario.name)
 }
 
-fn check_controllers(names: &[String]) -> Result<(), Error> {
+fn check_controllers(request: &RunRequest) -> Result<(), Error> {
+    let names = &request.controllers;
     if names.is_empty() {
         return Err(Error::Usage("no controller to run".into()));
     }
+    for custom in &request.custom_controllers {
+        check_custom_name(&custom.name).map_err(|e| Error::Usage(e.to_string()))?;
+    }
+    let mut stems: Vec<String> = Vec::new();
     for (k, name) in names.iter().enumerate() {
-        if !CONTROLLER_NAMES.contains(&name.as_str()) {
-            return Err(Error::Usage(format!(
-                "unknown controller '{name}' (known: {})",
-                CONTROLLER_NAMES.join(", ")
-            )));
-        }
+        let stem = match request.custom(name) {
+            Some(_) => name.clone(),
+            None => ControllerSpec::parse(name)
+                .map_err(|e| Error::Usage(e.to_string()))?
+                .file_stem(),
+        };
         if names[..k].contains(name) {
             return Err(Error::Usage(format!(
                 "--controllers names '{name}' twice: each controller runs once"
             )));
         }
+        if stems.contains(&stem) {
+            return Err(Error::Usage(format!(
+                "controller '{name}' would write the files of an earlier one ({stem}.mcap): give them distinct names"
+            )));
+        }
+        stems.push(stem);
     }
     Ok(())
 }
@@ -213,7 +270,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         single_threaded_blas();
         install_interrupt_handler();
     }
-    check_controllers(&request.controllers)?;
+    check_controllers(request)?;
     if matches!(request.logs, Logs::File(_)) && request.controllers.len() != 1 {
         return Err(Error::Usage(
             "a log file names the log of one controller; with several, logs go to DIR/<controller>.mcap".into(),
@@ -258,6 +315,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
             Logs::File(path) => Some(path.clone()),
         };
         let options = RunOptions {
+            custom: request.custom(name),
             log: log.as_deref(),
             format: request.log_format,
             series_every: request.series_every,
@@ -322,7 +380,10 @@ fn check_logs_and_draw(runs: &[Finished], plot: Option<&Path>) -> Result<Option<
     Ok(Some(plot.to_path_buf()))
 }
 
-/// `DIR/<controller>.mcap`.
+/// `DIR/<controller>.mcap`, with the file stem of a `python:` or `plugin:` name
+/// ([`ControllerSpec::file_stem`]).
 pub fn default_log(prepared: &Prepared, controller: &str) -> PathBuf {
-    prepared.out.join(format!("{controller}.mcap"))
+    let stem = ControllerSpec::parse(controller)
+        .map_or_else(|_| controller.to_string(), |spec| spec.file_stem());
+    prepared.out.join(format!("{stem}.mcap"))
 }
