@@ -28,6 +28,7 @@ pub mod idpd_rls;
 pub mod plugin;
 pub mod python;
 pub mod reconstruct;
+pub mod services;
 pub mod split_law;
 
 pub use extension::{ControllerContext, ControllerFactory, ControllerSpec};
