@@ -6,10 +6,12 @@
 //! Arrays are flat: a matrix is row-major (`mass_matrix`: n x n, `tool_jacobian`: 6 x n with
 //! rows v_x, v_y, v_z, w_x, w_y, w_z, world axes, at the tool tip).
 
+use super::reconstruct::wrench_of_load;
 use super::split_law::{generalized_load, SplitLaw};
 use super::{ControlError, ControllerContext, Desired};
 use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::dynamics::{mass_matrix, Dynamics};
+use crate::spatial::Wrench;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// The services of one controller (a workspace of its own: not shared between runs).
@@ -175,6 +177,20 @@ impl ModelServices {
         let wrench = self.law.empirical_wrench(time, &desired);
         generalized_load(&self.law.jacobian, &wrench, out);
         Ok(())
+    }
+}
+
+impl ModelServices {
+    /// The wrench on the tool a generalized load stands for at q, `W = -J_E(q)^{-T} Q` (the
+    /// inverse of eq. 1's `Q = -J^T W`), for the log and the metrics of a controller that
+    /// reports only Q: `None` unless the arm has six joints and J_E(q) is regular.
+    pub fn wrench_of_load(&mut self, q: &[f64], load: &[f64]) -> Option<Wrench> {
+        let n = self.dof();
+        if n != 6 || q.len() != n || load.len() != n {
+            return None;
+        }
+        self.law.set_configuration(q);
+        wrench_of_load(&self.law, load, 0.0, "services").ok()
     }
 }
 
