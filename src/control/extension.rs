@@ -131,8 +131,15 @@ impl ControllerSpec {
 }
 
 /// Whether `name` is acceptable as the name of a caller's own controller: it keys the
-/// run's files and metrics, so it must be a plain file stem and not shadow a built-in.
+/// run's files and metrics, so it must be a plain file stem and not shadow a built-in, or
+/// name a Python class as the command line does (`python:MODULE:CLASS`, a Python object's).
 pub fn check_custom_name(name: &str) -> Result<(), ControlError> {
+    if matches!(
+        ControllerSpec::parse(name),
+        Ok(ControllerSpec::Python { .. })
+    ) {
+        return Ok(());
+    }
     let plain = !name.is_empty()
         && name
             .chars()

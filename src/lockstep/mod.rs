@@ -59,7 +59,9 @@ pub struct StepRecord<'a> {
     pub identified_coefficients: Option<&'a [f64]>,
     pub desired: &'a JointReference,
     pub torque: &'a [f64],
+    /// The controller's load estimate: NaN when it reports none (`estimate_reported`).
     pub estimate: &'a LoadEstimate,
+    pub estimate_reported: bool,
     /// The wrench the plant applies on the tool this step (at the tip, world axes).
     pub true_wrench: &'a Wrench,
     /// The paper's Q of the true wrench, `-J_E^T W`.
@@ -244,6 +246,7 @@ pub fn run(
             desired: &desired,
             torque: &torque,
             estimate: controller.load_estimate().unwrap_or(&unreported),
+            estimate_reported: controller.load_estimate().is_some(),
             true_wrench: &true_wrench,
             true_load: &true_load,
             spindle_angle: setup.plant_cutting.spindle().angle_at(time),

@@ -142,7 +142,11 @@ impl StepMetrics {
                 self.dof
             )));
         }
-        let (estimate_force, estimate_moment) = wrench_parts(&control.wrench_estimate_base);
+        // A controller that reports no estimate has none in the log: NaN, as in the run.
+        let (estimate_force, estimate_moment) = match &control.wrench_estimate_base {
+            Some(_) => wrench_parts(&control.wrench_estimate_base),
+            None => (Vector3::repeat(f64::NAN), Vector3::repeat(f64::NAN)),
+        };
         let (true_force, true_moment) = wrench_parts(&cutting.wrench_base);
         let (position, orientation) = match (&tool.actual, &tool.desired) {
             (Some(_), Some(_)) => {

@@ -234,6 +234,9 @@ struct StepSample {
     has_measured: bool,
     identified: [f64; 6],
     has_identified: bool,
+    /// False for a controller that reports no load estimate: its fields are left out of
+    /// `/step` (the log's metadata says so).
+    estimate_reported: bool,
     /// The part program's line, when the path is one.
     program_line: Option<u32>,
 }
@@ -281,6 +284,7 @@ impl StepSample {
             has_measured: false,
             identified: [0.0; 6],
             has_identified: false,
+            estimate_reported: true,
             program_line: None,
         }
     }
@@ -319,7 +323,13 @@ impl StepSample {
         for ((block, _), source) in BLOCKS.iter().zip(sources) {
             self.block_mut(*block).copy_from_slice(source);
         }
+        self.estimate_reported = r.estimate_reported;
         self.wrench_estimate = [r.estimate.wrench.force, r.estimate.wrench.moment];
+        if !r.estimate_reported {
+            // NaN in the record: never written (see `full_step`), so not checked.
+            self.block_mut(Block::LoadEstimate).fill(0.0);
+            self.wrench_estimate = [Vector3::zeros(); 2];
+        }
         self.reconstructed = r.estimate.reconstructed;
         self.reconstruction_rel_error = r.reconstruction_rel_error;
         self.true_wrench = [r.true_wrench.force, r.true_wrench.moment];
@@ -1170,8 +1180,7 @@ fn full_step(m: &mut proto::Step, s: &StepSample) {
     }
     if let Some(c) = m.control.as_mut() {
         fill(&mut c.torque, s.block(Block::Torque));
-        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
-        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        fill_estimate(c, s);
         c.reconstructed = s.reconstructed;
         c.reconstruction_rel_error = s.reconstruction_rel_error;
         if s.has_identified {
@@ -1196,6 +1205,17 @@ fn full_step(m: &mut proto::Step, s: &StepSample) {
     }
 }
 
+/// The load estimate into `c`, or nothing for a controller that reports none.
+fn fill_estimate(c: &mut proto::Control, s: &StepSample) {
+    if s.estimate_reported {
+        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
+        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+    } else {
+        c.load_estimate.clear();
+        c.wrench_estimate_base = None;
+    }
+}
+
 /// The lean record into `m` (`LogFields::Lean`): the fields the metrics and the plot read,
 /// and the controller's output. The other fields are never filled in a lean log's reused
 /// message, so they stay empty.
@@ -1206,8 +1226,7 @@ fn lean_step(m: &mut proto::Step, s: &StepSample) {
     }
     if let Some(c) = m.control.as_mut() {
         fill(&mut c.torque, s.block(Block::Torque));
-        fill(&mut c.load_estimate, s.block(Block::LoadEstimate));
-        c.wrench_estimate_base = wrench(&s.wrench_estimate[0], &s.wrench_estimate[1]);
+        fill_estimate(c, s);
         c.reconstructed = s.reconstructed;
         c.reconstruction_rel_error = s.reconstruction_rel_error;
     }

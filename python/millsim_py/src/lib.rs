@@ -80,7 +80,7 @@ fn report_dict<'py>(py: Python<'py>, report: &RunReport) -> PyResult<Bound<'py, 
 fn run<'py>(
     py: Python<'py>,
     scenario: Option<PathBuf>,
-    controllers: Vec<String>,
+    controllers: Vec<Bound<'py, PyAny>>,
     settings: Vec<String>,
     out: Option<PathBuf>,
     log: Option<String>,
@@ -94,11 +94,11 @@ fn run<'py>(
         .map(|s| s.parse::<Setting>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(MillsimError::new_err)?;
-    let request = RunRequest {
+    let mut request = RunRequest {
         scenario: scenario.map_or_else(ScenarioSource::default, ScenarioSource::File),
         settings,
         overrides: TimingOverrides::default(),
-        controllers,
+        controllers: Vec::new(),
         out,
         logs: match log.as_deref() {
             None => Logs::None,
@@ -117,8 +117,38 @@ fn run<'py>(
         handle_signals: false,
         ..RunRequest::default()
     };
+    for controller in controllers {
+        request = match controller.extract::<String>() {
+            Ok(name) => {
+                request.controllers.push(name);
+                request
+            }
+            Err(_) => {
+                let (key, object) = python_controller(&controller)?;
+                request.with_controller(key.clone(), move |context| {
+                    let object = Python::attach(|py| object.clone_ref(py));
+                    millsim::control::python::python_controller(object, key.clone(), context)
+                })
+            }
+        };
+    }
     let report = execute(&request).map_err(error)?;
     report_dict(py, &report)
+}
+
+/// A controller object's key, `python:MODULE:CLASS` of its type, as the command line
+/// names a class; the object must have `update`.
+fn python_controller(object: &Bound<'_, PyAny>) -> PyResult<(String, Py<PyAny>)> {
+    let kind = object.get_type();
+    let class = kind.name()?.to_string();
+    let module = kind.module()?.to_string();
+    if !object.getattr("update").is_ok_and(|u| u.is_callable()) {
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "controller: a {module}.{class} has no update(self, m) method; give a controller's name \
+             (idpd, idpd-hc, ...) or an object with reset(self, robot) and update(self, m)"
+        )));
+    }
+    Ok((format!("python:{module}:{class}"), object.clone().unbind()))
 }
 
 /// The crosscheck report as JSON text (what `millsim crosscheck --json` writes).
@@ -174,5 +204,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_task, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     m.add("MillsimError", m.py().get_type::<MillsimError>())?;
+    m.add_class::<millsim::control::python::PyRobot>()?;
+    m.add_class::<millsim::control::python::PyMeasurement>()?;
+    m.add_class::<millsim::control::python::PyLastStep>()?;
+    m.add_class::<millsim::control::python::PyDesired>()?;
     Ok(())
 }

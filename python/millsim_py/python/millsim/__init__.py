@@ -140,7 +140,7 @@ def _runs(report: dict[str, Any]) -> dict[str, Run]:
 
 def run(
     scenario: str | os.PathLike[str] | None = None,
-    controller: str = "idpd-hc",
+    controller: str | Any = "idpd-hc",
     overrides: Mapping[str, Any] | None = None,
     log: str | os.PathLike[str] | None = None,
     out: str | os.PathLike[str] | None = None,
@@ -154,7 +154,10 @@ def run(
     """Run one controller in lockstep with the MuJoCo plant, as ``millsim run`` does.
 
     scenario: a scenario file (default: the paper's, ``models/paper_scenario.toml``).
-    controller: idpd, idpd-hc, idpd-hc-plus, idpd-dob or idpd-rls.
+    controller: idpd, idpd-hc, idpd-hc-plus, idpd-dob or idpd-rls; ``python:MODULE:CLASS``
+        or ``plugin:PATH.so``; or a controller object of one's own, with ``reset(self,
+        robot)`` and ``update(self, m)`` (docs/controllers.md), run as
+        ``python:<its module>:<its class>``.
     overrides: dotted scenario keys to values, as ``--set`` (``{"timing.duration_s": 1.0}``).
     robot: a URDF or xacro arm instead of the scenario's robot (``--robot``); tool_link: the
         link the tool is mounted on (``--tool-link``); path: a G-code program or a CSV of
@@ -174,12 +177,13 @@ def run(
         _path(out), _path(log),
         every, bridge, False, None,
     )
-    return _runs(report)[controller]
+    (only,) = _runs(report).values()
+    return only
 
 
 def compare(
     scenario: str | os.PathLike[str] | None = None,
-    controllers: Sequence[str] = ("idpd", "idpd-hc"),
+    controllers: Sequence[str | Any] = ("idpd", "idpd-hc"),
     overrides: Mapping[str, Any] | None = None,
     logs: bool = False,
     plot: str | os.PathLike[str] | None = None,
@@ -196,7 +200,8 @@ def compare(
     A controller that diverges does not stop the others: it is in ``diverged`` with its
     message. logs: write ``DIR/<controller>.mcap`` for each; plot: draw Fig. 7 from those
     logs (needs ``logs=True``) after checking that they reproduce the metrics. robot,
-    tool_link, path: as in :func:`run`.
+    tool_link, path: as in :func:`run`. controllers: names or controller objects, as
+    :func:`run`'s ``controller``.
     """
     if plot is not None and not logs:
         raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
