@@ -157,6 +157,18 @@ impl Pool {
                 if let Some(address) = address {
                     command.arg("--address").arg(address);
                 }
+                // A `python:MODULE:CLASS` controller is imported from the current directory,
+                // then PYTHONPATH: a local Ray's workers inherit the driver's environment but
+                // not its directory, so the directory goes first on their PYTHONPATH. (A
+                // running cluster's workers have their own: docs/controllers.md.)
+                if let Ok(cwd) = std::env::current_dir() {
+                    let mut path = std::ffi::OsString::from(cwd.as_os_str());
+                    if let Some(old) = std::env::var_os("PYTHONPATH").filter(|p| !p.is_empty()) {
+                        path.push(":");
+                        path.push(old);
+                    }
+                    command.env("PYTHONPATH", path);
+                }
                 let log = dir.join("ray-driver.log");
                 let child = spawn(command, 0, &log, &sender)?;
                 // Ray schedules: the driver holds every task at once.
