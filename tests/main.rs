@@ -11,6 +11,7 @@ mod control_closed_form;
 mod crosscheck_edge_models;
 mod crosscheck_mujoco;
 mod crosscheck_scales;
+mod custom_controller;
 mod defaults_unchanged;
 mod dynamics_identities;
 mod emit_golden;

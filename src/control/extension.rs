@@ -146,9 +146,9 @@ pub fn check_custom_name(name: &str) -> Result<(), ControlError> {
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
         && !name.starts_with('.');
     if !plain || CONTROLLER_NAMES.contains(&name) {
-        return Err(ControlError::UnknownController {
+        return Err(ControlError::BadCustomName {
             name: name.to_string(),
-            known: "a controller of one's own needs a name of letters, digits, '-', '_' and '.' that is not a built-in's".into(),
+            builtins: CONTROLLER_NAMES.join(", "),
         });
     }
     Ok(())

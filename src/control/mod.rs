@@ -154,6 +154,8 @@ pub enum ControlError {
     /// `message` is its own words (a Python exception's text, the plug-in's status).
     #[error("controller '{controller}': {message}")]
     Failed { controller: String, message: String },
+    #[error("'{name}' cannot name a controller of one's own: use letters, digits, '-', '_' and '.', and not a built-in's name ({builtins})")]
+    BadCustomName { name: String, builtins: String },
     #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
     BadGain {
         name: &'static str,
