@@ -14,9 +14,12 @@
 //! - (e) the realistic loop: encoder sensing (2^20 counts, gear 100), q' through the
 //!   low-pass filter, `idpd-dob`, the default log; its target is at most 1.1 times (b);
 //! - (d) `python/bench_python_idpd.py`: PD plus inverse dynamics with MuJoCo's `mj_fullM`
-//!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log).
+//!   and `qfrc_bias` in a Python loop (no cutting, no reconstruction, no log);
+//! - (g), (h): controllers of one's own, in Python and in C, against the built-in
+//!   (`bench_controllers`).
 
 use crate::bench::{self, KernelTiming, PythonIdpd, Stopwatch, Timings};
+use crate::control::ControllerFactory;
 use crate::cutting::CuttingModel;
 use crate::lockstep::{self, Outcome, StepSink};
 use crate::log::{LogCompression, McapLog, RunEnd};
@@ -60,6 +63,10 @@ pub struct Args {
     /// Print only the per-call table (for profiling our dynamics)
     #[arg(long)]
     kernels_only: bool,
+    /// Print only the controller rows (g, g1, g2, h0, h1: a controller in Python and in C
+    /// against the built-in)
+    #[arg(long)]
+    controllers_only: bool,
     /// Run the lockstep once (direct bridge, everything on) for --steps steps and print the
     /// peak RSS: the child process of the memory rows
     #[arg(long, hide = true)]
@@ -103,10 +110,11 @@ fn start_state(prepared: &Prepared) -> (Vec<f64>, Vec<f64>) {
 /// One lockstep run of `steps` steps with IDPD-HC and the metrics sink, and the MCAP log at
 /// `log` with its compression when given (started before the clock, finished inside it: the
 /// loop waits for the writer when it falls behind, and the end drains it).
-fn lockstep_run(
+pub(super) fn lockstep_run(
     prepared: &Prepared,
     plant: &mut MujocoPlant,
     controller_name: &str,
+    custom: Option<&dyn ControllerFactory>,
     steps: usize,
     log: Option<(&Path, LogCompression)>,
 ) -> Result<RowTiming, Error> {
@@ -116,7 +124,7 @@ fn lockstep_run(
         plant_cutting,
         mut controller,
         mut sensing,
-    } = prepared.run_parts(controller_name, None)?;
+    } = prepared.run_parts(controller_name, custom)?;
     let setup = prepared.run_setup(&plant_cutting, steps);
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut logger = match log {
@@ -166,9 +174,9 @@ fn lockstep_run(
 /// One timed run of a row, µs per step: wall clock and CPU time of the stepping thread, and
 /// the CPU time of the MCAP writer thread when the row logs.
 #[derive(Clone, Copy, Debug)]
-struct RowTiming {
-    wall: f64,
-    cpu: f64,
+pub(super) struct RowTiming {
+    pub(super) wall: f64,
+    pub(super) cpu: f64,
     writer_cpu: Option<f64>,
 }
 
@@ -357,6 +365,7 @@ impl Plants {
                     prepared,
                     plant,
                     CONTROLLER,
+                    None,
                     steps,
                     compression.map(|c| (log, c)),
                 );
@@ -371,6 +380,7 @@ impl Plants {
                     &self.urdf,
                     &mut self.urdf_plant,
                     CONTROLLER,
+                    None,
                     steps,
                     Some((log, DEFAULT_LOG)),
                 );
@@ -383,6 +393,7 @@ impl Plants {
                     &self.realistic,
                     &mut self.direct,
                     REALISTIC_CONTROLLER,
+                    None,
                     steps,
                     Some((log, DEFAULT_LOG)),
                 );
@@ -401,6 +412,7 @@ fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
         prepared,
         &mut plant,
         CONTROLLER,
+        None,
         steps,
         Some((&log, LogCompression::default())),
     )?;
@@ -514,6 +526,16 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     if args.kernels_only {
         print_kernels(&kernels()?, args.calls);
         return Ok(());
+    }
+    if args.controllers_only {
+        let mut plant = load_plant(&prepared, Bridge::Direct)?;
+        return super::bench_controllers::controller_rows(
+            &prepared,
+            &mut plant,
+            steps,
+            repeats,
+            WARM_UP_STEPS,
+        );
     }
 
     // (a), (b), (c): every row once per round, `repeats` rounds, so that whatever else the
@@ -821,7 +843,8 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
             verdict(ratio <= 1.2)
         );
     }
-    Ok(())
+    let mut plant = load_plant(&prepared, Bridge::Direct)?;
+    super::bench_controllers::controller_rows(&prepared, &mut plant, steps, repeats, WARM_UP_STEPS)
 }
 
 fn print_kernels(kernels: &[KernelTiming], calls: usize) {

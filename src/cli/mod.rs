@@ -2,6 +2,7 @@
 //! this file only dispatches and turns errors into a message and a non-zero exit.
 
 mod bench;
+mod bench_controllers;
 mod check;
 mod crosscheck;
 mod diff;

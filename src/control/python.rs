@@ -67,6 +67,32 @@ pub fn load_class(
     python_controller(object, label, context)
 }
 
+/// Puts `dir` first on the interpreter's `sys.path` (once): where `python:` modules of the
+/// checkout import from, wherever the command was started (`millsim bench`).
+pub fn prepend_python_path(dir: &std::path::Path) -> Result<(), ControlError> {
+    let failed = |message: String| ControlError::Failed {
+        controller: "python".into(),
+        message,
+    };
+    crate::plant::python_env().map_err(|e| failed(e.to_string()))?;
+    Python::attach(|py| {
+        let dir = dir.display().to_string();
+        let path = py
+            .import("sys")
+            .and_then(|sys| sys.getattr("path"))
+            .map_err(|e| failed(exception_text(py, &e)))?;
+        let listed: bool = path
+            .call_method1("__contains__", (&dir,))
+            .and_then(|b| b.extract())
+            .unwrap_or(false);
+        if !listed {
+            path.call_method1("insert", (0, &dir))
+                .map_err(|e| failed(exception_text(py, &e)))?;
+        }
+        Ok(())
+    })
+}
+
 /// Wraps a Python controller object (`millsim.run(controller=obj)`): checks that it has
 /// `update`, calls its `reset(robot)`.
 pub fn python_controller(
