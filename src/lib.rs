@@ -7,10 +7,13 @@
 //! - [`dynamics`]: RNEA, mass matrix, bias and gravity terms, external wrenches.
 //! - [`cutting`]: the mechanistic milling force model (Table 2) and process timing.
 //! - [`emit`]: MJCF and URDF emission of a model.
+//! - [`control`]: the controllers, and the extension point for one's own
+//!   (`docs/controllers.md`).
 //! - [`path`]: the tool path (inward spiral on the workpiece) and its inverse kinematics.
 //! - [`sensing`]: the joint sensors between the plant and the controller (ideal, encoder).
 //! - [`mismatch`]: the plant's robot as the nominal model plus the scenario's mismatch.
-//! - [`plant`]: the MuJoCo bridge, the only module that touches pyo3.
+//! - [`plant`]: the MuJoCo bridge; with `control::python` (a controller written in Python),
+//!   the only modules that touch pyo3.
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`output`]: one command per output directory (a lock), files that appear whole.
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
