@@ -20,9 +20,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from . import _native
-from ._native import MillsimError
+from ._native import Desired, LastStep, Measurement, MillsimError, Robot
 
-__all__ = ["run", "compare", "crosscheck", "Run", "Comparison", "MillsimError", "__version__"]
+__all__ = ["run", "compare", "crosscheck", "Run", "Comparison", "MillsimError", "Robot",
+           "Measurement", "LastStep", "Desired", "__version__"]
 
 __version__, GIT_COMMIT = _native.version()
 

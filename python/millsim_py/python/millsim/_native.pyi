@@ -3,7 +3,7 @@ from typing import Any
 class MillsimError(Exception): ...
 
 def run(
-    scenario: str | None, controllers: list[str], settings: list[str], out: str | None,
+    scenario: str | None, controllers: list[Any], settings: list[str], out: str | None,
     log: str | None, every: int | None, bridge: str, record_divergence: bool, plot: str | None,
 ) -> dict[str, Any]: ...
 def crosscheck(
