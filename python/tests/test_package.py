@@ -25,10 +25,10 @@ BINARY = TARGET / "release" / "millsim"
 SHORT = {"timing.duration_s": 0.2, "timing.transient_s": 0.05}
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     if not BINARY.exists():
         subprocess.run(["cargo", "build", "--release"], cwd=REPO, check=True)
-    return subprocess.run([str(BINARY), *args], capture_output=True, text=True)
+    return subprocess.run([str(BINARY), *args], capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.mark.parametrize("controller,extra", [
@@ -98,10 +98,11 @@ def test_refusals_name_the_key(tmp_path):
         millsim.run(controller="pid", out=tmp_path)
 
 
-def grid_spec(tmp_path: Path, periods: str) -> Path:
+def grid_spec(tmp_path: Path, periods: str,
+              controllers: str = '"idpd", "idpd-hc"') -> Path:
     spec = tmp_path / "spec.toml"
     spec.write_text(
-        f'[sweep]\nscenario = "{REPO / "models/paper_scenario.toml"}"\ncontrollers = ["idpd", "idpd-hc"]\n'
+        f'[sweep]\nscenario = "{REPO / "models/paper_scenario.toml"}"\ncontrollers = [{controllers}]\n'
         "[set]\ntiming.duration_s = 0.2\ntiming.transient_s = 0.05\n"
         f"[grid]\ntiming.control_period_steps = [{periods}]\n"
     )
@@ -109,16 +110,22 @@ def grid_spec(tmp_path: Path, periods: str) -> Path:
 
 
 def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
+    """A controller written in Python among them: its module imports from the sweep's
+    directory in every worker, Ray's included."""
     pytest.importorskip("ray")
-    spec = grid_spec(tmp_path, "1, 5")
+    python_idpd = "python:examples.python_controller:Idpd"
+    spec = grid_spec(tmp_path, "1, 5", f'"idpd", "idpd-hc", "{python_idpd}"')
     tables = {}
     for engine in ("local", "ray"):
         out = tmp_path / engine
-        done = cli("sweep", str(spec), "--engine", engine, "--jobs", "2", "--out", str(out))
+        done = cli("sweep", str(spec), "--engine", engine, "--jobs", "2", "--out", str(out),
+                   cwd=REPO)
         assert done.returncode == 0, done.stdout + done.stderr
         tables[engine] = (out / "results.csv").read_text()
     assert tables["ray"] == tables["local"]
-    assert len(tables["local"].splitlines()) == 5
+    lines = tables["local"].splitlines()
+    assert len(lines) == 7
+    assert sum(python_idpd in line for line in lines) == 2, lines
 
 
 def ray_sweep_until(spec: Path, out: Path, rows: int) -> subprocess.Popen:

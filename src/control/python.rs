@@ -29,27 +29,11 @@ pub fn load_class(
         controller: label.clone(),
         message,
     };
-    crate::plant::python_env().map_err(|e| failed(e.to_string()))?;
+    let cwd = std::env::current_dir().map_err(|e| failed(format!("the current directory: {e}")))?;
+    prepend_python_path(&cwd).map_err(|e| failed(e.to_string()))?;
+    let cwd = cwd.display();
     let object = Python::attach(|py| -> Result<Py<PyAny>, ControlError> {
-        let in_python =
-            |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
-        let sys = py
-            .import("sys")
-            .map_err(|e| in_python("importing sys", e))?;
-        let path = sys
-            .getattr("path")
-            .map_err(|e| in_python("reading sys.path", e))?;
-        let cwd = std::env::current_dir()
-            .map(|d| d.display().to_string())
-            .unwrap_or_else(|_| ".".into());
-        let listed: bool = path
-            .call_method1("__contains__", (&cwd,))
-            .and_then(|b| b.extract())
-            .unwrap_or(false);
-        if !listed {
-            path.call_method1("insert", (0, &cwd))
-                .map_err(|e| in_python("extending sys.path", e))?;
-        }
+        let in_python = |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
         let imported = py.import(module).map_err(|e| {
             in_python(
                 &format!("cannot import module '{module}' (searched the current directory {cwd}, PYTHONPATH and the venv)"),
