@@ -80,7 +80,7 @@ pub fn wrench_of_load(
     law: &SplitLaw,
     load: &[f64],
     time: f64,
-    controller: &'static str,
+    controller: &str,
 ) -> Result<Wrench, ControlError> {
     let (solution, pivot) = solve_transposed(law.jacobian.as_slice(), load);
     let Some(solution) = solution else {

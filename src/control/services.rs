@@ -6,10 +6,12 @@
 //! Arrays are flat: a matrix is row-major (`mass_matrix`: n x n, `tool_jacobian`: 6 x n with
 //! rows v_x, v_y, v_z, w_x, w_y, w_z, world axes, at the tool tip).
 
+use super::reconstruct;
 use super::split_law::{generalized_load, SplitLaw};
 use super::{ControlError, ControllerContext, Desired};
 use crate::dynamics::rnea::{rnea_at_transforms, RneaTerms};
 use crate::dynamics::{mass_matrix, Dynamics};
+use crate::spatial::Wrench;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// The services of one controller (a workspace of its own: not shared between runs).
@@ -176,6 +178,35 @@ impl ModelServices {
         generalized_load(&self.law.jacobian, &wrench, out);
         Ok(())
     }
+
+    /// The wrench on the tool (at the tip, world axes) that a generalized load `load` (the
+    /// paper's Q) stands for at q, `W = -J_E(q)^{-T} Q` (eq. 11's inversion): what the log
+    /// records for a load compensated in joint space. Needs a 6-DOF arm (a square J_E).
+    /// `time` and `controller` name the instant and the caller in an error.
+    pub fn wrench_of_load(
+        &mut self,
+        q: &[f64],
+        load: &[f64],
+        time: f64,
+        controller: &str,
+    ) -> Result<Wrench, ControlError> {
+        let n = self.dof();
+        if n != 6 {
+            return Err(ControlError::Dimension {
+                controller: controller.into(),
+                expected: 6,
+                got: n,
+            });
+        }
+        check("q", q, n)
+            .and_then(|()| check("the load", load, n))
+            .map_err(|e| ControlError::Failed {
+                controller: controller.into(),
+                message: e.to_string(),
+            })?;
+        self.law.set_configuration(q);
+        reconstruct::wrench_of_load(&self.law, load, time, controller)
+    }
 }
 
 #[cfg(test)]
@@ -279,5 +310,47 @@ mod tests {
         }
         let short = services.rnea(&q[..5], &qd, &u, &mut tau).unwrap_err();
         assert_eq!(short.to_string(), "q has 5 values, the robot needs 6");
+    }
+
+    /// Q = -J^T W and back, W = -J^{-T} Q, at a regular configuration: the empirical wrench
+    /// returns to the rounding of a 6 x 6 solve (the Jacobian's condition number here is
+    /// O(10^2), so 1e-12 relative to |W| leaves an order of magnitude).
+    #[test]
+    fn the_wrench_of_the_empirical_load_is_the_empirical_wrench() {
+        let context = context();
+        let n = context.model.dof_count();
+        let mut services = ModelServices::new(&context).unwrap();
+        let q: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
+        let feed = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7);
+        let time = 0.0123;
+        let mut load = vec![0.0; n];
+        services
+            .empirical_load(time, &q, feed, true, &mut load)
+            .unwrap();
+        let wrench = services.wrench_of_load(&q, &load, time, "test").unwrap();
+        services.law.set_configuration(&q);
+        let desired = Desired {
+            q: &[],
+            qd: &[],
+            qdd: &[],
+            feed_in_tool: feed,
+            cutting: true,
+        };
+        let expected = services.law.empirical_wrench(time, &desired);
+        let scale = expected.force.amax().max(expected.moment.amax());
+        assert!(scale > 1.0, "a real wrench: {expected:?}");
+        assert!(
+            (wrench.force - expected.force).amax() <= 1e-12 * scale,
+            "{wrench:?}"
+        );
+        assert!(
+            (wrench.moment - expected.moment).amax() <= 1e-12 * scale,
+            "{wrench:?}"
+        );
+        let short = services.wrench_of_load(&q, &load[..5], time, "test");
+        assert_eq!(
+            short.unwrap_err().to_string(),
+            "controller 'test': the load has 5 values, the robot needs 6"
+        );
     }
 }
