@@ -154,6 +154,13 @@ pub enum ControlError {
     /// `message` is its own words (a Python exception's text, the plug-in's status).
     #[error("controller '{controller}': {message}")]
     Failed { controller: String, message: String },
+    /// A plug-in library built against another version of `include/millsim_controller.h`.
+    #[error("plugin {path} implements interface version {got}, millsim needs {expected}: rebuild it against include/millsim_controller.h")]
+    PluginVersion {
+        path: String,
+        got: u32,
+        expected: u32,
+    },
     #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
     BadGain {
         name: &'static str,
