@@ -14,6 +14,7 @@ mod study;
 mod sweep;
 mod twin;
 
+use crate::control::{ControllerSpec, CONTROLLER_NAMES};
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
@@ -111,5 +112,51 @@ pub fn main() -> ExitCode {
             eprintln!("error: {}", crate::model::one_line(&error.to_string()));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// clap's parser of a controller name: a built-in, `python:MODULE:CLASS` or `plugin:PATH`
+/// ([`ControllerSpec::parse`]; its error names the forms). The name is kept as given: it
+/// keys the run in metrics.json.
+fn controller_name(text: &str) -> Result<String, String> {
+    ControllerSpec::parse(text)
+        .map(|_| text.to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// The help of a flag that takes controller names: `what`, then the names it takes (the
+/// built-ins from [`CONTROLLER_NAMES`], so the list cannot fall behind them).
+fn controller_help(what: &str) -> String {
+    format!(
+        "{what}: {}, python:MODULE:CLASS (a Python class) or plugin:PATH.so (a C library, \
+         include/millsim_controller.h)",
+        CONTROLLER_NAMES.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_flags_take_the_three_kinds_of_name_and_list_them() {
+        for good in [
+            "idpd",
+            "idpd-rls",
+            "plugin:./libidpd.so",
+            "python:my.mod:Pd",
+        ] {
+            assert_eq!(controller_name(good).as_deref(), Ok(good));
+        }
+        let refused = controller_name("nope").unwrap_err();
+        assert!(
+            refused.contains("'nope'") && refused.contains("plugin:PATH.so"),
+            "{refused}"
+        );
+        let help = controller_help("The controller");
+        for name in CONTROLLER_NAMES {
+            assert!(help.contains(name), "{help}");
+        }
+        assert!(help.contains("python:MODULE:CLASS") && help.contains("plugin:PATH.so"));
     }
 }

@@ -2,7 +2,6 @@
 //! over the run API ([`crate::run::execute`]): flags to a request, the report to the screen.
 
 use crate::control::factory::DEFAULT_COMPARISON;
-use crate::control::CONTROLLER_NAMES;
 use crate::lockstep::Outcome;
 use crate::log::{LogCompression, LogFields, WrittenLog};
 use crate::metrics::RunMetrics;
@@ -71,8 +70,7 @@ pub struct ScenarioArgs {
 pub struct RunArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// The controller
-    #[arg(long, default_value = "idpd-hc", value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
+    #[arg(long, default_value = "idpd-hc", value_parser = super::controller_name, help = super::controller_help("The controller"))]
     controller: String,
     /// The MCAP log of every step [default: DIR/<controller>.mcap]
     #[arg(long, value_name = "FILE", conflicts_with = "no_log")]
@@ -115,8 +113,7 @@ impl LogOptions {
 pub struct CompareArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// The controllers to run, comma separated (the first is the reference of the ratios)
-    #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = DEFAULT_COMPARISON.map(String::from), value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
+    #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = DEFAULT_COMPARISON.map(String::from), value_parser = super::controller_name, help = super::controller_help("The controllers to run, comma separated (the first is the reference of the ratios)"))]
     controllers: Vec<String>,
     /// The Fig. 7 plot (PNG or SVG) [default: DIR/fig7_joint_errors.png]
     #[arg(long, value_name = "FILE")]

@@ -21,8 +21,7 @@ pub struct Args {
     /// Directory of scenario files, one condition each, run in file-name order
     #[arg(value_name = "DIR", default_value = DEFAULT_STUDY)]
     dir: PathBuf,
-    /// The controllers, comma separated (the first is the reference of the ratios)
-    #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = CONTROLLER_NAMES.map(String::from), value_parser = clap::builder::PossibleValuesParser::new(CONTROLLER_NAMES))]
+    #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = CONTROLLER_NAMES.map(String::from), value_parser = super::controller_name, help = super::controller_help("The controllers, comma separated (the first is the reference of the ratios)"))]
     controllers: Vec<String>,
     /// Simulated time of every run, s [default: each file's timing.duration_s]
     #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]

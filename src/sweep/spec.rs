@@ -21,7 +21,7 @@
 //! scenario when the file is read (each value alone, through the `--set` machinery), so an
 //! unknown key, an empty list or a wrong type is refused naming `grid.KEY` or `random.KEY`.
 
-use crate::control::CONTROLLER_NAMES;
+use crate::control::{ControlError, ControllerSpec};
 use crate::model::ModelError;
 use crate::scenario::overrides::{self, Setting};
 use crate::scenario::Scenario;
@@ -180,16 +180,16 @@ impl SweepSpec {
                             "must be controller names (strings)",
                         ));
                     };
-                    if !CONTROLLER_NAMES.contains(&name) {
-                        return Err(refuse(
-                            path,
-                            "sweep.controllers",
-                            name,
-                            &format!(
-                                "unknown controller (known: {})",
-                                CONTROLLER_NAMES.join(", ")
-                            ),
-                        ));
+                    // A built-in, python:MODULE:CLASS or plugin:PATH (a relative PATH from
+                    // the directory millsim runs in, as on the command line).
+                    if let Err(error) = ControllerSpec::parse(name) {
+                        let reason = match error {
+                            ControlError::UnknownController { known, .. } => {
+                                format!("unknown controller (known: {known})")
+                            }
+                            other => other.to_string(),
+                        };
+                        return Err(refuse(path, "sweep.controllers", name, &reason));
                     }
                     if names.iter().any(|n: &String| n == name) {
                         return Err(refuse(path, "sweep.controllers", name, "named twice"));
@@ -638,6 +638,7 @@ mod tests {
             ("[grid]\n", "grid"),
             ("repeats = \"two\"\n[grid]\ntiming.control_period_steps = [1]\n", "sweep.repeats"),
             ("controllers = [\"pid\"]\n[grid]\ntiming.control_period_steps = [1]\n", "sweep.controllers"),
+            ("controllers = [\"plugin:\"]\n[grid]\ntiming.control_period_steps = [1]\n", "plugin:PATH.so"),
             ("colour = 1\n[grid]\ntiming.control_period_steps = [1]\n", "sweep.colour"),
             ("[grids]\nx = [1]\n", "grids"),
             ("[random]\nsamples = 3\nseed = 1\ncontroller.coefficient_scale = { gauss = [1, 2] }\n", "random.controller.coefficient_scale"),
