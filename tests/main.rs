@@ -30,6 +30,7 @@ mod path_ik;
 mod plant_bridge;
 mod plant_mismatch;
 mod plant_stepping;
+mod plugin_controller;
 mod readme;
 mod sensing_runs;
 mod sweep;
