@@ -610,6 +610,15 @@ mod tests {
     }
 
     #[test]
+    fn controllers_may_be_python_classes_and_plugins() {
+        let s = parse("controllers = [\"idpd\", \"plugin:./libidpd.so\", \"python:my.mod:Pd\"]\n[grid]\ntiming.control_period_steps = [1]\n").unwrap();
+        assert_eq!(
+            s.controllers,
+            ["idpd", "plugin:./libidpd.so", "python:my.mod:Pd"]
+        );
+    }
+
+    #[test]
     fn random_draws_are_seeded_and_within_their_ranges() {
         let body = "[random]\nsamples = 50\nseed = 3\ntiming.control_period_steps = { integers = [1, 40] }\ncontroller.coefficient_scale = { uniform = [0.5, 1.5] }\n";
         let a = parse(body).unwrap();
