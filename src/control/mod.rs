@@ -156,6 +156,13 @@ pub enum ControlError {
     Failed { controller: String, message: String },
     #[error("'{name}' cannot name a controller of one's own: use letters, digits, '-', '_' and '.', and not a built-in's name ({builtins})")]
     BadCustomName { name: String, builtins: String },
+    /// A plug-in library built against another version of `include/millsim_controller.h`.
+    #[error("plugin {path} implements interface version {got}, millsim needs {expected}: rebuild it against include/millsim_controller.h")]
+    PluginVersion {
+        path: String,
+        got: u32,
+        expected: u32,
+    },
     #[error("gain {name}[{index}] = {value}: gains must be positive finite numbers")]
     BadGain {
         name: &'static str,

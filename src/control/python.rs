@@ -33,7 +33,8 @@ pub fn load_class(
     prepend_python_path(&cwd).map_err(|e| failed(e.to_string()))?;
     let cwd = cwd.display();
     let object = Python::attach(|py| -> Result<Py<PyAny>, ControlError> {
-        let in_python = |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
+        let in_python =
+            |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
         let imported = py.import(module).map_err(|e| {
             in_python(
                 &format!("cannot import module '{module}' (searched the current directory {cwd}, PYTHONPATH and the venv)"),
@@ -361,11 +362,19 @@ impl Controller for PythonController {
                     return Err(self.failed(format!("load_estimate() returned Q_hat{bad}")));
                 }
                 let mut robot = self.robot.borrow_mut(py);
-                let nan = LoadEstimate::not_reported(self.n).wrench;
-                self.estimate.wrench = robot
-                    .services
-                    .wrench_of_load(measurement.q, &self.estimate.generalized)
-                    .unwrap_or(nan);
+                // The wrench the reported load stands for: NaN where J_E is not square.
+                self.estimate.wrench = match robot.services.wrench_of_load(
+                    measurement.q,
+                    &self.estimate.generalized,
+                    measurement.time,
+                    &self.label,
+                ) {
+                    Ok(wrench) => wrench,
+                    Err(ControlError::Dimension { .. }) => {
+                        LoadEstimate::not_reported(self.n).wrench
+                    }
+                    Err(e) => return Err(e),
+                };
             }
             Ok(())
         })
