@@ -118,3 +118,36 @@ fn a_custom_name_that_shadows_a_built_in_or_is_no_file_name_is_refused() {
         assert!(message.contains("not a built-in's name"), "{message}");
     }
 }
+
+#[test]
+fn a_controller_that_cannot_load_stops_compare_before_anything_is_written() {
+    let dir = scratch("custom_controller", "unloadable");
+    let out = dir.join("out");
+    let out_text = out.display().to_string();
+    for (controller, words) in [
+        (
+            "plugin:/nonexistent/libnone.so",
+            "no such file: /nonexistent/libnone.so",
+        ),
+        (
+            "python:no_such_module_here:Thing",
+            "cannot import module 'no_such_module_here'",
+        ),
+    ] {
+        let list = format!("idpd,{controller}");
+        let done = super::common::millsim(&[
+            "compare",
+            "--controllers",
+            &list,
+            "--duration",
+            "0.2",
+            "--out",
+            &out_text,
+        ]);
+        let stderr = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(done.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(words), "{stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(!out.exists(), "{controller}: the output directory was made");
+    }
+}

@@ -71,3 +71,14 @@ pub fn build_controller(
         ControllerSpec::Plugin { path } => super::plugin::load_plugin(path, context),
     }
 }
+
+/// Whether the controller a name stands for can be loaded (its module and class, its
+/// library and interface version), without building it: checked before a run writes
+/// anything.
+pub fn check_loadable(spec: &ControllerSpec) -> Result<(), ControlError> {
+    match spec {
+        ControllerSpec::Builtin(_) => Ok(()),
+        ControllerSpec::Python { module, class } => super::python::check_class(module, class),
+        ControllerSpec::Plugin { path } => super::plugin::check_plugin(path),
+    }
+}

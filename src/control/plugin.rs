@@ -442,6 +442,21 @@ pub fn load_plugin(
     Ok(Box::new(PluginController::load(path, &context)?))
 }
 
+/// Whether the library at `path` loads and implements this interface (its version and its
+/// functions), without creating a controller: the run checks every plug-in it names before
+/// it writes anything.
+pub fn check_plugin(path: &Path) -> Result<(), ControlError> {
+    let failed = |message: String| ControlError::Failed {
+        controller: format!("plugin:{}", path.display()),
+        message,
+    };
+    if !path.exists() {
+        return Err(failed(missing_file(path)));
+    }
+    let library = Library::open(path).map_err(&failed)?;
+    EntryPoints::resolve(&library, path, &failed).map(|_| ())
+}
+
 /// The plug-in's functions, resolved and typed.
 struct EntryPoints {
     create: CreateFn,

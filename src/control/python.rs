@@ -16,6 +16,7 @@ use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
+use std::path::{Path, PathBuf};
 
 /// Imports `module` (the current directory first on `sys.path`, then `PYTHONPATH` and the
 /// venv), instantiates `class` without arguments and wraps it (`python:MODULE:CLASS`).
@@ -25,36 +26,69 @@ pub fn load_class(
     context: ControllerContext,
 ) -> Result<Box<dyn Controller>, ControlError> {
     let label = format!("python:{module}:{class}");
-    let failed = |message: String| ControlError::Failed {
-        controller: label.clone(),
-        message,
-    };
-    let cwd = std::env::current_dir().map_err(|e| failed(format!("the current directory: {e}")))?;
-    prepend_python_path(&cwd).map_err(|e| failed(e.to_string()))?;
-    let cwd = cwd.display();
+    let cwd = search_the_current_directory(module, class)?;
     let object = Python::attach(|py| -> Result<Py<PyAny>, ControlError> {
-        let in_python =
-            |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
-        let imported = py.import(module).map_err(|e| {
-            in_python(
-                &format!("cannot import module '{module}' (searched the current directory {cwd}, PYTHONPATH and the venv)"),
-                e,
-            )
+        let class_object = import_class(py, module, class, &cwd)?;
+        let object = class_object.call0().map_err(|e| ControlError::Failed {
+            controller: label.clone(),
+            message: format!(
+                "{class}() without arguments failed: {}",
+                exception_text(py, &e)
+            ),
         })?;
-        let class_object = imported
-            .getattr(class)
-            .map_err(|e| in_python(&format!("module '{module}' has no class '{class}'"), e))?;
-        let object = class_object
-            .call0()
-            .map_err(|e| in_python(&format!("{class}() without arguments failed"), e))?;
         Ok(object.unbind())
     })?;
     python_controller(object, label, context)
 }
 
+/// Whether `module` imports and holds `class`, without instantiating it: the run checks
+/// every Python controller it names before it writes anything.
+pub fn check_class(module: &str, class: &str) -> Result<(), ControlError> {
+    let cwd = search_the_current_directory(module, class)?;
+    Python::attach(|py| import_class(py, module, class, &cwd).map(|_| ()))
+}
+
+/// Starts the interpreter and puts the current directory first on its `sys.path`; returns
+/// that directory.
+fn search_the_current_directory(module: &str, class: &str) -> Result<PathBuf, ControlError> {
+    let failed = |message: String| ControlError::Failed {
+        controller: format!("python:{module}:{class}"),
+        message,
+    };
+    let cwd = std::env::current_dir().map_err(|e| failed(format!("the current directory: {e}")))?;
+    prepend_python_path(&cwd).map_err(|e| failed(e.to_string()))?;
+    Ok(cwd)
+}
+
+/// `module.class`, once the current directory `cwd` is on `sys.path`.
+fn import_class<'py>(
+    py: Python<'py>,
+    module: &str,
+    class: &str,
+    cwd: &Path,
+) -> Result<Bound<'py, PyAny>, ControlError> {
+    let failed = |message: String| ControlError::Failed {
+        controller: format!("python:{module}:{class}"),
+        message,
+    };
+    let in_python = |what: &str, e: PyErr| failed(format!("{what}: {}", exception_text(py, &e)));
+    let imported = py.import(module).map_err(|e| {
+        in_python(
+            &format!(
+                "cannot import module '{module}' (searched the current directory {}, PYTHONPATH and the venv)",
+                cwd.display()
+            ),
+            e,
+        )
+    })?;
+    imported
+        .getattr(class)
+        .map_err(|e| in_python(&format!("module '{module}' has no class '{class}'"), e))
+}
+
 /// Puts `dir` first on the interpreter's `sys.path` (once): where `python:` modules of the
 /// checkout import from, wherever the command was started (`millsim bench`).
-pub fn prepend_python_path(dir: &std::path::Path) -> Result<(), ControlError> {
+pub fn prepend_python_path(dir: &Path) -> Result<(), ControlError> {
     let failed = |message: String| ControlError::Failed {
         controller: "python".into(),
         message,

@@ -242,9 +242,13 @@ fn check_controllers(request: &RunRequest) -> Result<(), Error> {
     for (k, name) in names.iter().enumerate() {
         let stem = match request.custom(name) {
             Some(_) => name.clone(),
-            None => ControllerSpec::parse(name)
-                .map_err(|e| Error::Usage(e.to_string()))?
-                .file_stem(),
+            None => {
+                let spec = ControllerSpec::parse(name).map_err(|e| Error::Usage(e.to_string()))?;
+                // A Python class or a plug-in that cannot load stops the request before
+                // anything is written or run.
+                crate::control::factory::check_loadable(&spec)?;
+                spec.file_stem()
+            }
         };
         if names[..k].contains(name) {
             return Err(Error::Usage(format!(
