@@ -162,3 +162,15 @@ def test_a_controller_without_a_load_estimate_is_logged_without_one(tmp_path):
     recomputed = next(iter(reported.values()))
     assert recomputed["wrench_force_error_rms_n"] is None
     assert recomputed["rms_error_rad"] == run.metrics["rms_error_rad"]
+
+
+def test_compare_runs_an_object_beside_the_built_ins_and_logs_it(tmp_path):
+    both = millsim.compare(controllers=["idpd", Idpd()], overrides=SHORT, out=tmp_path,
+                           logs=True, plot=tmp_path / "fig7.png")
+    key = "python:examples.python_controller:Idpd"
+    assert list(both.runs) == ["idpd", key]
+    assert both.runs[key].log == str(tmp_path / "python-examples.python_controller-Idpd.mcap")
+    ours = dict(both.runs["idpd"].metrics)
+    theirs = dict(both.runs[key].metrics)
+    assert worst_relative_difference(ours, theirs) <= 1e-9
+    assert (tmp_path / "fig7.png").stat().st_size > 0
