@@ -75,6 +75,50 @@ fn a_rerun_writes_identical_messages() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// What older MCAP readers (Foxglove Studio 1.48's) demand of a log: no chunk without
+/// messages, and a message index for every chunk. The schemas and channels are in the first
+/// chunk, with the first messages, as the MCAP project's writers put them.
+#[test]
+fn every_chunk_holds_messages_and_its_index_lists_them() {
+    let dir = scratch("mcap", "chunks");
+    let output = millsim(&[
+        "run",
+        "--duration",
+        "0.3",
+        "--transient",
+        "0.05",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{}", text(&output));
+    let bytes = std::fs::read(dir.join("idpd-hc.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    assert!(
+        summary.chunk_indexes.len() >= 2,
+        "one chunk only: the test would see little"
+    );
+    let mut total = 0;
+    for (k, index) in summary.chunk_indexes.iter().enumerate() {
+        let messages = summary.stream_chunk(&bytes, index).unwrap().count();
+        assert!(messages > 0, "chunk {k} holds no message");
+        assert!(
+            !index.message_index_offsets.is_empty(),
+            "chunk {k}'s index lists no message index"
+        );
+        let listed: u64 = summary
+            .read_message_indexes(&bytes, index)
+            .unwrap()
+            .values()
+            .map(|entries| entries.len() as u64)
+            .sum();
+        assert_eq!(listed, messages as u64, "chunk {k}");
+        total += messages;
+    }
+    let counted: u64 = summary.stats.as_ref().unwrap().message_count;
+    assert_eq!(total as u64, counted);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 fn table_lines(stdout: &[u8]) -> Vec<String> {
     // The table: everything before the first "wrote" line.
     String::from_utf8_lossy(stdout)

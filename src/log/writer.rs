@@ -825,6 +825,31 @@ impl Encoder {
             schema::META_LOG_FIELDS.into(),
             settings.fields.name().into(),
         );
+        writer
+            .write_metadata(&Metadata {
+                name: schema::METADATA_RUN.into(),
+                metadata,
+            })
+            .map_err(mcap_error("cannot write the metadata"))?;
+        for a in &settings.attachments {
+            writer
+                .attach(&Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: a.name.clone(),
+                    media_type: a.media_type.clone(),
+                    data: Cow::Borrowed(&a.data),
+                })
+                .map_err(mcap_error("cannot attach a file"))?;
+        }
+        // Metadata and attachments are on the disk: a failure from here on keeps them (cut
+        // back to here at worst). Written before any schema or channel: those open the first
+        // chunk, which then holds the first messages too, as the MCAP project's own writers
+        // do. A metadata record after them would close a chunk holding no message, whose
+        // chunk index lists no message index: Foxglove Studio 1.48 refuses such a log.
+        writer
+            .flush()
+            .map_err(mcap_error("cannot write the log's header"))?;
         let millsim_schema = |writer: &mut Writer<_>, name: &str| {
             writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
         };
@@ -862,28 +887,6 @@ impl Encoder {
         )?;
         let scene = foxglove_channel(foxglove::schemas::SceneUpdate::get_schema(), schema::SCENE)?;
 
-        writer
-            .write_metadata(&Metadata {
-                name: schema::METADATA_RUN.into(),
-                metadata,
-            })
-            .map_err(mcap_error("cannot write the metadata"))?;
-        for a in &settings.attachments {
-            writer
-                .attach(&Attachment {
-                    log_time: 0,
-                    create_time: 0,
-                    name: a.name.clone(),
-                    media_type: a.media_type.clone(),
-                    data: Cow::Borrowed(&a.data),
-                })
-                .map_err(mcap_error("cannot attach a file"))?;
-        }
-        // Schemas, channels, metadata and attachments are on the disk: a failure from here on
-        // keeps them (cut back to here at worst). Writes no byte (no chunk is open).
-        writer
-            .flush()
-            .map_err(mcap_error("cannot write the log's header"))?;
         let written = std::fs::metadata(&path)
             .map_err(|source| LogError::Io {
                 path: path.clone(),
