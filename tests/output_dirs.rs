@@ -354,3 +354,81 @@ fn a_log_path_that_cannot_be_a_file_is_refused_before_the_run_and_nothing_lands_
         );
     }
 }
+
+/// An output directory holds the files of one job: `run` after `compare` into the same
+/// directory replaces compare's logs, plot and metrics, says so, and leaves the user's own
+/// files alone; `compare --no-log` writes no log and no plot.
+#[test]
+fn a_job_replaces_the_previous_jobs_files_and_keeps_the_users() {
+    let dir = scratch("outputs", "one-job");
+    let out = dir.to_str().unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let compare = millsim(&[
+        "compare",
+        "--duration",
+        "0.05",
+        "--transient",
+        "0.01",
+        "--out",
+        out,
+    ]);
+    assert!(compare.status.success(), "{}", text(&compare));
+    for file in [
+        "idpd.mcap",
+        "idpd-hc.mcap",
+        "fig7_joint_errors.png",
+        "metrics.json",
+    ] {
+        assert!(dir.join(file).exists(), "compare wrote no {file}");
+    }
+    let run = millsim(&[
+        "run",
+        "--controller",
+        "idpd",
+        "--duration",
+        "0.05",
+        "--transient",
+        "0.01",
+        "--no-log",
+        "--out",
+        out,
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("replaced the previous job's") && stderr.contains("idpd-hc.mcap"),
+        "{stderr}"
+    );
+    let left = names(&dir);
+    for gone in ["idpd.mcap", "idpd-hc.mcap", "fig7_joint_errors.png"] {
+        assert!(
+            !left.contains(&gone.to_string()),
+            "{gone} is still there: {left:?}"
+        );
+    }
+    assert!(left.contains(&"notes.txt".to_string()), "{left:?}");
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("metrics.json")).unwrap()).unwrap();
+    let runs: Vec<&String> = metrics["runs"].as_object().unwrap().keys().collect();
+    assert_eq!(runs, ["idpd"], "metrics.json is the run's");
+
+    let quiet = millsim(&[
+        "compare",
+        "--no-log",
+        "--duration",
+        "0.05",
+        "--transient",
+        "0.01",
+        "--out",
+        out,
+    ]);
+    assert!(quiet.status.success(), "{}", text(&quiet));
+    let left = names(&dir);
+    assert!(
+        !left
+            .iter()
+            .any(|n| n.ends_with(".mcap") || n.ends_with(".png")),
+        "{left:?}"
+    );
+    assert!(left.contains(&"metrics.json".to_string()));
+}

@@ -118,6 +118,10 @@ pub struct CompareArgs {
     /// The Fig. 7 plot (PNG or SVG) [default: DIR/fig7_joint_errors.png]
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Write no MCAP logs, and so no Fig. 7 (it is drawn from the logs): metrics.json and
+    /// the table only
+    #[arg(long, conflicts_with = "plot")]
+    no_log: bool,
     #[command(flatten)]
     log_options: LogOptions,
 }
@@ -336,7 +340,7 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
 pub fn compare(args: CompareArgs) -> Result<(), Error> {
     let mut request = RunRequest {
         controllers: args.controllers.clone(),
-        logs: Logs::InOut,
+        logs: if args.no_log { Logs::None } else { Logs::InOut },
         log_format: args.log_options.format(),
         on_divergence: OnDivergence::Record,
         ..args.scenario.request()?
@@ -346,11 +350,11 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
         Some(out) => out.clone(),
         None => crate::run::default_out(&crate::run::resolve_scenario(&request)?),
     };
-    request.plot = Some(
+    request.plot = (!args.no_log).then(|| {
         args.plot
             .clone()
-            .unwrap_or_else(|| out.join("fig7_joint_errors.png")),
-    );
+            .unwrap_or_else(|| out.join("fig7_joint_errors.png"))
+    });
     let report = execute(&request)?;
     if report.interrupted {
         if let Some(last) = report.runs.last() {

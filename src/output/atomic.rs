@@ -79,6 +79,7 @@ pub fn publish(file: &File, temp: &Path, path: &Path) -> Result<(), OutputError>
     file.sync_all()
         .map_err(error("cannot flush the temporary file to the disk"))?;
     std::fs::rename(temp, path).map_err(error("cannot rename the temporary file"))?;
+    super::job::record(path);
     // The rename is done and visible; syncing the directory only makes it survive a power
     // cut, and some file systems refuse fsync on a directory (EINVAL): not worth failing for.
     let dir = match path.parent() {

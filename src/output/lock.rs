@@ -198,6 +198,16 @@ fn is_same_file(file: &File, path: &Path) -> bool {
 #[derive(Debug, Default)]
 pub struct OutputDirs {
     held: Vec<DirLock>,
+    /// The held directories that are a job's ([`OutputDirs::claim_job`]), canonical.
+    jobs: Vec<PathBuf>,
+}
+
+impl Drop for OutputDirs {
+    fn drop(&mut self) {
+        for dir in &self.jobs {
+            super::job::end(dir);
+        }
+    }
 }
 
 impl OutputDirs {
@@ -231,6 +241,28 @@ impl OutputDirs {
         })?;
         self.held.push(lock);
         Ok(())
+    }
+
+    /// [`OutputDirs::claim`], and the directory becomes this job's: the files the previous job
+    /// wrote there are removed (their names returned), and the files written there from now
+    /// on are listed for the next ([`super::job`]).
+    pub fn claim_job(
+        &mut self,
+        dir: &Path,
+        flag: &'static str,
+    ) -> Result<Vec<String>, OutputError> {
+        self.claim(dir, flag)?;
+        let canonical = dir.canonicalize().map_err(|source| OutputError::Io {
+            path: dir.to_path_buf(),
+            context: "resolve the output directory",
+            source,
+        })?;
+        if self.jobs.contains(&canonical) {
+            return Ok(Vec::new());
+        }
+        let removed = super::job::begin(&canonical)?;
+        self.jobs.push(canonical);
+        Ok(removed)
     }
 
     /// Claims the directory `file` is written into (the current one for a bare name), after

@@ -11,12 +11,16 @@
 //!   log is written as `NAME.incomplete-<pid>` and renamed when finished (see
 //!   [`crate::log::writer`]): a name ending that way is a run that was cut off.
 //!
+//! - [`job`]: the files of one job. A `run` or `compare` that claims its output directory
+//!   ([`OutputDirs::claim_job`]) replaces the files the previous job listed there.
+//!
 //! Why both: the lock tells the user at once that two commands compete for a directory (an
 //! atomic rename alone would keep the files whole but silently keep the last run's); the
 //! atomic write keeps files whole where no lock reaches (two commands naming the same
 //! `--csv` file, a reader opening `metrics.json` while it is replaced).
 
 pub mod atomic;
+pub mod job;
 pub mod lock;
 
 pub use atomic::{incomplete_path, publish, temp_path, write_file};

@@ -48,6 +48,9 @@ pub struct Prepared {
     pub placement: Option<Placement>,
     /// What the URDF import noticed but accepted (one line each).
     pub arm_warnings: Vec<String>,
+    /// The files of the previous job in `out` that this one replaced (removed when it
+    /// claimed the directory: `crate::output::job`).
+    pub replaced: Vec<String>,
 }
 
 /// What a controller run needs besides the plant and the sinks.
@@ -203,11 +206,14 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
     let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
 
     // Before anything is written there: another run writing into `out` is refused here.
+    // The directory becomes this job's: the previous job's files there go.
     let mut outputs = OutputDirs::default();
-    outputs.claim(&out, "--out")?;
+    let replaced = outputs.claim_job(&out, "--out")?;
     let scene = emit::scene_from_file(&file, &model_text)?;
     if let Some(arm) = arm {
-        return prepare_arm(scenario, file, arm, process, path, scene, out, outputs);
+        let mut prepared = prepare_arm(scenario, file, arm, process, path, scene, out, outputs)?;
+        prepared.replaced = replaced;
+        return Ok(prepared);
     }
     // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
@@ -254,6 +260,7 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
         bridge: Bridge::Direct,
         placement: None,
         arm_warnings: Vec::new(),
+        replaced,
     })
 }
 
@@ -309,6 +316,7 @@ fn prepare_arm(
         bridge: Bridge::Direct,
         placement: arm.placement,
         arm_warnings: arm.arm.warnings,
+        replaced: Vec::new(),
     })
 }
 

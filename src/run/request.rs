@@ -287,6 +287,13 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         .unwrap_or_else(|| default_out(&scenario));
     let mut prepared = prepare_scenario(scenario, out)?;
     prepared.bridge = request.bridge;
+    if request.progress && !prepared.replaced.is_empty() {
+        eprintln!(
+            "millsim: {} holds this job's files only: replaced the previous job's {}",
+            prepared.out.display(),
+            prepared.replaced.join(", ")
+        );
+    }
     if request.progress {
         for warning in &prepared.arm_warnings {
             eprintln!("millsim: warning: {warning}");

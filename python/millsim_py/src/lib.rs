@@ -132,9 +132,18 @@ fn run<'py>(
             }
         };
     }
+    // A directory of its own: Python's runs never mix with the command line's outputs in
+    // `logs/<scenario name>` (docs/python.md).
+    if request.out.is_none() {
+        let scenario = millsim::run::resolve_scenario(&request).map_err(error)?;
+        request.out = Some(millsim::run::default_out(&scenario).join(PYTHON_OUT));
+    }
     let report = execute(&request).map_err(error)?;
     report_dict(py, &report)
 }
+
+/// The subdirectory of `logs/<scenario name>` where Python's runs go unless told.
+const PYTHON_OUT: &str = "python";
 
 /// A controller object's key, `python:MODULE:CLASS` of its type, as the command line
 /// names a class; the object must have `update`.

@@ -166,7 +166,9 @@ def run(
         directory; they are the keys ``robot.file``, ``robot.tool_link``, ``path.file``.
     log: the MCAP log of every step (None: no log).
     out: the output directory (``metrics.json``, the emitted MJCF); default
-        ``logs/<scenario name>`` in the checkout, as the CLI's.
+        ``logs/<scenario name>/python`` in the checkout: a directory of its own, apart from
+        the command line's ``logs/<scenario name>``. A run replaces the files an earlier run
+        wrote into its directory.
     every: keep every N-th step in the arrays (1: all).
     bridge: "direct" (Rust calls MuJoCo's C step) or "python" (``mujoco.mj_step1/2``).
 
