@@ -346,6 +346,17 @@ fn malformed_inputs_are_refused_by_name_in_one_line() {
 
     let f = |name: &str| format!("{ds}/{name}");
     let cases = vec![
+        // A scenario file is a scenario file, whatever the robot file's errors say.
+        case(
+            "scenario: missing",
+            &["run", "--scenario", &f("no-scenario.toml"), "--out", &out],
+            1,
+            &[
+                "cannot read scenario file",
+                &f("no-scenario.toml"),
+                "--scenario",
+            ],
+        ),
         // Robot files.
         case(
             "model: missing",

@@ -126,6 +126,7 @@ fn a_second_run_on_a_directory_in_use_is_refused_naming_the_first() {
     assert_eq!(
         names(&out),
         [
+            ".millsim-outputs",
             "idpd.mcap",
             "metrics.json",
             "table1_milling_robot.urdf",

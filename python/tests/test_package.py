@@ -98,6 +98,21 @@ def test_refusals_name_the_key(tmp_path):
         millsim.run(controller="pid", out=tmp_path)
 
 
+@pytest.mark.parametrize("overrides,words", [
+    ([("timing.duration_s", 1.0)], "overrides: expected a mapping of dotted scenario keys"),
+    ({1: 2.0}, "overrides: keys are dotted scenario keys (str), got 1"),
+    ({"timing.duration_s": "fast"},
+     "overrides['timing.duration_s']: expected a float, got string \"fast\""),
+    ({"timing.control_period_steps": 1.5},
+     "overrides['timing.control_period_steps']: expected an int, got floating point `1.5`"),
+])
+def test_a_wrong_override_type_is_a_type_error_in_python_words(tmp_path, overrides, words):
+    with pytest.raises(TypeError) as error:
+        millsim.run(overrides=overrides, out=tmp_path)
+    assert words in str(error.value), str(error.value)
+    assert "--set" not in str(error.value)
+
+
 def grid_spec(tmp_path: Path, periods: str,
               controllers: str = '"idpd", "idpd-hc"') -> Path:
     spec = tmp_path / "spec.toml"

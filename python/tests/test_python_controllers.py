@@ -174,3 +174,4 @@ def test_compare_runs_an_object_beside_the_built_ins_and_logs_it(tmp_path):
     theirs = dict(both.runs[key].metrics)
     assert worst_relative_difference(ours, theirs) <= 1e-9
     assert (tmp_path / "fig7.png").stat().st_size > 0
+

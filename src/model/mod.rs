@@ -217,6 +217,13 @@ pub enum ModelError {
         #[source]
         source: std::io::Error,
     },
+    /// A scenario file that cannot be read: said as what it is, with the fix.
+    #[error("cannot read scenario file {path}: {source} (--scenario takes a scenario TOML; the paper's is models/paper_scenario.toml)")]
+    ScenarioIo {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     // Fields that echo the user's text go through `one_line`: a message is one line even
     // when a name or a value in the file holds a line break.
     #[error("{path}: {}", one_line(.message))]

@@ -248,7 +248,7 @@ pub const MAX_STEPS: f64 = 1e8;
 impl Scenario {
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let path_text = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::ScenarioIo {
             path: path_text.clone(),
             source,
         })?;

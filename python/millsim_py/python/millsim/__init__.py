@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -66,7 +67,34 @@ def _settings(
             expected = "a str or os.PathLike" if len(types) > 1 else "a str"
             raise TypeError(f"{name}: expected {expected}, got {type(value).__name__} ({value!r})")
         settings[key] = os.fspath(value)
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise TypeError("overrides: expected a mapping of dotted scenario keys to values, such "
+                        f"as {{'timing.duration_s': 1.0}}, got {type(overrides).__name__}")
+    for key in overrides or {}:
+        if not isinstance(key, str):
+            raise TypeError(f"overrides: keys are dotted scenario keys (str), got {key!r}")
     return [f"{k}={_toml(v, k)}" for k, v in {**settings, **(overrides or {})}.items()]
+
+
+# serde's names of the scenario's value types, as Python names them.
+_PYTHON_TYPES = {"f64": "a float", "u32": "an int", "u64": "an int", "usize": "an int",
+                 "i64": "an int", "a boolean": "a bool", "a string": "a str",
+                 "a sequence": "a list"}
+_INVALID_TYPE = re.compile(r"with --set: `([^`]+)` = .*?: invalid type: (.+?), expected (.+)$")
+
+
+def _native_run(*args: Any) -> dict[str, Any]:
+    """``_native.run``, with a wrong type in ``overrides`` raised as Python's ``TypeError``
+    naming the key and the Python type it takes (the command line's words are ``--set``'s)."""
+    try:
+        return _native.run(*args)
+    except MillsimError as error:
+        found = _INVALID_TYPE.search(str(error))
+        if found is None:
+            raise
+        key, got, expected = found.groups()
+        expected = _PYTHON_TYPES.get(expected, expected)
+        raise TypeError(f"overrides[{key!r}]: expected {expected}, got {got}") from None
 
 
 def _path(p: str | os.PathLike[str] | None) -> str | None:
@@ -175,7 +203,7 @@ def run(
     Raises MillsimError on a refused scenario, a failure or a diverged run (the message
     names the step and the value).
     """
-    report = _native.run(
+    report = _native_run(
         _path(scenario), [controller], _settings(overrides, robot, tool_link, path),
         _path(out), _path(log),
         every, bridge, False, None,
@@ -208,7 +236,7 @@ def compare(
     """
     if plot is not None and not logs:
         raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
-    report = _native.run(
+    report = _native_run(
         _path(scenario), list(controllers), _settings(overrides, robot, tool_link, path),
         _path(out),
         "dir" if logs else None, every, bridge, True, _path(plot),
