@@ -305,3 +305,26 @@ fn a_directory_of_urdfs_gives_json_and_junit_rows_with_refusals() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--junit` works wherever `--json` does: the static cross-check and the twin of one model
+/// write the batch's JUnit report of that one file, its cases passing.
+#[test]
+fn junit_is_written_for_one_model_as_for_a_batch() {
+    let dir = scratch("twin", "junit-one");
+    for (args, cases) in [
+        (vec!["crosscheck", "--samples", "5"], 11),
+        (vec!["crosscheck", "--trajectory", "--steps", "300"], 2),
+    ] {
+        let junit = dir.join("one.xml");
+        let mut args = args.clone();
+        args.extend(["--junit", junit.to_str().unwrap()]);
+        let out = millsim(&args);
+        assert!(out.status.success(), "{}", text(&out));
+        let xml = std::fs::read_to_string(&junit).unwrap();
+        assert!(
+            xml.contains(&format!("tests=\"{cases}\" failures=\"0\" errors=\"0\"")),
+            "{args:?}: {xml}"
+        );
+        assert_eq!(xml.matches("<testcase ").count(), cases, "{xml}");
+    }
+}

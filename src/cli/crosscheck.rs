@@ -39,8 +39,9 @@ pub struct Args {
     /// Check every *.urdf below DIR (recursively) and print one summary table
     #[arg(long, value_name = "DIR")]
     urdf_dir: Option<PathBuf>,
-    /// With --urdf-dir: also write a JUnit XML report (one test case per file and quantity)
-    #[arg(long, value_name = "OUT", requires = "urdf_dir")]
+    /// Also write a JUnit XML report (one test case per file and quantity; one file without
+    /// --urdf-dir), wherever --json works
+    #[arg(long, value_name = "OUT")]
     junit: Option<PathBuf>,
     /// URDF link whose origin is the tool frame [default: the deepest link]
     #[arg(long, value_name = "LINK", requires = "urdf")]
@@ -140,6 +141,30 @@ pub fn run(args: Args) -> Result<(), Error> {
         let text = serde_json::to_string_pretty(&report)
             .map_err(|e| Error::Input(format!("cannot encode the report as JSON: {e}")))?;
         crate::output::write_file(out, (text + "\n").as_bytes())?;
+    }
+    if let Some(out) = &args.junit {
+        // The batch's report of one file: the same cases, the same XML.
+        let file = args
+            .urdf
+            .clone()
+            .or_else(|| args.model.clone())
+            .unwrap_or_else(|| PathBuf::from(crate::cli::DEFAULT_MODEL));
+        let result = batch::FileResult {
+            file: file.display().to_string(),
+            robot: report.robot.clone(),
+            degrees_of_freedom: Some(report.degrees_of_freedom),
+            verdict: if report.pass {
+                batch::Verdict::Pass
+            } else {
+                batch::Verdict::Fail
+            },
+            message: None,
+            references: references.iter().map(|r| r.name().to_string()).collect(),
+            refused: report.refused.clone(),
+            warnings: report.warnings.clone(),
+            report: Some(report.clone()),
+        };
+        crate::output::write_file(out, batch::junit_xml(&[result], args.tolerance).as_bytes())?;
     }
     if report.pass {
         Ok(())

@@ -55,6 +55,27 @@ pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
         },
     };
     print_report(&report);
+    if let Some(out) = args.junit {
+        // The batch's report of one file: the same cases, the same XML.
+        let file = args.urdf.or(args.model).map_or_else(
+            || "the paper's run".to_string(),
+            |p| p.display().to_string(),
+        );
+        let result = twin_batch::TwinFileResult {
+            file,
+            robot: report.robot.clone(),
+            degrees_of_freedom: None,
+            verdict: if report.pass {
+                twin_batch::TwinVerdict::Pass
+            } else {
+                twin_batch::TwinVerdict::Fail
+            },
+            message: None,
+            warnings: Vec::new(),
+            report: Some(report.clone()),
+        };
+        crate::output::write_file(out, twin_batch::junit_xml(&[result]).as_bytes())?;
+    }
     if let Some(out) = args.json {
         let text = serde_json::to_string_pretty(&report)
             .map_err(|e| Error::Usage(format!("cannot encode the twin report as JSON: {e}")))?;
