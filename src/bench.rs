@@ -390,8 +390,31 @@ pub fn parse_vmhwm_kib(status: &str) -> Option<u64> {
     })
 }
 
+/// Plain `bench` reports figures; `--check` fails when a target was missed.
+pub fn check_targets(check: bool, missed: usize) -> Result<(), crate::Error> {
+    println!();
+    match (check, missed) {
+        (false, _) => {
+            println!("figures only: `millsim bench --check` exits 1 when a target is missed ({missed} missed in this run)");
+            Ok(())
+        }
+        (true, 0) => Ok(()),
+        (true, _) => Err(crate::Error::CheckFailed(format!(
+            "bench --check: {missed} target(s) missed in this run (the lines ending in NO); the machine's speed drifts, so rerun before reading much into one"
+        ))),
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn check_fails_on_a_missed_target_and_plain_bench_never() {
+        assert!(super::check_targets(false, 3).is_ok());
+        assert!(super::check_targets(true, 0).is_ok());
+        let message = super::check_targets(true, 2).unwrap_err().to_string();
+        assert!(message.contains("2 target(s) missed"), "{message}");
+    }
+
     use super::*;
 
     #[test]

@@ -78,5 +78,28 @@ fn the_report_has_every_row_and_each_lockstep_row_its_paired_ratio() {
     ] {
         assert!(report.contains(target), "no '{target}' in:\n{report}");
     }
+    // The controller rows, each with its ratio to the built-in, and the two targets.
+    for (prefix, what) in [
+        ("(g) ", "built-in idpd"),
+        ("(g1)", "idpd in Python"),
+        ("(g2)", "C plug-in"),
+        ("(h0)", "Rust controller"),
+        ("(h1)", "in Python"),
+    ] {
+        let line = row(prefix, what);
+        let ratio: f64 = line
+            .split_whitespace()
+            .last()
+            .and_then(|r| r.parse().ok())
+            .unwrap_or_else(|| panic!("no ratio to (g) in: {line}"));
+        assert!(ratio.is_finite() && ratio > 0.0, "{line}");
+    }
+    for target in [
+        "the Python call's own cost, (h1) - (h0)",
+        "the C plug-in over the built-in, (g2) / (g)",
+        "figures only: `millsim bench --check` exits 1 when a target is missed",
+    ] {
+        assert!(report.contains(target), "no '{target}' in:\n{report}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

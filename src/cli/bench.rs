@@ -67,6 +67,9 @@ pub struct Args {
     /// against the built-in)
     #[arg(long)]
     controllers_only: bool,
+    /// Exit 1 when a target is missed (plain `bench` reports the figures and exits 0)
+    #[arg(long)]
+    check: bool,
     /// Run the lockstep once (direct bridge, everything on) for --steps steps and print the
     /// peak RSS: the child process of the memory rows
     #[arg(long, hide = true)]
@@ -529,13 +532,14 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     }
     if args.controllers_only {
         let mut plant = load_plant(&prepared, Bridge::Direct)?;
-        return super::bench_controllers::controller_rows(
+        let missed = super::bench_controllers::controller_rows(
             &prepared,
             &mut plant,
             steps,
             repeats,
             WARM_UP_STEPS,
-        );
+        )?;
+        return bench::check_targets(args.check, missed);
     }
 
     // (a), (b), (c): every row once per round, `repeats` rounds, so that whatever else the
@@ -755,7 +759,15 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         .iter()
         .find(|k| k.name == "rnea")
         .map_or(f64::NAN, |k| k.timing.wall.median_us);
-    let verdict = |ok: bool| if ok { "yes" } else { "NO" };
+    let missed = std::cell::Cell::new(0usize);
+    let verdict = |ok: bool| {
+        if ok {
+            "yes"
+        } else {
+            missed.set(missed.get() + 1);
+            "NO"
+        }
+    };
     let over_bare = direct_all.wall.median_us / bare.wall.median_us;
     let over_bare_cpu = direct_all.cpu.median_us / bare.cpu.median_us;
     let over_adjacent = direct_all_paired.map_or(f64::NAN, |p| p.median_us);
@@ -844,7 +856,15 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         );
     }
     let mut plant = load_plant(&prepared, Bridge::Direct)?;
-    super::bench_controllers::controller_rows(&prepared, &mut plant, steps, repeats, WARM_UP_STEPS)
+    let missed = missed.get()
+        + super::bench_controllers::controller_rows(
+            &prepared,
+            &mut plant,
+            steps,
+            repeats,
+            WARM_UP_STEPS,
+        )?;
+    bench::check_targets(args.check, missed)
 }
 
 fn print_kernels(kernels: &[KernelTiming], calls: usize) {

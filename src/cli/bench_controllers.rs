@@ -104,14 +104,14 @@ fn compile_c_idpd(out: &Path) -> Result<PathBuf, String> {
     Ok(library)
 }
 
-/// Times the controller rows and prints them.
+/// Times the controller rows and prints them; returns how many targets were missed.
 pub fn controller_rows(
     prepared: &Prepared,
     plant: &mut MujocoPlant,
     steps: usize,
     repeats: usize,
     warm_up: usize,
-) -> Result<(), Error> {
+) -> Result<usize, Error> {
     // `examples.python_controller` and `python/bench_hold_controller.py` import from the
     // checkout, wherever the bench is started.
     crate::control::python::prepend_python_path(Path::new(env!("CARGO_MANIFEST_DIR")))?;
@@ -185,8 +185,10 @@ pub fn controller_rows(
             .position(|(l, _)| l.starts_with(label))
             .map(|i| timed[i].cpu.median_us)
     };
+    let mut missed = 0;
     if let (Some(rust), Some(python)) = (cpu("(h0)"), cpu("(h1)")) {
         let overhead = (python - rust) * period;
+        missed += usize::from(overhead > 10.0);
         println!(
             "  the Python call's own cost, (h1) - (h0): {overhead:.2} µs CPU per control period (at most 10: {})",
             if overhead <= 10.0 { "yes" } else { "NO" }
@@ -194,10 +196,11 @@ pub fn controller_rows(
     }
     if let (Some(builtin), Some(c)) = (cpu("(g)"), cpu("(g2)")) {
         let ratio = c / builtin;
+        missed += usize::from(ratio > 1.1);
         println!(
             "  the C plug-in over the built-in, (g2) / (g): {ratio:.3} (at most 1.1: {})",
             if ratio <= 1.1 { "yes" } else { "NO" }
         );
     }
-    Ok(())
+    Ok(missed)
 }
