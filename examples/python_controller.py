@@ -65,7 +65,7 @@ class IdpdHc(Idpd):
 class Pd:
     """A plain PD with gravity compensation, ``U = G(q) + K_P e + K_D e'`` (joint units:
     the gains of the scenario times the diagonal of M at the start). Reports no load
-    estimate: the log holds NaN for it and says so."""
+    estimate: the log holds none and says so."""
 
     def reset(self, robot):
         self.robot = robot

@@ -80,7 +80,7 @@ int millsim_controller_update(void *controller, const millsim_robot *robot,
 void millsim_controller_destroy(void *controller);
 
 /* Optional: the generalized load Q_hat (n) the last update compensated, for the log and the
- * metrics. Without it the log holds NaN for the estimate and says so. Returns 0 when it
+ * metrics. Without it the log holds no estimate and says so. Returns 0 when it
  * wrote one. */
 int millsim_controller_load_estimate(void *controller, double *q_hat);
 

@@ -190,7 +190,8 @@ pub trait Controller {
         torque: &mut [f64],
     ) -> Result<(), ControlError>;
     /// The load estimate of the last update; `None` for a controller that does not report
-    /// one (the log then holds NaN for it and says so in its metadata).
+    /// one (the log then holds none and says so in its metadata; the metrics' wrench errors
+    /// are null).
     fn load_estimate(&self) -> Option<&LoadEstimate> {
         None
     }

@@ -189,7 +189,7 @@ pub fn run_controller_with(
             if !reports_estimate {
                 settings.metadata.insert(
                     "load_estimate".into(),
-                    "not reported by the controller: NaN in /step's estimated load and wrench"
+                    "not reported by the controller: /step holds no estimated load or wrench"
                         .into(),
                 );
             }
