@@ -56,7 +56,11 @@ fn search_the_current_directory(module: &str, class: &str) -> Result<PathBuf, Co
         message,
     };
     let cwd = std::env::current_dir().map_err(|e| failed(format!("the current directory: {e}")))?;
-    prepend_python_path(&cwd).map_err(|e| failed(e.to_string()))?;
+    // In this controller's name, not prepend_python_path's generic one.
+    prepend_python_path(&cwd).map_err(|e| match e {
+        ControlError::Failed { message, .. } => failed(message),
+        other => other,
+    })?;
     Ok(cwd)
 }
 

@@ -235,6 +235,7 @@ pub fn run(
             *value = -*value;
         }
         // 5. Sinks, then the step.
+        let estimate = controller.load_estimate();
         let record = StepRecord {
             step,
             time,
@@ -245,8 +246,8 @@ pub fn run(
             identified_coefficients: controller.identified_coefficients(),
             desired: &desired,
             torque: &torque,
-            estimate: controller.load_estimate().unwrap_or(&unreported),
-            estimate_reported: controller.load_estimate().is_some(),
+            estimate: estimate.unwrap_or(&unreported),
+            estimate_reported: estimate.is_some(),
             true_wrench: &true_wrench,
             true_load: &true_load,
             spindle_angle: setup.plant_cutting.spindle().angle_at(time),
