@@ -48,6 +48,7 @@ pub mod sensing;
 pub mod sinks;
 pub mod spatial;
 pub mod sweep;
+pub mod vibration;
 
 pub use error::Error;
 

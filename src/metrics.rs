@@ -52,6 +52,11 @@ pub struct RunMetrics {
     /// line).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path_lines: Option<Vec<PathLineErrors>>,
+    /// With a regenerative chip (`[process] regenerative = true`): what the tool tip's
+    /// vibration shows ([`crate::vibration`]). The run's alone: a log does not recompute it
+    /// (its `outcome` metadata carries the run's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chatter: Option<crate::vibration::ChatterMetrics>,
 }
 
 /// The tool position error while the path travelled one program line.
@@ -208,6 +213,7 @@ impl MetricsAccumulator {
             reconstruction_rel_error_max: self.reconstruction_max,
             effort_limits: None,
             path_lines: self.path_lines.finish(),
+            chatter: None,
         }
     }
 }

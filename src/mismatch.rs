@@ -11,13 +11,14 @@
 //!   plant's MJCF;
 //! - elastic joints ([`plant_elasticity`]): motor and link coupled by a torsional spring and
 //!   damper, the rotor inertia and the friction on the motor side, the actuator on the motor
-//!   (`crate::emit::mjcf::to_string_with_elastic_joints`).
+//!   (`crate::emit::mjcf::to_string_of_plant`).
 //!
 //! With the Euler integrator MuJoCo integrates joint damping implicitly, so `qacc` after a
 //! step is no longer the acceleration that moved the state: the plant then reports
 //! `(q'_{k+1} - q'_k) / h` instead (`crate::plant`), and ideal sensing stays exact.
 
 use crate::emit::mjcf::ElasticJoint;
+use crate::model::tool_mode::ToolMode;
 use crate::model::{ModelError, RigidInertia, RobotModel};
 use crate::scenario::{PerJoint, PlantSection};
 
@@ -38,6 +39,7 @@ pub fn is_nominal(plant: &PlantSection) -> bool {
         joint_spring_damping_nms_per_rad,
         // Not a mismatch: how the plant's motors saturate.
         torque_limits: _,
+        tool_modes,
     } = plant;
     mass_scale.is_none()
         && com_scale.is_none()
@@ -50,6 +52,7 @@ pub fn is_nominal(plant: &PlantSection) -> bool {
         && armature_kg_m2.is_none()
         && joint_stiffness_nm_per_rad.is_none()
         && joint_spring_damping_nms_per_rad.is_none()
+        && tool_modes.is_none()
 }
 
 /// The per-joint values of `key`, or `default` for every joint, checked with `ok` (`rule`
@@ -233,7 +236,55 @@ fn read(plant: &PlantSection, n: usize, origin: &str) -> Result<Mismatch, ModelE
 /// Checks the mismatch keys for a robot of `n` joints.
 pub fn validate(plant: &PlantSection, n: usize, origin: &str) -> Result<(), ModelError> {
     read(plant, n, origin)?;
+    plant_tool_modes(plant, origin)?;
     plant_elasticity(plant, n, origin).map(drop)
+}
+
+/// The tool's modes of `[plant] tool_modes` (empty when absent).
+pub fn plant_tool_modes(plant: &PlantSection, origin: &str) -> Result<Vec<ToolMode>, ModelError> {
+    let Some(texts) = &plant.tool_modes else {
+        return Ok(Vec::new());
+    };
+    let bad = |value: String, reason: String| ModelError::BadValue {
+        path: origin.to_string(),
+        key: "plant.tool_modes".into(),
+        value,
+        reason,
+    };
+    if texts.is_empty() {
+        return Err(bad(
+            "[]".into(),
+            "needs at least one mode \"DIRECTION:FN_HZ:ZETA:K_N_PER_M\" (e.g. \"feed:900:0.03:2e7\"), or no key for a rigid tool".into(),
+        ));
+    }
+    texts
+        .iter()
+        .map(|text| ToolMode::parse(text).map_err(|e| bad(text.clone(), e.detail)))
+        .collect()
+}
+
+/// The largest omega_n dt of a tool mode the plant steps: MuJoCo's Euler step (semi-implicit)
+/// shifts an oscillator's frequency by about (omega_n dt)^2 / 24, 0.4% at 0.3.
+pub const MAX_TOOL_MODE_STEP_RAD: f64 = 0.3;
+
+/// Refuses a tool mode too fast for the plant's step `dt` (s), naming the step it needs.
+pub fn check_tool_modes_step(modes: &[ToolMode], dt: f64, origin: &str) -> Result<(), ModelError> {
+    for mode in modes {
+        let phase = mode.natural_frequency() * dt;
+        if phase > MAX_TOOL_MODE_STEP_RAD {
+            return Err(ModelError::BadValue {
+                path: origin.to_string(),
+                key: "timing.plant_dt_s".into(),
+                value: dt.to_string(),
+                reason: format!(
+                    "is too long for the tool mode at {} Hz (omega_n dt = {phase:.3} > {MAX_TOOL_MODE_STEP_RAD}): set timing.plant_dt_s to at most {:.3e} s",
+                    mode.natural_frequency_hz,
+                    MAX_TOOL_MODE_STEP_RAD / mode.natural_frequency()
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The elastic joints of the plant, by dof (`None`: rigid). Empty when the scenario makes no

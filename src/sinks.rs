@@ -86,6 +86,56 @@ impl StepSink for ErrorSeriesSink {
     }
 }
 
+/// The tip's deviation after the transient, for [`crate::vibration`] (regenerative runs).
+pub struct VibrationSink {
+    pub record: crate::vibration::VibrationRecord,
+    transient_s: f64,
+}
+
+impl VibrationSink {
+    /// For the plant cutting with `cutting`, at plant step `plant_dt_s`.
+    pub fn new(cutting: &crate::cutting::CuttingModel, plant_dt_s: f64, transient_s: f64) -> Self {
+        let spindle = cutting.spindle();
+        Self {
+            record: crate::vibration::VibrationRecord {
+                plant_dt_s,
+                tooth_period_s: spindle.tooth_period(),
+                start_s: f64::NAN,
+                deviation_m: Vec::new(),
+                spindle_angle: Vec::new(),
+                finishing_angle: cutting.finishing_angle(),
+                pitch: std::f64::consts::TAU / spindle.teeth as f64,
+            },
+            transient_s,
+        }
+    }
+}
+
+impl StepSink for VibrationSink {
+    fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
+        let Some(deviation) = step.tip_deviation_in_feed else {
+            return Ok(());
+        };
+        if step.time < self.transient_s {
+            return Ok(());
+        }
+        let r = &mut self.record;
+        if r.deviation_m.len() == crate::vibration::MAX_SAMPLES {
+            // The oldest half goes: a run longer than the cap keeps its end.
+            let half = crate::vibration::MAX_SAMPLES / 2;
+            r.deviation_m.drain(..half);
+            r.spindle_angle.drain(..half);
+            r.start_s += half as f64 * r.plant_dt_s;
+        }
+        if r.deviation_m.is_empty() {
+            r.start_s = step.time;
+        }
+        r.deviation_m.push(deviation);
+        r.spindle_angle.push(step.spindle_angle);
+        Ok(())
+    }
+}
+
 /// A progress bar on stderr, updated every 1% of the run.
 pub struct ProgressSink {
     bar: indicatif::ProgressBar,

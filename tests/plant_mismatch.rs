@@ -272,12 +272,13 @@ fn elastic_joints_start_at_their_static_deflection_and_hold_under_gravity_torque
     let scene = emit::scene_from_file(&file, MODEL).unwrap();
     let elastic = millsim::mismatch::plant_elasticity(&section, 6, "test").unwrap();
     let robot = plant_model(&file.robot, &section, "test").unwrap();
-    let text = emit::mjcf::to_string_with_elastic_joints(
+    let text = emit::mjcf::to_string_of_plant(
         &robot,
         &scene,
         &EmitOptions::default(),
         "test",
         &elastic,
+        &[],
     )
     .unwrap();
     let dir = std::env::temp_dir().join(format!("millsim-mismatch-{}", std::process::id()));

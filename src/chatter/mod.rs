@@ -11,8 +11,11 @@
 //! - [`regenerative`]: the regenerative cutting force, chip by chip, and the tip's history.
 //! - [`time_domain`]: the modal tool as a MuJoCo plant under that force; the critical depth
 //!   by bisection on the growth of its vibration.
+//! - [`closed_loop`]: a scenario's robot with its controller, the regenerative chip in the
+//!   lockstep loop; the critical depth by bisection on whether the run chatters.
 //! - [`lobes`]: the critical depth at each spindle speed, by either method.
 
+pub mod closed_loop;
 pub mod cut;
 pub mod lobes;
 pub mod modal;
@@ -44,4 +47,13 @@ pub enum ChatterError {
         value: String,
         requirement: &'static str,
     },
+}
+
+impl From<crate::model::tool_mode::ToolModeError> for ChatterError {
+    fn from(e: crate::model::tool_mode::ToolModeError) -> Self {
+        ChatterError::Mode {
+            text: e.text,
+            detail: e.detail,
+        }
+    }
 }

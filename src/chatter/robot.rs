@@ -25,8 +25,11 @@ use std::path::Path;
 pub struct RobotCut {
     /// `None` when no joint of the plant is elastic: the linearised arm is then rigid.
     pub structure: Option<Structure>,
-    /// The elastic joints' names, in the structure's coordinate order.
+    /// The elastic joints' names, in the structure's coordinate order (the tool's modes
+    /// follow them).
     pub elastic_joints: Vec<String>,
+    /// The scenario's tool modes (`[plant] tool_modes`) in the structure.
+    pub tool_modes: usize,
     pub cut: StabilityCut,
     /// The scenario's spindle speed (v_c / (pi D)), rpm.
     pub spindle_rpm: f64,
@@ -100,7 +103,7 @@ pub fn robot_cut(path: &Path) -> Result<RobotCut, Error> {
             names[d] = body.joint.name.clone();
         }
     }
-    let structure = if chosen.is_empty() {
+    let arm = if chosen.is_empty() {
         None
     } else {
         let m = chosen.len();
@@ -128,12 +131,47 @@ pub fn robot_cut(path: &Path) -> Result<RobotCut, Error> {
             output,
         )?)
     };
+    let tool_modes =
+        crate::mismatch::plant_tool_modes(&prepared.scenario.plant, &path.display().to_string())?;
+    let tool = (!tool_modes.is_empty())
+        .then(|| tool_structure(&tool_modes, &tool_ref.world_from_tool.rotation, &feed_axes))
+        .transpose()?;
+    let structure = match (arm, tool) {
+        (Some(arm), Some(tool)) => Some(arm.in_series(&tool)?),
+        (arm, tool) => arm.or(tool),
+    };
     Ok(RobotCut {
         structure,
+        tool_modes: tool_modes.len(),
         elastic_joints: chosen.iter().map(|&j| names[j].clone()).collect(),
         cut,
         spindle_rpm,
         depth_m: process.axial_depth,
         start_pose: q0,
     })
+}
+
+/// The scenario's tool modes as a structure: each mode a coordinate along its tool-frame axis
+/// (x_E or y_E, as the plant's slide joints, `crate::emit::mjcf::write_tool_modes`), seen in
+/// the feed frame at the start, `r = R_WF^T R_WE u`.
+fn tool_structure(
+    modes: &[crate::model::tool_mode::ToolMode],
+    world_from_tool: &nalgebra::UnitQuaternion<f64>,
+    feed_axes: &nalgebra::Matrix3<f64>,
+) -> Result<Structure, Error> {
+    let tool = super::ModalTool::new(modes.to_vec()).map_err(|e| Error::Usage(e.to_string()))?;
+    let modal = tool.structure();
+    let output = DMatrix::from_fn(2, modes.len(), |row, i| {
+        let axis = match modes[i].direction {
+            crate::model::tool_mode::Direction::Feed => nalgebra::Vector3::x(),
+            crate::model::tool_mode::Direction::Normal => nalgebra::Vector3::y(),
+        };
+        feed_axes.column(row).dot(&(world_from_tool * axis))
+    });
+    Ok(Structure::new(
+        modal.mass.clone(),
+        modal.damping.clone(),
+        modal.stiffness.clone(),
+        output,
+    )?)
 }

@@ -35,7 +35,6 @@ use crate::plant::{Bridge, MujocoPlant, PlantError, DEFAULT_TOOL_SITE};
 use crate::spatial::Wrench;
 use nalgebra::{Complex, DMatrix, DVector, Vector2, Vector3};
 use std::f64::consts::TAU;
-use std::fmt::Write as _;
 
 /// Settings of the time-domain test.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,40 +100,28 @@ pub struct TimeBoundary {
 
 /// The MJCF of the modal tool: one slide joint per mode, chained, the tip site last.
 pub fn modal_mjcf(tool: &ModalTool, timestep: f64) -> String {
-    let mut xml = String::new();
-    let _ = writeln!(xml, "<mujoco model=\"modal_tool\">");
-    let _ = writeln!(
-        xml,
-        "  <option timestep=\"{timestep:e}\" gravity=\"0 0 0\" integrator=\"Euler\"/>"
-    );
-    let _ = writeln!(xml, "  <worldbody>");
-    for (i, mode) in tool.modes.iter().enumerate() {
-        let indent = "  ".repeat(i + 2);
-        let axis = match mode.direction {
-            Direction::Feed => "1 0 0",
-            Direction::Normal => "0 1 0",
-        };
-        let m = mode.modal_mass();
-        let c = 2.0 * mode.damping_ratio * mode.natural_frequency() * m;
-        let _ = writeln!(xml, "{indent}<body name=\"mode{i}\">");
-        let _ = writeln!(
-            xml,
-            "{indent}  <inertial pos=\"0 0 0\" mass=\"1e-9\" diaginertia=\"1e-15 1e-15 1e-15\"/>"
-        );
-        let _ = writeln!(
-            xml,
-            "{indent}  <joint name=\"mode{i}\" type=\"slide\" axis=\"{axis}\" stiffness=\"{:e}\" damping=\"{c:e}\" armature=\"{m:e}\"/>",
-            mode.stiffness_n_per_m
-        );
-    }
-    let tip_indent = "  ".repeat(tool.modes.len() + 2);
-    let _ = writeln!(xml, "{tip_indent}<site name=\"{DEFAULT_TOOL_SITE}\"/>");
-    for i in (0..tool.modes.len()).rev() {
-        let _ = writeln!(xml, "{}</body>", "  ".repeat(i + 2));
-    }
-    let _ = writeln!(xml, "  </worldbody>");
-    let _ = writeln!(xml, "</mujoco>");
-    xml
+    use crate::emit::xml::{Element, XmlWriter};
+    let mut w = XmlWriter::new();
+    let written = (|| -> Result<(), crate::emit::EmitError> {
+        w.open(Element::new("mujoco").attr("model", "modal_tool"))?;
+        w.empty(
+            Element::new("option")
+                .num("timestep", timestep)
+                .nums("gravity", &[0.0; 3])
+                .attr("integrator", "Euler"),
+        )?;
+        w.open(Element::new("worldbody"))?;
+        crate::emit::mjcf::write_tool_modes(&mut w, &nalgebra::Isometry3::identity(), &tool.modes)?;
+        w.empty(Element::new("site").attr("name", DEFAULT_TOOL_SITE))?;
+        for _ in &tool.modes {
+            w.close();
+        }
+        w.close();
+        w.close();
+        Ok(())
+    })();
+    written.expect("validated modes and a finite step write a valid MJCF");
+    w.finish()
 }
 
 /// The modal tool in MuJoCo.
@@ -460,7 +447,8 @@ mod tests {
         assert_eq!(xml.matches("type=\"slide\"").count(), 2);
         assert!(xml.contains("axis=\"1 0 0\"") && xml.contains("axis=\"0 1 0\""));
         let m = tool.modes[0].modal_mass();
-        assert!(xml.contains(&format!("armature=\"{m:e}\"")), "{xml}");
+        let written = crate::emit::xml::fmt_f64(m).unwrap();
+        assert!(xml.contains(&format!("armature=\"{written}\"")), "{xml}");
         assert!(xml.contains(DEFAULT_TOOL_SITE));
     }
 }

@@ -157,7 +157,7 @@ pub(super) fn lockstep_run(
     let written = match logger {
         Some(logger) => Some(logger.finish(RunEnd {
             outcome: outcome.label().to_string(),
-            detail: String::new(),
+            ..RunEnd::default()
         })?),
         None => None,
     };

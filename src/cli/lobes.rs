@@ -53,7 +53,9 @@ pub struct Args {
     /// Jacobian in the feed frame: docs/chatter.md), in series with the --mode modes if any.
     /// The cut's teeth, Kt = Ktc and Kn = Krc of the plant's cutting case, immersion B/D and
     /// milling come from the scenario unless given; the default speeds span half to twice
-    /// the scenario's, and its depth of cut is marked. zoa and sdm only.
+    /// the scenario's, and its depth of cut is marked. With --method time, the scenario's
+    /// plant itself (its elastic joints and `[plant] tool_modes` in MuJoCo) in the closed loop
+    /// with each of --controllers, the chip regenerative (docs/chatter.md).
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
 
@@ -125,6 +127,16 @@ pub struct Args {
     /// first method's points; every method's under "methods").
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+
+    /// time with --scenario: the controllers in the loop, comma-separated (each gives its own
+    /// lobes): idpd, idpd-hc, idpd-hc-plus, idpd-dob, idpd-rls.
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        default_value = "idpd"
+    )]
+    pub controllers: Vec<String>,
 
     /// Draw the lobes of every method to this file (.png or .svg).
     #[arg(long, value_name = "FILE")]
@@ -252,10 +264,10 @@ pub fn run(args: Args) -> Result<(), Error> {
             ))
         }
     };
-    if robot.is_some() && args.method.contains(&MethodName::Time) {
+    if robot.is_some() && args.method.contains(&MethodName::Time) && !args.modes.is_empty() {
         return Err(Error::Usage(
-            "--method time with --scenario: the robot in the closed loop is not built yet; \
-             use --method zoa,sdm (the linearised arm), or time on --mode modes alone"
+            "--method time with --scenario runs the scenario's own plant: put the tool modes \
+             in its [plant] tool_modes (\"feed:900:0.03:2e7\", ...) instead of --mode"
                 .into(),
         ));
     }
@@ -302,7 +314,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             args.time_tolerance
         )));
     }
-    let mut diagrams: Vec<(MethodName, LobeDiagram)> = Vec::new();
+    let mut diagrams: Vec<Diagram> = Vec::new();
     for method in &methods {
         let (name, lobe_method) = match method {
             MethodName::Zoa => ("zoa", LobeMethod::Zoa),
@@ -313,13 +325,23 @@ pub fn run(args: Args) -> Result<(), Error> {
                 },
             ),
             MethodName::Time => {
+                if let (Some(scenario), Some(_)) = (&args.scenario, &robot) {
+                    diagrams.extend(closed_loop_diagrams(
+                        scenario, &structure, &cut, &args, &search, &speeds,
+                    )?);
+                    continue;
+                }
                 let Some(tool) = &tool else {
                     return Err(Error::Usage("--method time needs --mode modes".into()));
                 };
                 let bar = progress_bar("time", speeds.len());
                 let diagram = time_diagram(tool, &cut, &args, &search, &speeds, &bar)?;
                 bar.finish_and_clear();
-                diagrams.push((*method, diagram));
+                diagrams.push(Diagram {
+                    method: *method,
+                    controller: None,
+                    diagram,
+                });
                 continue;
             }
         };
@@ -328,7 +350,11 @@ pub fn run(args: Args) -> Result<(), Error> {
             bar.inc(1)
         });
         bar.finish_and_clear();
-        diagrams.push((*method, diagram));
+        diagrams.push(Diagram {
+            method: *method,
+            controller: None,
+            diagram,
+        });
     }
     print_table(&diagrams);
     if let Some(path) = &args.json {
@@ -497,6 +523,105 @@ fn time_diagram(
     })
 }
 
+/// One line of the diagram: a method's lobes, or the closed loop's with one controller.
+struct Diagram {
+    method: MethodName,
+    controller: Option<String>,
+    diagram: LobeDiagram,
+}
+
+impl Diagram {
+    fn name(&self) -> String {
+        match &self.controller {
+            Some(c) => format!("{} ({c})", method_name(self.method)),
+            None => method_name(self.method).to_string(),
+        }
+    }
+}
+
+/// The closed loop's boundary per controller and speed ([`crate::chatter::closed_loop`]):
+/// the bisection starts at SDM's depth for the linearised arm (motors held), to
+/// `--time-tolerance`, up to `--max-depth-mm` or 20 times the scenario's depth.
+fn closed_loop_diagrams(
+    scenario: &std::path::Path,
+    structure: &Structure,
+    cut: &StabilityCut,
+    args: &Args,
+    search: &LobeSearch,
+    speeds: &[f64],
+) -> Result<Vec<Diagram>, Error> {
+    use crate::chatter::closed_loop::ClosedLoop;
+    use crate::chatter::lobes::LobePoint;
+    for name in &args.controllers {
+        crate::control::ControllerSpec::parse(name)?;
+    }
+    let mut closed_loop = ClosedLoop::new(scenario)?;
+    let (_, depth) = closed_loop.scenario_cut();
+    let top = search.max_depth_m.unwrap_or(20.0 * depth);
+    let system = ModalSystem::new(structure);
+    let guesses: Vec<f64> = speeds
+        .iter()
+        .map(|&rpm| {
+            sdm_point(
+                &system,
+                structure,
+                cut,
+                rpm,
+                args.intervals as usize,
+                top,
+                search,
+            )
+            .critical_depth_mm
+            .map_or(depth, |d| (d * 1e-3).min(top))
+        })
+        .collect();
+    let mut diagrams = Vec::new();
+    for name in &args.controllers {
+        let bar = progress_bar(name, speeds.len());
+        let mut points = Vec::new();
+        for (&rpm, &guess) in speeds.iter().zip(&guesses) {
+            let found = closed_loop.critical_depth(name, rpm, guess, top, args.time_tolerance)?;
+            points.push(match found {
+                Some(b) => {
+                    let tooth_hz = cut.teeth as f64 * rpm / 60.0;
+                    let frequency = b.at_critical.chatter_frequency_hz;
+                    // Flip: the chatter at an odd multiple of half the tooth frequency.
+                    let flip = frequency.is_some_and(|f| {
+                        let half = f / (0.5 * tooth_hz);
+                        let odd = half.round();
+                        odd % 2.0 == 1.0 && (half - odd).abs() < 0.02
+                    });
+                    LobePoint {
+                        rpm,
+                        critical_depth_mm: Some(b.critical_depth_m * 1e3),
+                        kind: Some(if flip {
+                            ChatterKind::Flip
+                        } else {
+                            ChatterKind::Hopf
+                        }),
+                        chatter_frequency_hz: frequency,
+                        spectral_radius: b.at_critical.growth_per_tooth,
+                    }
+                }
+                None => LobePoint::stable(rpm),
+            });
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        diagrams.push(Diagram {
+            method: MethodName::Time,
+            controller: Some(name.clone()),
+            diagram: LobeDiagram {
+                points,
+                convergence: None,
+                scan_top_m: Some(top),
+                zoa_floor_m: None,
+            },
+        });
+    }
+    Ok(diagrams)
+}
+
 fn progress_bar(label: &str, speeds: usize) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(speeds as u64);
     let style = indicatif::ProgressStyle::with_template(
@@ -518,9 +643,10 @@ fn kind_name(kind: Option<ChatterKind>) -> &'static str {
     }
 }
 
-fn print_table(diagrams: &[(MethodName, LobeDiagram)]) {
-    for (method, diagram) in diagrams {
-        let name = method_name(*method);
+fn print_table(diagrams: &[Diagram]) {
+    for d in diagrams {
+        let diagram = &d.diagram;
+        let name = d.name();
         println!("{name}: rpm, critical depth (mm), kind, chatter frequency (Hz)");
         for p in &diagram.points {
             match p.critical_depth_mm {
@@ -565,14 +691,16 @@ fn json_document(
     robot: Option<&RobotCut>,
     cut: &StabilityCut,
     args: &Args,
-    diagrams: &[(MethodName, LobeDiagram)],
+    diagrams: &[Diagram],
 ) -> serde_json::Value {
     let methods: Vec<serde_json::Value> = diagrams
         .iter()
-        .map(|(method, d)| {
+        .map(|entry| {
+            let d = &entry.diagram;
             serde_json::json!({
-                "method": method_name(*method),
-                "intervals": matches!(method, MethodName::Sdm).then_some(args.intervals),
+                "method": method_name(entry.method),
+                "controller": entry.controller,
+                "intervals": matches!(entry.method, MethodName::Sdm).then_some(args.intervals),
                 "points": d.points,
                 "convergence": d.convergence,
                 "scan_top_mm": d.scan_top_m.map(|t| t * 1e3),
@@ -581,12 +709,13 @@ fn json_document(
         })
         .collect();
     serde_json::json!({
-        "points": diagrams.first().map(|(_, d)| &d.points),
+        "points": diagrams.first().map(|d| &d.diagram.points),
         "methods": methods,
         "tool": tool,
         "robot": robot.map(|r| serde_json::json!({
             "scenario": args.scenario,
             "elastic_joints": r.elastic_joints,
+            "scenario_tool_modes": r.tool_modes,
             "start_pose_rad": r.start_pose,
             "natural_frequencies_hz": r.structure.as_ref().map(|s| s
                 .natural_frequencies
@@ -607,7 +736,7 @@ fn figure(
     structure: &Structure,
     cut: &StabilityCut,
     args: &Args,
-    diagrams: &[(MethodName, LobeDiagram)],
+    diagrams: &[Diagram],
 ) -> LobesFigure {
     let modes: Vec<String> = tool
         .map_or(&[][..], |t| &t.modes[..])
@@ -641,8 +770,9 @@ fn figure(
             ),
             match robot {
                 Some(r) => format!(
-                    "robot at the path's start, motors held ({} elastic joints); natural frequencies {} Hz",
+                    "robot at the path's start, motors held ({} elastic joints, {} tool modes); natural frequencies {} Hz",
                     r.elastic_joints.len(),
+                    r.tool_modes,
                     structure
                         .natural_frequencies
                         .iter()
@@ -664,9 +794,13 @@ fn figure(
         .collect(),
         lines: diagrams
             .iter()
-            .map(|(method, d)| LobeLine {
-                label: method_label(*method, args.intervals),
+            .map(|d| LobeLine {
+                label: match &d.controller {
+                    Some(c) => format!("closed loop with {c} (MuJoCo)"),
+                    None => method_label(d.method, args.intervals),
+                },
                 points: d
+                    .diagram
                     .points
                     .iter()
                     .map(|p| {

@@ -268,6 +268,30 @@ fn print_common(runs: &[&RunMetrics]) {
         m.reconstruction_rel_error_max
             .map_or("-".into(), |r| format!("{r:.2e}"))
     });
+    if runs.iter().all(|m| m.chatter.is_none()) {
+        return;
+    }
+    type Cell = fn(&crate::vibration::ChatterMetrics) -> String;
+    let rows: [(&str, Cell); 4] = [
+        ("chatter", |c| if c.chatter { "yes" } else { "no" }.into()),
+        ("chatter peak [Hz] / [mm]", |c| {
+            format!(
+                "{}/{:.1e}",
+                c.chatter_frequency_hz
+                    .map_or("-".into(), |f| format!("{f:.0}")),
+                c.chatter_amplitude_mm
+            )
+        }),
+        ("growth per tooth period", |c| {
+            c.growth_per_tooth.map_or("-".into(), |g| format!("{g:.4}"))
+        }),
+        ("surface error / waviness [mm]", |c| {
+            format!("{:.3}/{:.3}", c.surface_error_mm, c.surface_waviness_mm)
+        }),
+    ];
+    for (label, cell) in rows {
+        line(label, &|m| m.chatter.as_ref().map_or("-".into(), cell));
+    }
 }
 
 /// Wall-clock cost of the loop, logging included.
@@ -370,6 +394,9 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
         }
     }
     if let Some(plot) = &report.plot {
+        println!("wrote {}", plot.display());
+    }
+    for plot in &report.vibration_plots {
         println!("wrote {}", plot.display());
     }
     diverged_at_end(&report)

@@ -14,6 +14,10 @@
 //! Mz += (D/2) dFt
 //! ```
 //!
+//! With regeneration ([`regenerative_cutting_load`]) the chip also carries the tool's
+//! displacement since the previous tooth, `h += dx sin(phi_j) + dy cos(phi_j)`, and a slice
+//! with `h <= 0` cuts nothing.
+//!
 //! A straight-flute tool (k_beta = 0) is evaluated with one slice of height a, which is exact.
 //! Cost: one `rem_euclid`, Z * N additions and comparisons, and one `sin_cos` per run of
 //! consecutive slices in cut (the rest follow by rotation); no allocation.
@@ -47,8 +51,41 @@ pub fn cutting_load(
     coefficients: &CuttingCoefficients,
     spindle_angle: f64,
 ) -> CuttingLoad {
-    let k = coefficients;
     let c = cutter.spec.feed_per_tooth;
+    // h = c sin(phi): never negative in the engaged arc, so every slice in it cuts.
+    load_with_chip(cutter, coefficients, spindle_angle, |sin, _| Some(c * sin))
+}
+
+/// The load with a regenerative chip: the tool has moved by `delta = (dx, dy)` (m, feed frame)
+/// against where it was when the previous tooth passed (one tooth period ago), so each slice's
+/// chip is `h = c sin(phi) + dx sin(phi) + dy cos(phi)`, and a slice whose chip is not
+/// positive (out of the material, or left by the vibration) cuts nothing, edge forces
+/// included. The tool is taken as translating rigidly along its flutes (no tilt). With
+/// `delta = 0` this is [`cutting_load`] but for slices at exactly `h = 0`.
+pub fn regenerative_cutting_load(
+    cutter: &Cutter,
+    coefficients: &CuttingCoefficients,
+    spindle_angle: f64,
+    delta: [f64; 2],
+) -> CuttingLoad {
+    let c = cutter.spec.feed_per_tooth;
+    let [dx, dy] = delta;
+    load_with_chip(cutter, coefficients, spindle_angle, |sin, cos| {
+        let h = c * sin + dx * sin + dy * cos;
+        (h > 0.0).then_some(h)
+    })
+}
+
+/// The sum over teeth and slices in the engaged arc, each slice's chip from `chip(sin(phi),
+/// cos(phi))` (`None`: the slice cuts nothing).
+#[inline(always)]
+fn load_with_chip(
+    cutter: &Cutter,
+    coefficients: &CuttingCoefficients,
+    spindle_angle: f64,
+    chip: impl Fn(f64, f64) -> Option<f64>,
+) -> CuttingLoad {
+    let k = coefficients;
     let dz = cutter.slice_height;
     let step = cutter.slice_lag;
     let base = spindle_angle.rem_euclid(TAU);
@@ -74,14 +111,15 @@ pub fn cutting_load(
             let mut cos = cos_first * cos_lag + sin_first * sin_lag;
             let (sin_step, cos_step) = cutter.slice_lag_trig.get(1).copied().unwrap_or((0.0, 1.0));
             for _ in start..end {
-                let h = c * sin; // chip thickness h = c sin(phi)
-                let d_ft = (k.ktc * h + k.kte) * dz; // dFt = (Ktc h + Kte) dz
-                let d_fr = (k.krc * h + k.kre) * dz; // dFr = (Krc h + Kre) dz
-                let d_fa = (k.kac * h + k.kae) * dz; // dFa = (Kac h + Kae) dz
-                load.fx += -d_ft * cos - d_fr * sin;
-                load.fy += d_ft * sin - d_fr * cos;
-                load.fz += d_fa;
-                tangential_sum += d_ft;
+                if let Some(h) = chip(sin, cos) {
+                    let d_ft = (k.ktc * h + k.kte) * dz; // dFt = (Ktc h + Kte) dz
+                    let d_fr = (k.krc * h + k.kre) * dz; // dFr = (Krc h + Kre) dz
+                    let d_fa = (k.kac * h + k.kae) * dz; // dFa = (Kac h + Kae) dz
+                    load.fx += -d_ft * cos - d_fr * sin;
+                    load.fy += d_ft * sin - d_fr * cos;
+                    load.fz += d_fa;
+                    tangential_sum += d_ft;
+                }
                 (sin, cos) = (
                     sin * cos_step - cos * sin_step,
                     cos * cos_step + sin * sin_step,

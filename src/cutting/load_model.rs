@@ -9,7 +9,7 @@
 //! width and axial depth of the process).
 
 use super::engagement::Cutter;
-use super::force::{cutting_load, CuttingLoad};
+use super::force::{cutting_load, regenerative_cutting_load, CuttingLoad};
 use super::timing::SpindleTiming;
 use super::wrench::wrench_about_tip;
 use super::ProcessError;
@@ -96,6 +96,33 @@ impl CuttingModel {
     /// tool tip, world axes, for the feed frame's orientation `world_from_feed` (R_WF).
     pub fn wrench_on_tool(&self, time: f64, world_from_feed: &UnitQuaternion<f64>) -> Wrench {
         wrench_about_tip(world_from_feed, &self.load_at(time))
+    }
+
+    /// [`Self::wrench_on_tool`] with the regenerative chip of a tool displaced by `delta`
+    /// (m, feed frame x and y) since the previous tooth
+    /// ([`super::force::regenerative_cutting_load`]).
+    pub fn regenerative_wrench_on_tool(
+        &self,
+        time: f64,
+        world_from_feed: &UnitQuaternion<f64>,
+        delta: [f64; 2],
+    ) -> Wrench {
+        let load = regenerative_cutting_load(
+            &self.cutter,
+            &self.coefficients,
+            self.spindle.angle_at(time),
+            delta,
+        );
+        wrench_about_tip(world_from_feed, &load)
+    }
+
+    /// The angle at which a tooth finishes the surface, rad: the exit in down milling (the
+    /// tooth leaves along the finished wall), the entry in up milling.
+    pub fn finishing_angle(&self) -> f64 {
+        match self.cutter.spec().mode {
+            crate::model::process::MillingMode::Down => self.cutter.exit_angle(),
+            crate::model::process::MillingMode::Up => self.cutter.entry_angle(),
+        }
     }
 }
 

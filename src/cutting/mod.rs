@@ -84,6 +84,7 @@ pub mod average;
 pub mod engagement;
 pub mod force;
 pub mod load_model;
+pub mod regeneration;
 pub mod timing;
 pub mod wrench;
 
@@ -91,6 +92,7 @@ pub use average::{average_load, AverageInputs};
 pub use engagement::{immersion_angles, Cutter};
 pub use force::{cutting_load, CuttingLoad};
 pub use load_model::CuttingModel;
+pub use regeneration::Regeneration;
 pub use timing::SpindleTiming;
 
 /// Errors of the process model: parameters given in code (not through the model file,

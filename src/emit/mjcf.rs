@@ -21,6 +21,7 @@ use super::xml::{Element, XmlWriter};
 use super::{
     check_model_and_scene, children_of, emitted_frame_name, EmitError, EmitOptions, Scene,
 };
+use crate::model::tool_mode::{Direction, ToolMode};
 use crate::model::{JointKind, RobotModel};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -55,6 +56,15 @@ pub const MOTOR_SUFFIX: &str = "_motor";
 const MOTOR_BODY_MASS_KG: f64 = 1e-6;
 const MOTOR_BODY_INERTIA_KG_M2: f64 = 1e-9;
 
+/// Prefix of the body and the slide joint of each tool mode in a plant
+/// (`tool_mode_1`, `tool_mode_2`, ...).
+pub const TOOL_MODE_PREFIX: &str = "tool_mode_";
+/// Mass of a tool mode's body: MuJoCo refuses a moving body without mass; the modal mass is
+/// the slide joint's armature, so the body carries next to nothing (1e-9 kg against modal
+/// masses of 0.01..10 kg).
+const TOOL_MODE_BODY_MASS_KG: f64 = 1e-9;
+const TOOL_MODE_BODY_INERTIA_KG_M2: f64 = 1e-15;
+
 /// MJCF of `model` with `scene`. `source` names the model file in the header comment.
 pub fn to_string(
     model: &RobotModel,
@@ -62,7 +72,7 @@ pub fn to_string(
     options: &EmitOptions,
     source: &str,
 ) -> Result<String, EmitError> {
-    to_string_with_elastic_joints(model, scene, options, source, &[])
+    to_string_of_plant(model, scene, options, source, &[], &[])
 }
 
 /// [`to_string`] with the joints of `elastic` (indexed by dof; `None` or missing: rigid)
@@ -71,12 +81,16 @@ pub fn to_string(
 /// and the gear's friction) driven by the actuator, and the link body on the same frame with
 /// the hinge `<joint>` measuring the spring's deflection (`stiffness`, spring `damping`,
 /// `springref` 0, unlimited). The link's angle is the sum of the two.
-pub fn to_string_with_elastic_joints(
+///
+/// Each of `tool_modes` is a body between the tool's link and the tool tip
+/// ([`write_tool_modes`]): the tip site and the tool's geoms move with the modes.
+pub fn to_string_of_plant(
     model: &RobotModel,
     scene: &Scene,
     options: &EmitOptions,
     source: &str,
     elastic: &[Option<ElasticJoint>],
+    tool_modes: &[ToolMode],
 ) -> Result<String, EmitError> {
     check_model_and_scene(model, scene)?;
     if !(options.timestep_s.is_finite() && options.timestep_s > 0.0) {
@@ -119,7 +133,11 @@ pub fn to_string_with_elastic_joints(
         write_box(&mut w, b)?;
     }
     let children = children_of(model);
-    let joints = Joints { model, elastic };
+    let joints = Joints {
+        model,
+        elastic,
+        tool_modes,
+    };
     for root in (0..model.bodies.len()).filter(|&i| model.bodies[i].parent.is_none()) {
         write_body(&mut w, &joints, scene, &children, root)?;
     }
@@ -152,10 +170,11 @@ fn with_pose(element: Element, pose: &Isometry3<f64>) -> Element {
         .nums("quat", &[q.w, q.i, q.j, q.k])
 }
 
-/// The model and which of its joints are elastic.
+/// The model, which of its joints are elastic, and the tool's modes.
 struct Joints<'a> {
     model: &'a RobotModel,
     elastic: &'a [Option<ElasticJoint>],
+    tool_modes: &'a [ToolMode],
 }
 
 impl Joints<'_> {
@@ -243,10 +262,19 @@ fn write_body(
         } else {
             (FRAME_SITE_GROUP, FRAME_SITE_RADIUS_M, RGBA_FRAME)
         };
+        // With tool modes, the tip and the tool's geoms sit in the last mode's body, on the
+        // tool frame.
+        let modes = if is_tool { joints.tool_modes } else { &[] };
+        write_tool_modes(w, &frame.body_from_frame, modes)?;
+        let site_pose = if modes.is_empty() {
+            frame.body_from_frame
+        } else {
+            Isometry3::identity()
+        };
         w.empty(
             with_pose(
                 Element::new("site").attr("name", emitted_frame_name(model, frame_index)),
-                &frame.body_from_frame,
+                &site_pose,
             )
             .attr("type", "sphere")
             .num("size", radius)
@@ -255,8 +283,11 @@ fn write_body(
         )?;
         if is_tool {
             if let Some(tool) = &scene.tool {
-                write_tool(w, &frame.body_from_frame, tool)?;
+                write_tool(w, &site_pose, tool)?;
             }
+        }
+        for _ in modes {
+            w.close();
         }
     }
     for b in scene.boxes.iter().filter(|b| b.body == Some(index)) {
@@ -268,6 +299,60 @@ fn write_body(
     w.close();
     if elastic.is_some() {
         w.close(); // the motor-side body
+    }
+    Ok(())
+}
+
+/// Opens one body per tool mode, nested, the first at `parent_from_tool` and the others on
+/// it: each with a slide joint along the tool frame's x (feed) or y (normal), its spring (k,
+/// `springref` 0), damper (c = 2 zeta omega_n m) and the modal mass m = k / omega_n^2 as
+/// armature, so each mode is a mass-spring-damper of its own and the tip moves by the sum of
+/// its direction's coordinates (unit mode shapes). What this leaves out: the modal masses'
+/// inertial reaction on the arm (the armature belongs to the joint's coordinate alone), which
+/// is m q'' against the arm's load of the same force. The caller closes the bodies.
+pub fn write_tool_modes(
+    w: &mut XmlWriter,
+    parent_from_tool: &Isometry3<f64>,
+    modes: &[ToolMode],
+) -> Result<(), EmitError> {
+    for (i, mode) in modes.iter().enumerate() {
+        let name = format!("{TOOL_MODE_PREFIX}{}", i + 1);
+        let pose = if i == 0 {
+            *parent_from_tool
+        } else {
+            Isometry3::identity()
+        };
+        w.open(with_pose(
+            Element::new("body").attr("name", name.as_str()),
+            &pose,
+        ))?;
+        w.empty(
+            Element::new("inertial")
+                .nums("pos", &[0.0, 0.0, 0.0])
+                .num("mass", TOOL_MODE_BODY_MASS_KG)
+                .nums("diaginertia", &[TOOL_MODE_BODY_INERTIA_KG_M2; 3]),
+        )?;
+        let axis = match mode.direction {
+            Direction::Feed => [1.0, 0.0, 0.0],
+            Direction::Normal => [0.0, 1.0, 0.0],
+        };
+        let mass = mode.modal_mass();
+        w.empty(
+            Element::new("joint")
+                .of(format!("tool mode {}", i + 1))
+                .attr("name", name.as_str())
+                .attr("type", "slide")
+                .nums("axis", &axis)
+                .attr("limited", "false")
+                .attr("actuatorfrclimited", "false")
+                .num("stiffness", mode.stiffness_n_per_m)
+                .num("springref", 0.0)
+                .num(
+                    "damping",
+                    2.0 * mode.damping_ratio * mode.natural_frequency() * mass,
+                )
+                .num("armature", mass),
+        )?;
     }
     Ok(())
 }

@@ -1,12 +1,16 @@
 //! The plant's coordinates against the model's joints.
 //!
 //! A rigid plant has the model's joints, in the model's order: its q is the joints' q. A
-//! plant with elastic joints (`crate::emit::mjcf::to_string_with_elastic_joints`) has, for
+//! plant with elastic joints (`crate::emit::mjcf::to_string_of_plant`) has, for
 //! such a joint, a motor coordinate `theta` (`<joint>_motor`, driven by the actuator) and a
 //! deflection `delta` (`<joint>`, the spring): the link's angle is `q = theta + delta`, and
 //! the encoder, on the motor side, reads `theta`. A generalized force of a wrench on the
 //! tool acts on both coordinates alike (the link moves with either), so the joint's load is
 //! the deflection coordinate's.
+//!
+//! A plant with tool modes (`[plant] tool_modes`) has one slide joint per mode between the
+//! tool's link and the tip (`tool_mode_1`, ...): no joint of the model, moved by the cutting
+//! wrench only; the tool pose the plant reports is the tip's, on the modes.
 
 use crate::model::RobotModel;
 use crate::plant::{MujocoPlant, PlantSensors, ToolPoint};
@@ -47,7 +51,11 @@ impl PlantCoordinates {
             )));
         }
         let plant_dofs = theirs.len();
-        let accounted = link.len() + motor.iter().flatten().count();
+        let tool_modes = theirs
+            .iter()
+            .filter(|t| t.starts_with(crate::emit::mjcf::TOOL_MODE_PREFIX))
+            .count();
+        let accounted = link.len() + motor.iter().flatten().count() + tool_modes;
         let ordered = link.windows(2).all(|w| w[0] < w[1]);
         if accounted != plant_dofs || !ordered {
             return Err(layout_error());
@@ -62,12 +70,13 @@ impl PlantCoordinates {
         })
     }
 
+    /// True when the plant's dofs are the model's joints (no elastic joint, no tool mode).
     pub fn is_rigid(&self) -> bool {
         self.identity
     }
 
-    /// The plant's state for the joints' state `(q, q')`: motors at the link angles and
-    /// springs at rest, or, with `static_deflection`, each spring deflected by its value.
+    /// The plant's state for the joints' state `(q, q')`: motors at the link angles, tool
+    /// modes and springs at rest, or, with `static_deflection`, each spring deflected by its value.
     pub fn plant_state(
         &self,
         q: &[f64],

@@ -7,7 +7,9 @@
 //! 2. the reference from the path: q_d, q'_d, q''_d and the desired tool pose;
 //! 3. the controller's U (every `control_period_steps` plant steps; held in between);
 //! 4. the plant's inputs: U through the motors, and the true cutting wrench at the tool tip
-//!    (the process's coefficients, the plant's actual tool pose, the spindle angle);
+//!    (the process's coefficients, the plant's actual tool pose, the spindle angle; with a
+//!    regenerative chip, the tip's deviation from the path now against one tooth period ago,
+//!    [`crate::cutting::Regeneration`]);
 //! 5. the step; then every sink (metrics, plots, logs) sees the step's record.
 //!
 //! The controller only ever sees [`Measurement`]s; the metrics and the tool pose use the
@@ -19,7 +21,7 @@
 pub mod coordinates;
 
 use crate::control::{Controller, Desired, LastStep, LoadEstimate, Measurement};
-use crate::cutting::CuttingModel;
+use crate::cutting::{CuttingModel, Regeneration};
 use crate::model::RobotModel;
 use crate::path::{JointReference, PlannedPath};
 use crate::plant::{MujocoPlant, PlantError};
@@ -43,6 +45,10 @@ pub struct RunSetup<'a> {
     /// rigid); empty for a rigid plant. The run starts with every spring at its static
     /// deflection.
     pub joint_stiffness: &'a [f64],
+    /// The chip regenerates (`[process] regenerative = true`).
+    pub regenerative: bool,
+    /// The plant's step, s (the regeneration's delay in steps).
+    pub plant_dt_s: f64,
 }
 
 /// Everything one step produced, for the sinks.
@@ -74,6 +80,9 @@ pub struct StepRecord<'a> {
     pub reconstruction_rel_error: Option<f64>,
     /// The part program's line being travelled (`None` on the spiral).
     pub line: Option<u32>,
+    /// With a regenerative chip: the tip's deviation from the path in the feed frame (x, y),
+    /// m, what chatter shows in.
+    pub tip_deviation_in_feed: Option<[f64; 2]>,
 }
 
 /// A consumer of step records (metrics, plot series, the MCAP log, a progress bar).
@@ -159,6 +168,12 @@ pub fn run(
         std::collections::VecDeque::with_capacity(delay + 1);
     let (mut q, mut qd, mut qdd_last) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let period = setup.control_period_steps.max(1) as usize;
+    let mut regeneration = setup.regenerative.then(|| {
+        Regeneration::new(
+            setup.plant_cutting.spindle().tooth_period(),
+            setup.plant_dt_s,
+        )
+    });
 
     for step in 0..setup.steps {
         if interrupt.load(Ordering::Relaxed) {
@@ -222,12 +237,23 @@ pub fn run(
         }
         // 4. The plant's inputs: the true wrench at the actual tool pose, its feed frame
         //    turned from the actual tool frame as the path prescribes.
-        let true_wrench = if tool_reference.cutting {
-            setup
-                .plant_cutting
-                .wrench_on_tool(time, &(tool_actual.rotation * feed_in_tool))
-        } else {
-            Wrench::default()
+        let world_from_feed = tool_actual.rotation * feed_in_tool;
+        let mut tip_deviation_in_feed = None;
+        let regenerative_delta = regeneration.as_mut().map(|r| {
+            let deviation =
+                tool_actual.translation.vector - tool_reference.world_from_tool.translation.vector;
+            let in_feed = world_from_feed.inverse_transform_vector(&deviation);
+            tip_deviation_in_feed = Some([in_feed.x, in_feed.y]);
+            r.advance(deviation, &world_from_feed)
+        });
+        let true_wrench = match (tool_reference.cutting, regenerative_delta) {
+            (false, _) => Wrench::default(),
+            (true, None) => setup.plant_cutting.wrench_on_tool(time, &world_from_feed),
+            (true, Some(delta)) => {
+                setup
+                    .plant_cutting
+                    .regenerative_wrench_on_tool(time, &world_from_feed, delta)
+            }
         };
         // Q = -J_E^T W as the plant applies it: MuJoCo's joint axes at this step's state.
         coordinates.tool_wrench_generalized_force(plant, &true_wrench, &mut true_load)?;
@@ -255,6 +281,7 @@ pub fn run(
             tool_desired: &tool_reference.world_from_tool,
             reconstruction_rel_error,
             line: tool_reference.line,
+            tip_deviation_in_feed,
         };
         for sink in sinks.iter_mut() {
             sink.record(&record)?;

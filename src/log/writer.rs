@@ -192,11 +192,13 @@ pub struct LogAttachment {
 }
 
 /// How the run ended, as the log records it.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct RunEnd {
     /// "completed", "interrupted", "diverged" or "error".
     pub outcome: String,
     pub detail: String,
+    /// Further keys of the `outcome` metadata (`chatter`: the run's chatter metrics as JSON).
+    pub summary: BTreeMap<String, String>,
 }
 
 /// A finished log file.
@@ -549,6 +551,7 @@ impl Drop for McapLog {
             let _ = self.finish_with(RunEnd {
                 outcome: "error".into(),
                 detail: "the run stopped before its log was finished".into(),
+                ..RunEnd::default()
             });
         }
     }
@@ -968,6 +971,7 @@ impl Encoder {
                     break RunEnd {
                         outcome: "error".into(),
                         detail: "the run's log sink went away without finishing the log".into(),
+                        ..RunEnd::default()
                     }
                 }
             }
@@ -1130,12 +1134,15 @@ impl Encoder {
             SEQ_STATUS,
             log_time_ns(self.last_time),
         )?;
-        let metadata = BTreeMap::from([
+        let mut metadata = BTreeMap::from([
             ("outcome".to_string(), end.outcome.clone()),
             ("detail".to_string(), end.detail.clone()),
             ("steps_logged".to_string(), self.steps.to_string()),
             ("last_time_s".to_string(), self.last_time.to_string()),
         ]);
+        for (key, value) in &end.summary {
+            metadata.entry(key.clone()).or_insert_with(|| value.clone());
+        }
         // Finishes the open chunk, which holds the last steps and `/run/status`.
         let chunk_end = self.complete_end.load(Ordering::Relaxed);
         self.writer
@@ -1283,7 +1290,7 @@ pub(super) mod tests {
         encoder
             .write_end(&RunEnd {
                 outcome: "completed".into(),
-                detail: String::new(),
+                ..RunEnd::default()
             })
             .unwrap();
         encoder.writer.finish().unwrap();

@@ -19,6 +19,7 @@
 pub mod inertia;
 pub mod process;
 pub mod robot_file;
+pub mod tool_mode;
 pub mod urdf_arm;
 pub mod urdf_import;
 pub mod urdf_text;

@@ -6,6 +6,8 @@
 //!   (convergence and after the transient), in the manner of Fig. 7 of the seed paper.
 //! - [`path_plot`]: the tool path on the workpiece (top view) and the joint reference q_d(t).
 //! - [`twin_plot`]: the trajectory twin's differences and bounds over time.
+//! - [`lobes_plot`]: stability lobes, critical depth against spindle speed.
+//! - [`vibration_plot`]: a regenerative run's tip vibration and its spectrum.
 //! - [`plot_common`]: fonts, tick labels and axis ranges shared by the plots.
 
 pub mod forces_plot;
@@ -15,6 +17,7 @@ pub mod path_plot;
 pub mod plot_common;
 pub mod sweep_plot;
 pub mod twin_plot;
+pub mod vibration_plot;
 
 /// Errors of writing a report file.
 #[derive(Debug, thiserror::Error)]

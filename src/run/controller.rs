@@ -11,7 +11,7 @@ use crate::log::{
 use crate::metrics::{RunHeader, RunMetrics};
 use crate::plant::MujocoPlant;
 use crate::scenario::Scenario;
-use crate::sinks::{EffortLimitSink, MetricsSink, ProgressSink};
+use crate::sinks::{EffortLimitSink, MetricsSink, ProgressSink, VibrationSink};
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -32,6 +32,8 @@ pub struct Finished {
     /// With a log of one step in N (N > 1): the metrics of the logged steps only, what the
     /// log reproduces.
     pub logged_metrics: Option<RunMetrics>,
+    /// With a regenerative chip: the tip's deviation after the transient (the vibration plot).
+    pub vibration: Option<crate::vibration::VibrationRecord>,
 }
 
 /// How a run's log is written: `--log-compression`, `--log-every`, `--log-fields`.
@@ -180,6 +182,9 @@ pub fn run_controller_with(
     let mut metrics = MetricsSink::new(model.dof_count(), s.timing.transient_s);
     let mut progress = options.progress.then(|| ProgressSink::new(name, steps));
     let mut effort = EffortLimitSink::new(model);
+    let mut vibration = s
+        .regenerative()
+        .then(|| VibrationSink::new(&plant_cutting, s.timing.plant_dt_s, s.timing.transient_s));
     let mut series = options
         .series_every
         .map(|every| SeriesSink::every(model.dof_count(), steps, every));
@@ -215,6 +220,9 @@ pub fn run_controller_with(
         if let Some(effort) = effort.as_mut() {
             sinks.push(effort);
         }
+        if let Some(vibration) = vibration.as_mut() {
+            sinks.push(vibration);
+        }
         if let Some(series) = series.as_mut() {
             sinks.push(series);
         }
@@ -236,24 +244,35 @@ pub fn run_controller_with(
     if let Some(progress) = &progress {
         progress.finish();
     }
-    let end = match &result {
+    let chatter = vibration.as_ref().map(|v| v.record.metrics());
+    let mut end = match &result {
         Ok(Outcome::Completed) => RunEnd {
             outcome: "completed".into(),
             detail: String::new(),
+            ..RunEnd::default()
         },
         Ok(Outcome::Interrupted { step }) => RunEnd {
             outcome: "interrupted".into(),
             detail: format!("stopped by a signal before step {step}"),
+            ..RunEnd::default()
         },
         Ok(Outcome::Diverged { step, time, detail }) => RunEnd {
             outcome: "diverged".into(),
             detail: format!("at step {step} (t = {time} s): {detail}"),
+            ..RunEnd::default()
         },
         Err(e) => RunEnd {
             outcome: "error".into(),
             detail: e.to_string(),
+            ..RunEnd::default()
         },
     };
+    if let Some(chatter) = &chatter {
+        end.summary.insert(
+            "chatter".into(),
+            serde_json::to_string(chatter).unwrap_or_default(),
+        );
+    }
     // The log is finished first, whatever happened; the run's own error wins over the log's.
     let written = logger.map(|l| l.finish(end)).transpose();
     let loop_wall_s = started.elapsed().as_secs_f64();
@@ -268,6 +287,7 @@ pub fn run_controller_with(
     };
     let mut run_metrics = metrics.accumulator.finish(header.clone());
     run_metrics.effort_limits = effort.as_ref().map(EffortLimitSink::finish);
+    run_metrics.chatter = chatter;
     Ok(Finished {
         logged_metrics: logged_metrics.map(|d| d.inner.accumulator.finish(header)),
         metrics: run_metrics,
@@ -275,6 +295,7 @@ pub fn run_controller_with(
         log: written,
         loop_wall_s,
         series: series.map(SeriesSink::finish),
+        vibration: vibration.map(|v| v.record),
     })
 }
 

@@ -70,10 +70,12 @@ pub fn check_log_reproduces(logged: &LogDigest, metrics: &RunMetrics) -> Result<
     }
     let from_log = &logged.metrics;
     // As JSON text: NaN (an empty "after the transient") compares equal to itself there.
-    // The effort-limit counts are the run's alone (a log does not hold the limits).
+    // The effort-limit counts are the run's alone (a log does not hold the limits), and so
+    // are the chatter metrics (the log holds no feed frame).
     let text = |m: &RunMetrics| {
         let mut m = m.clone();
         m.effort_limits = None;
+        m.chatter = None;
         serde_json::to_string(&m).unwrap_or_default()
     };
     if text(from_log) != text(metrics) {

@@ -142,6 +142,8 @@ impl Prepared {
             control_period_steps: s.timing.control_period_steps,
             initial_offset: &s.start.initial_offset_rad,
             joint_stiffness: &self.joint_stiffness,
+            regenerative: s.regenerative(),
+            plant_dt_s: s.timing.plant_dt_s,
         }
     }
 }
@@ -178,6 +180,14 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
         )));
     }
     let mut process = process_from_table(&file.table, &model_text)?;
+    if let Some(section) = &scenario.process {
+        if let Some(depth) = section.axial_depth_mm {
+            process.axial_depth = depth * 1e-3;
+        }
+        if let Some(rpm) = section.spindle_rpm {
+            process.cutting_speed = std::f64::consts::PI * process.tool.diameter * rpm / 60.0;
+        }
+    }
     if let Some(rpm) = program.as_ref().and_then(|p| p.spindle_rpm) {
         // S of the program: v_c = pi D n.
         process.cutting_speed = std::f64::consts::PI * process.tool.diameter * rpm / 60.0;
@@ -233,12 +243,14 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
     } else {
         let plant_robot =
             crate::mismatch::plant_model(&file.robot, &scenario.plant, "the scenario")?;
-        let text = emit::mjcf::to_string_with_elastic_joints(
+        let tool_modes = crate::mismatch::plant_tool_modes(&scenario.plant, "the scenario")?;
+        let text = emit::mjcf::to_string_of_plant(
             &plant_robot,
             &scene,
             &EmitOptions::default(),
             &format!("{model_text} with the scenario's plant mismatch"),
             &elastic,
+            &tool_modes,
         )?;
         let path = out.join(format!("{}_plant.xml", file.robot.name));
         crate::output::atomic::write_file(&path, text.as_bytes())?;

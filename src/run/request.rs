@@ -181,6 +181,8 @@ pub struct RunReport {
     pub interrupted: bool,
     /// The Fig. 7 plot, when drawn.
     pub plot: Option<PathBuf>,
+    /// With a regenerative chip: `DIR/vibration_<controller>.png` per run.
+    pub vibration_plots: Vec<PathBuf>,
 }
 
 impl RunReport {
@@ -357,6 +359,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
     if !interrupted {
         plot = check_logs_and_draw(&runs, request.plot.as_deref())?;
     }
+    let vibration_plots = draw_vibration(&prepared, &runs)?;
     Ok(RunReport {
         scenario: prepared.scenario.clone(),
         out: prepared.out.clone(),
@@ -366,7 +369,37 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         diverged: divergences,
         interrupted,
         plot,
+        vibration_plots,
     })
+}
+
+/// Per run with a regenerative chip, `DIR/vibration_<controller>.png`.
+fn draw_vibration(prepared: &Prepared, runs: &[Finished]) -> Result<Vec<PathBuf>, Error> {
+    let mut written = Vec::new();
+    for run in runs {
+        let (Some(record), Some(metrics)) = (&run.vibration, &run.metrics.chatter) else {
+            continue;
+        };
+        let stem = ControllerSpec::parse(&run.metrics.controller)
+            .map_or_else(|_| run.metrics.controller.clone(), |spec| spec.file_stem());
+        let path = prepared.out.join(format!("vibration_{stem}.png"));
+        let figure = crate::report::vibration_plot::VibrationFigure {
+            title: format!(
+                "{}: tool tip vibration, {} (regenerative chip)",
+                prepared.scenario.scenario.name, run.metrics.controller
+            ),
+            record,
+            metrics,
+            // Past the tool modes and the eighth tooth harmonic, whichever is higher.
+            max_frequency_hz: (8.5 * metrics.tooth_passing_hz)
+                .max(1.5 * metrics.chatter_frequency_hz.unwrap_or(0.0))
+                .min(0.5 / record.plant_dt_s),
+        };
+        crate::report::vibration_plot::plot_vibration(&path, &figure)
+            .map_err(|e| Error::Input(e.to_string()))?;
+        written.push(path);
+    }
+    Ok(written)
 }
 
 /// With a plot asked for: every run's log must reproduce its metrics bit for bit (so the

@@ -59,6 +59,9 @@ pub struct Scenario {
     /// `[robot]` arm a placement found for it (`crate::path::placement`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub workpiece: Option<WorkpieceSection>,
+    /// The cut beyond the robot file's `[process]`: regeneration; absent: the nominal chip.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub process: Option<ScenarioProcessSection>,
     /// A part program in place of the robot file's spiral; absent: the spiral.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<ScenarioPathSection>,
@@ -126,6 +129,32 @@ pub struct ScenarioPathSection {
     pub max_jerk_m_per_s3: Option<f64>,
 }
 
+/// `[process]` of a scenario: how the plant's cut departs from the nominal chip.
+#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioProcessSection {
+    /// The chip of each tooth is the nominal feed plus the tool tip's deviation from the path
+    /// now against one tooth period ago (`crate::cutting::regeneration`): the plant can
+    /// chatter. Default false: the nominal chip `c sin(phi)`.
+    #[serde(default)]
+    pub regenerative: bool,
+    /// The axial depth of cut a, mm, in place of the robot file's `process.axial_depth_mm`
+    /// (plant and controllers alike).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axial_depth_mm: Option<f64>,
+    /// The spindle speed n, rpm, in place of the robot file's cutting speed (v_c = pi D n; a
+    /// part program's `S` wins over it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spindle_rpm: Option<f64>,
+}
+
+impl Scenario {
+    /// True when the plant's chip is regenerative (`[process] regenerative = true`).
+    pub fn regenerative(&self) -> bool {
+        self.process.as_ref().is_some_and(|p| p.regenerative)
+    }
+}
+
 /// `[workpiece]`: the placement of the robot file's workpiece (its size stays).
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -189,6 +218,11 @@ pub struct PlantSection {
     /// The damping of that spring, N*m*s/rad (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_spring_damping_nms_per_rad: Option<PerJoint>,
+    /// The tool's modes at its tip, `"DIRECTION:FN_HZ:ZETA:K_N_PER_M"` each (DIRECTION `feed`
+    /// = the tool frame's x_E, `normal` = y_E; several per direction allowed): slide joints
+    /// with springs between the tool's link and the tip (`crate::emit::mjcf::write_tool_modes`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tool_modes: Option<Vec<String>>,
     /// `"urdf"`: the plant's motors saturate at the joints' URDF effort limits; `"none"`
     /// (absent): they do not (torques over a limit are counted in the metrics either way).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -212,6 +246,7 @@ impl PlantSection {
             joint_stiffness_nm_per_rad: None,
             joint_spring_damping_nms_per_rad: None,
             torque_limits: None,
+            tool_modes: None,
         }
     }
 }
@@ -371,6 +406,11 @@ impl Scenario {
             }
         }
         crate::mismatch::validate(&self.plant, n, origin)?;
+        crate::mismatch::check_tool_modes_step(
+            &crate::mismatch::plant_tool_modes(&self.plant, origin)?,
+            t.plant_dt_s,
+            origin,
+        )?;
         if let Some(gain) = c.dob_gain_per_s {
             if !(gain.is_finite() && gain > 0.0 && gain * t.plant_dt_s < 1.0) {
                 return Err(bad(
@@ -450,6 +490,16 @@ impl Scenario {
         }
         if let Some(w) = &self.workpiece {
             finite3("workpiece.top_face_center_mm", &w.top_face_center_mm)?;
+        }
+        if let Some(p) = &self.process {
+            for (key, value) in [
+                ("process.axial_depth_mm", p.axial_depth_mm),
+                ("process.spindle_rpm", p.spindle_rpm),
+            ] {
+                if let Some(v) = value.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(bad(key, v.to_string(), "must be a positive finite number"));
+                }
+            }
         }
         if let Some(p) = &self.path {
             for (key, value) in [
