@@ -285,6 +285,36 @@ pub fn kernels(
             black_box(plant_cutting.wrench_on_tool(black_box(t), &world_from_feed));
         }),
     });
+    // The same with the regenerative chip, as the loop computes it: the tip's deviation
+    // recorded, the one a tooth period ago interpolated, their difference in the feed frame,
+    // and the chip of each slice clipped. The deviation circles by 20 um at 900 Hz, so that
+    // chips are clipped now and then.
+    let mut regeneration =
+        crate::cutting::Regeneration::new(plant_cutting.spindle().tooth_period(), 1e-4);
+    // A table of the deviations, cycled, so that the row times the chip and not the test
+    // signal's sines.
+    let deviations: Vec<Vector3<f64>> = (0..1000)
+        .map(|k| {
+            let phase = std::f64::consts::TAU * 900.0 * k as f64 * 1e-4;
+            Vector3::new(2e-5 * phase.cos(), 2e-5 * phase.sin(), 0.0)
+        })
+        .collect();
+    let mut t = 0.0;
+    let mut k = 0usize;
+    rows.push(KernelTiming {
+        name: "cutting_regen",
+        what: "the same, the chip regenerative (the tip's history, the delayed difference)",
+        timing: time_calls(calls, repeats, || {
+            t += 1e-4;
+            k = (k + 1) % deviations.len();
+            let delta = regeneration.advance(black_box(deviations[k]), &world_from_feed);
+            black_box(plant_cutting.regenerative_wrench_on_tool(
+                black_box(t),
+                &world_from_feed,
+                delta,
+            ));
+        }),
+    });
     let duration = path.duration();
     let mut t = 0.0;
     rows.push(KernelTiming {

@@ -17,6 +17,13 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
+/// The growth per tooth period above which the verdict is chatter. Not 1: the growth of a
+/// vibration that neither grows nor decays, measured over a 1 s record of the chatter
+/// scenario (`models/chatter_scenario.toml`, IDPD-HC at 2 to 3 mm), scattered by up to
+/// 0.008 either side of 1; over the last three quarters of the record (about 100 tooth
+/// periods) 1.01 is an amplitude grown 2.7 times.
+pub const CHATTER_GROWTH: f64 = 1.01;
+
 /// The chatter metrics of one run (in `metrics.json` and the log's `outcome` metadata).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ChatterMetrics {
@@ -29,14 +36,14 @@ pub struct ChatterMetrics {
     pub chatter_amplitude_mm: f64,
     /// The largest tooth-passing harmonic's amplitude (the forced vibration), mm.
     pub forced_amplitude_mm: f64,
-    /// Per tooth period, the growth of the once-per-tooth differences (> 1: growing);
+    /// Per tooth period, the growth of the chatter peak (> 1: growing);
     /// `None` under 8 tooth periods.
     pub growth_per_tooth: Option<f64>,
     /// max |surface deviation| at the finishing angle, mm.
     pub surface_error_mm: f64,
     /// Its peak to valley, mm.
     pub surface_waviness_mm: f64,
-    /// The verdict: the differences grow (`growth_per_tooth` > 1) or the chatter peak
+    /// The verdict: the peak grows (`growth_per_tooth` > [`CHATTER_GROWTH`]) or the chatter peak
     /// outweighs the forced vibration (a saturated limit cycle, where teeth leave the cut,
     /// grows no more).
     pub chatter: bool,
@@ -108,7 +115,7 @@ impl VibrationRecord {
             } else {
                 1e3 * (high - low)
             },
-            chatter: growth_per_tooth.is_some_and(|g| g > 1.0)
+            chatter: growth_per_tooth.is_some_and(|g| g > CHATTER_GROWTH)
                 || (enough && chatter_amplitude > forced_peak),
         }
     }

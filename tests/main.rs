@@ -34,6 +34,7 @@ mod plant_mismatch;
 mod plant_stepping;
 mod plugin_controller;
 mod readme;
+mod regenerative;
 mod sensing_runs;
 mod sweep;
 mod trajectory_twin;

@@ -166,6 +166,50 @@ mod tests {
         assert_eq!(lifted, Vector2::zeros());
     }
 
+    /// The run's regenerative load (`crate::cutting::force`, helical and sliced, edge forces)
+    /// reduces to this force for straight teeth without edge coefficients: two codes, one
+    /// written for the stability analysis and one for the plant, agree to rounding, chips
+    /// clipped or not.
+    #[test]
+    fn the_plants_regenerative_load_is_this_force_for_straight_teeth() {
+        use crate::cutting::engagement::{Cutter, CutterSpec};
+        use crate::cutting::force::regenerative_cutting_load;
+        use crate::model::process::{CuttingCoefficients, MillingMode};
+        let c = cut();
+        let (a, feed, diameter) = (2e-3, 1e-4, 0.02);
+        let cutter = Cutter::new(CutterSpec {
+            diameter,
+            teeth: c.teeth as usize,
+            helix_angle: 0.0,
+            axial_depth: a,
+            axial_slices: 1,
+            radial_width: c.radial_immersion * diameter,
+            mode: MillingMode::Up,
+            feed_per_tooth: feed,
+        })
+        .unwrap();
+        let k = CuttingCoefficients::from_array([c.kt, c.kn, 0.0, 0.0, 0.0, 0.0]);
+        for (i, delta) in [[0.0, 0.0], [3e-5, -2e-5], [-1.5e-4, 0.5e-4]]
+            .into_iter()
+            .enumerate()
+        {
+            for step in 0..200 {
+                let angle = 0.0317 * step as f64 + 0.1 * i as f64;
+                let plant = regenerative_cutting_load(&cutter, &k, angle, delta);
+                let analysis =
+                    regenerative_force(&c, a, feed, angle, Vector2::new(delta[0], delta[1]));
+                let scale = analysis.norm().max(1.0);
+                assert!(
+                    (plant.fx - analysis.x).abs() < 1e-12 * scale
+                        && (plant.fy - analysis.y).abs() < 1e-12 * scale,
+                    "angle {angle}, delta {delta:?}: ({}, {}) vs {analysis}",
+                    plant.fx,
+                    plant.fy
+                );
+            }
+        }
+    }
+
     #[test]
     fn the_history_interpolates_between_steps() {
         let mut h = TipHistory::new(0.5);

@@ -755,10 +755,15 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         );
     }
     println!();
-    let rnea = kernels
-        .iter()
-        .find(|k| k.name == "rnea")
-        .map_or(f64::NAN, |k| k.timing.wall.median_us);
+    let kernel_us = |name: &str| {
+        kernels
+            .iter()
+            .find(|k| k.name == name)
+            .map_or(f64::NAN, |k| k.timing.wall.median_us)
+    };
+    let rnea = kernel_us("rnea");
+    let (plain_force, regenerative_force) =
+        (kernel_us("cutting_wrench"), kernel_us("cutting_regen"));
     let missed = std::cell::Cell::new(0usize);
     let verdict = |ok: bool| {
         if ok {
@@ -809,6 +814,11 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
         "  RNEA per call:                                              {rnea:.3} µs, {:.2} of mj_step (at most 0.5 µs: {})",
         rnea / bare.wall.median_us,
         verdict(rnea <= 0.5)
+    );
+    let regenerative_over_plain = regenerative_force / plain_force;
+    println!(
+        "  cutting wrench, regenerative chip / nominal chip, per call: {regenerative_force:.3} / {plain_force:.3} µs = {regenerative_over_plain:.2} (at most 1.2: {})",
+        verdict(regenerative_over_plain <= 1.2)
     );
     let realistic_index = ROWS.iter().position(|r| *r == Row::Realistic);
     let realistic = row_timing(Row::Realistic);

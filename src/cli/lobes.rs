@@ -400,6 +400,12 @@ fn print_robot(robot: &RobotCut, structure: &Structure, cut: &StabilityCut) {
         .iter()
         .map(|w| format!("{:.1}", w / std::f64::consts::TAU))
         .collect();
+    if robot.tool_modes > 0 {
+        println!(
+            "  with the scenario's {} tool modes ([plant] tool_modes)",
+            robot.tool_modes
+        );
+    }
     println!(
         "  natural frequencies at the tip's structure: {} Hz",
         frequencies.join(", ")
@@ -783,7 +789,10 @@ fn figure(
                 None => format!("modes: {}", modes.join("; ")),
             },
             match robot {
-                Some(_) if !modes.is_empty() => format!("tool modes: {}", modes.join("; ")),
+                Some(_) if !modes.is_empty() => format!("--mode tool modes: {}", modes.join("; ")),
+                Some(r) if r.tool_modes > 0 => {
+                    format!("the scenario's {} [plant] tool_modes", r.tool_modes)
+                }
                 Some(_) => "no tool modes".into(),
                 None => String::new(),
             },

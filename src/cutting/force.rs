@@ -68,10 +68,11 @@ pub fn regenerative_cutting_load(
     spindle_angle: f64,
     delta: [f64; 2],
 ) -> CuttingLoad {
-    let c = cutter.spec.feed_per_tooth;
     let [dx, dy] = delta;
+    // h = c sin + dx sin + dy cos, the feed and the displacement along x folded.
+    let along_feed = cutter.spec.feed_per_tooth + dx;
     load_with_chip(cutter, coefficients, spindle_angle, |sin, cos| {
-        let h = c * sin + dx * sin + dy * cos;
+        let h = along_feed * sin + dy * cos;
         (h > 0.0).then_some(h)
     })
 }
@@ -263,6 +264,26 @@ mod tests {
                         "angle {angle}: {fast:?} vs {plain:?}"
                     );
                 }
+            }
+        }
+    }
+
+    /// Without displacement the regenerative chip is the nominal one: the same load, bit for
+    /// bit, wherever no slice sits at exactly h = 0 (Table 1's helical cutter, both modes).
+    #[test]
+    fn the_regenerative_load_without_displacement_is_the_nominal_load() {
+        let k = table1().case(1).unwrap().coefficients;
+        for cutter in [
+            cutter(MillingMode::Down, 30.0),
+            cutter(MillingMode::Up, 30.0),
+        ] {
+            for i in 0..400 {
+                let angle = 0.0123 + 0.0157 * i as f64;
+                assert_eq!(
+                    regenerative_cutting_load(&cutter, &k, angle, [0.0, 0.0]),
+                    cutting_load(&cutter, &k, angle),
+                    "angle {angle}"
+                );
             }
         }
     }
