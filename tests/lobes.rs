@@ -441,7 +441,7 @@ mod robot {
     }
 
     #[test]
-    fn a_rigid_robot_needs_a_tool_mode_and_time_is_refused() {
+    fn a_rigid_robot_needs_a_tool_mode_and_time_takes_the_scenarios_own() {
         let out = millsim(&["lobes", "--scenario", PAPER, "--rpm", "1946"]);
         assert_eq!(out.status.code(), Some(2), "{}", text(&out));
         assert!(
@@ -460,8 +460,9 @@ mod robot {
             "--method",
             "time",
         ]);
+        // The closed loop runs the scenario's plant: --mode modes belong in its [plant].
         assert_eq!(out.status.code(), Some(2), "{}", text(&out));
-        assert!(text(&out).contains("not built yet"), "{}", text(&out));
+        assert!(text(&out).contains("[plant] tool_modes"), "{}", text(&out));
         let out = millsim(&[
             "lobes",
             "--scenario",

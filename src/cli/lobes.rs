@@ -28,16 +28,20 @@ use std::path::PathBuf;
         change, the discretization's convergence. --method time: the tool as a MuJoCo plant \
         (one slide joint per mode) under the regenerative force, the depth bisected on the \
         growth of the vibration sampled once per tooth period (needs python/setup.sh; a few \
-        seconds per speed). Several: --method zoa,sdm,time.\n\n\
+        seconds per speed). With --scenario FILE, zoa and sdm take the scenario's arm \
+        linearised at the path's start (motors held), and time runs the scenario's own plant \
+        (elastic joints, [plant] tool_modes) in the closed loop with each of --controllers, the \
+        chip regenerative (about 5 s per speed and controller). Several: --method \
+        zoa,sdm,time.\n\n\
         Example (the single-mode benchmark of Insperger & Stepan 2004, 5% immersion):\n  \
         millsim lobes --mode feed:922:0.011:1.340e6 --teeth 2 --kt 6e8 --kn 2e8 \
         --radial-immersion 0.05 --milling down --rpm-range 5000:25000:100 --method zoa,sdm \
         --json lobes.json --plot lobes.png")]
 pub struct Args {
-    /// Methods, comma-separated: zoa, sdm.
+    /// Methods, comma-separated: zoa, sdm, time.
     #[arg(
         long,
-        value_name = "zoa|sdm",
+        value_name = "zoa|sdm|time",
         value_delimiter = ',',
         default_value = "sdm"
     )]
@@ -114,7 +118,8 @@ pub struct Args {
     #[arg(long, value_name = "S")]
     pub plant_step: Option<f64>,
 
-    /// time: the bisection's relative tolerance on the depth.
+    /// time: the bisection's relative tolerance on the depth (with --scenario each step is a
+    /// closed-loop run of about 0.5 s: 0.02 is a sensible start).
     #[arg(long, value_name = "FRACTION", default_value_t = 1e-3)]
     pub time_tolerance: f64,
 
@@ -205,20 +210,20 @@ pub fn run(args: Args) -> Result<(), Error> {
         Some(path) => Some(robot_cut(path)?),
         None => None,
     };
-    let structure = match (robot.as_ref().and_then(|r| r.structure.as_ref()), &tool) {
-        (Some(arm), Some(tool)) => arm.in_series(&tool.structure())?,
-        (Some(arm), None) => arm.clone(),
-        (None, Some(tool)) => tool.structure(),
-        (None, None) if robot.is_some() => {
-            return Err(Error::Usage(
-                "the scenario's robot is rigid (no [plant] joint_stiffness_nm_per_rad) and no \
-                 --mode is given: nothing at the tool tip can vibrate; add a tool mode, e.g. \
-                 --mode feed:900:0.02:2e7"
+    let structure =
+        match (robot.as_ref().and_then(|r| r.structure.as_ref()), &tool) {
+            (Some(arm), Some(tool)) => arm.in_series(&tool.structure())?,
+            (Some(arm), None) => arm.clone(),
+            (None, Some(tool)) => tool.structure(),
+            (None, None) if robot.is_some() => return Err(Error::Usage(
+                "the scenario's robot is rigid (no [plant] joint_stiffness_nm_per_rad) and has \
+                 no tool mode: nothing at the tool tip can vibrate; add one, e.g. \
+                 --mode feed:900:0.02:2e7, or [plant] tool_modes = [\"feed:900:0.02:2e7\"] in \
+                 the scenario"
                     .into(),
-            ))
-        }
-        (None, None) => return Err(usage(crate::chatter::ChatterError::NoModes)),
-    };
+            )),
+            (None, None) => return Err(usage(crate::chatter::ChatterError::NoModes)),
+        };
     let from_scenario = robot.as_ref().map(|r| r.cut);
     let required = |name: &str| {
         Error::Usage(format!(
