@@ -142,16 +142,34 @@ pub struct ProgressSink {
     every: usize,
 }
 
-impl ProgressSink {
-    pub fn new(label: &str, steps: usize) -> Self {
-        let bar = indicatif::ProgressBar::new(steps as u64);
-        let style = indicatif::ProgressStyle::with_template(
-            "{prefix:>8} [{bar:40}] {pos}/{len} steps ({elapsed}, eta {eta})",
-        )
+/// A progress bar on stderr in the style of every long command (`run`, `sweep`, `lobes`):
+/// `PREFIX [=====>   ] POS/LEN UNIT (elapsed, eta)`, the prefix right-aligned to
+/// `prefix_width` characters.
+pub fn progress_bar(
+    total: u64,
+    prefix: &str,
+    prefix_width: usize,
+    unit: &str,
+) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total);
+    let style = indicatif::ProgressStyle::with_template(&progress_template(prefix_width, unit))
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> ");
-        bar.set_style(style);
-        bar.set_prefix(label.to_string());
+    bar.set_style(style);
+    bar.set_prefix(prefix.to_string());
+    bar
+}
+
+/// The template of [`progress_bar`].
+fn progress_template(prefix_width: usize, unit: &str) -> String {
+    format!(
+        "{{prefix:>{prefix_width}}} [{{bar:40}}] {{pos}}/{{len}} {unit} ({{elapsed}}, eta {{eta}})"
+    )
+}
+
+impl ProgressSink {
+    pub fn new(label: &str, steps: usize) -> Self {
+        let bar = progress_bar(steps as u64, label, 8, "steps");
         Self {
             bar,
             every: (steps / 100).max(1),
@@ -226,5 +244,21 @@ impl StepSink for EffortLimitSink {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The shared template parses at every width the commands use (a template that does not
+    /// would fall back to indicatif's default bar without a word).
+    #[test]
+    fn the_progress_template_parses() {
+        for (width, unit) in [(0, "runs"), (4, "speeds"), (8, "steps")] {
+            let template = super::progress_template(width, unit);
+            assert!(
+                indicatif::ProgressStyle::with_template(&template).is_ok(),
+                "{template}"
+            );
+        }
     }
 }

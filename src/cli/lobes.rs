@@ -634,15 +634,7 @@ fn closed_loop_diagrams(
 }
 
 fn progress_bar(label: &str, speeds: usize) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(speeds as u64);
-    let style = indicatif::ProgressStyle::with_template(
-        "{prefix:>4} [{bar:40}] {pos}/{len} speeds ({elapsed}, eta {eta})",
-    )
-    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-    .progress_chars("=> ");
-    bar.set_style(style);
-    bar.set_prefix(label.to_string());
-    bar
+    crate::sinks::progress_bar(speeds as u64, label, 4, "speeds")
 }
 
 fn kind_name(kind: Option<ChatterKind>) -> &'static str {

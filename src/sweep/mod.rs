@@ -503,13 +503,10 @@ fn progress_bar(show: bool, to_run: usize, skipped: usize, total: usize) -> indi
     if !show {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::new(to_run as u64);
-    let style = indicatif::ProgressStyle::with_template(
-        "{prefix} [{bar:40}] {pos}/{len} runs ({elapsed}, eta {eta})",
+    crate::sinks::progress_bar(
+        to_run as u64,
+        &format!("sweep ({skipped} of {total} done before)"),
+        0,
+        "runs",
     )
-    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-    .progress_chars("=> ");
-    bar.set_style(style);
-    bar.set_prefix(format!("sweep ({skipped} of {total} done before)"));
-    bar
 }
