@@ -6,6 +6,7 @@ use super::plot_common::{draw_title_and_notes, padded_range, render, tick_format
 use super::plot_common::{DrawResult, Figure};
 use super::ReportError;
 use crate::vibration::{ChatterMetrics, VibrationRecord};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -80,23 +81,11 @@ fn draw_trace<DB: DrawingBackend>(
     };
     let (t_lo, t_hi) = padded_range(points().map(|p| p.0), 1e-3, 0.0);
     let (y_lo, y_hi) = padded_range(points().flat_map(|p| p.1), 1e-3, 0.05);
-    let t_fmt = tick_formatter(t_hi - t_lo);
-    let y_fmt = tick_formatter(y_hi - y_lo);
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(80)
-        .build_cartesian_2d(t_lo..t_hi, y_lo..y_hi)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc("tip deviation [µm]")
-        .x_label_formatter(&t_fmt)
-        .y_label_formatter(&y_fmt)
-        .axis_desc_style(("sans-serif", 18))
-        .label_style(("sans-serif", 15))
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()?;
+    let mut chart = panel(
+        area,
+        (t_lo..t_hi, "time [s]"),
+        (y_lo..y_hi, "tip deviation [µm]"),
+    )?;
     for (component, label, color) in [(0, "feed (x)", FEED), (1, "normal (y)", NORMAL)] {
         chart
             .draw_series(LineSeries::new(
@@ -108,14 +97,7 @@ fn draw_trace<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart)
 }
 
 fn draw_spectrum<DB: DrawingBackend>(
@@ -130,23 +112,11 @@ fn draw_spectrum<DB: DrawingBackend>(
         .collect();
     let y_hi = points.iter().map(|p| p.1).fold(0.0f64, f64::max).max(1e-6) * 1.1;
     let x_hi = f.max_frequency_hz;
-    let x_fmt = tick_formatter(x_hi);
-    let y_fmt = tick_formatter(y_hi);
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(80)
-        .build_cartesian_2d(0.0..x_hi, 0.0..y_hi)?;
-    chart
-        .configure_mesh()
-        .x_desc("frequency [Hz]")
-        .y_desc("amplitude [µm]")
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt)
-        .axis_desc_style(("sans-serif", 18))
-        .label_style(("sans-serif", 15))
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()?;
+    let mut chart = panel(
+        area,
+        (0.0..x_hi, "frequency [Hz]"),
+        (0.0..y_hi, "amplitude [µm]"),
+    )?;
     let tooth = f.metrics.tooth_passing_hz;
     let harmonics = (1..).map(|k| k as f64 * tooth).take_while(|h| *h < x_hi);
     chart
@@ -170,6 +140,40 @@ fn draw_spectrum<DB: DrawingBackend>(
             .label(format!("largest peak off the harmonics, {hz:.1} Hz"))
             .legend(|(x, y)| Circle::new((x + 12, y), 5, NORMAL.filled()));
     }
+    draw_legend(&mut chart)
+}
+
+type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One of the figure's two panels: the chart over `x` and `y` (range, axis label), its mesh
+/// drawn.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: (std::ops::Range<f64>, &str),
+    y: (std::ops::Range<f64>, &str),
+) -> Result<Panel<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let x_fmt = tick_formatter(x.0.end - x.0.start);
+    let y_fmt = tick_formatter(y.0.end - y.0.start);
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x.0, y.0)?;
+    chart
+        .configure_mesh()
+        .x_desc(x.1)
+        .y_desc(y.1)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .axis_desc_style(("sans-serif", 18))
+        .label_style(("sans-serif", 15))
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()?;
+    Ok(chart)
+}
+
+/// The panel's legend, upper right.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Panel<'a, DB>) -> DrawResult<DB> {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
