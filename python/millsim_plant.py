@@ -469,11 +469,14 @@ def reset(
     mujoco.mj_forward(model, data)
 
 
-def log_to_console_only() -> None:
+def quiet_log() -> None:
     """Stop MuJoCo's default log handler writing MUJOCO_LOG.TXT into the current directory
-    (it does so for every warning); warnings still go to the console. Process-wide."""
+    and printing its warnings (it does both for every warning): the stepping loop reads the
+    warning counters after each step and reports what MuJoCo raised with the run, the
+    controller and the time it belongs to. Process-wide."""
     config = mujoco.MjLogConfig.get()
     config.logto_file = False
+    config.logto_console = False
     config.set()
 
 
@@ -508,6 +511,7 @@ def stepping_views(model: mujoco.MjModel, data: mujoco.MjData, site_name: str) -
         "warning_number": data.warning.number,
         "warning_lastinfo": data.warning.lastinfo,
         "divergence_warnings": dict(_DIVERGENCE_WARNINGS),
+        "warning_names": [mujoco.mjtWarning(i).name for i in range(int(mujoco.mjtWarning.mjNWARNING))],
         "body_name": _name(model, _OBJ_BODY, body),
         "actuator_names": [
             _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)

@@ -17,6 +17,7 @@
 //!   the only modules that touch pyo3.
 //! - [`log`]: every step of a closed-loop run to an MCAP file, and back.
 //! - [`output`]: one command per output directory (a lock), files that appear whole.
+//! - [`resources`]: where the built-in files are (the checkout, or the installed package).
 //! - [`crosscheck`]: our dynamics against MuJoCo (and Pinocchio).
 //! - [`run`]: the run API (a request in, a report out) every front end calls.
 //! - [`sweep`]: many runs on a pool of worker processes or on Ray, resumable, one table.
@@ -42,6 +43,7 @@ pub mod output;
 pub mod path;
 pub mod plant;
 pub mod report;
+pub mod resources;
 pub mod run;
 pub mod scenario;
 pub mod sensing;

@@ -76,7 +76,8 @@ fn regenerating_the_committed_files_changes_no_byte() {
 
 #[test]
 fn the_library_emits_the_same_bytes_as_the_command() {
-    let path = Path::new(millsim::cli::DEFAULT_MODEL);
+    let model = millsim::resources::default_model();
+    let path = model.as_path();
     let file = robot_file::load(path).expect("the shipped model loads");
     let scene = emit::scene_from_file(&file, &path.display().to_string()).expect("scene");
     let emitted = emit::emit(

@@ -36,7 +36,8 @@ const POSE_TOL: f64 = 1e-14;
 const DYNAMICS_REL_TOL: f64 = 1e-13;
 
 fn model() -> (RobotModel, Scene) {
-    let path = Path::new(millsim::cli::DEFAULT_MODEL);
+    let model = millsim::resources::default_model();
+    let path = model.as_path();
     let file = robot_file::load(path).expect("the shipped model loads");
     let scene = emit::scene_from_file(&file, &path.display().to_string()).expect("scene");
     (file.robot, scene)

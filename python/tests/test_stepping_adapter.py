@@ -26,7 +26,7 @@ W = mujoco.mjtWarning
 @pytest.fixture(autouse=True, scope="module")
 def no_log_file() -> None:
     # The warnings provoked below would otherwise append to ./MUJOCO_LOG.TXT.
-    millsim_plant.log_to_console_only()
+    millsim_plant.quiet_log()
     assert not mujoco.MjLogConfig.get().logto_file
 
 

@@ -23,9 +23,9 @@ use crate::control::ControllerFactory;
 use crate::cutting::CuttingModel;
 use crate::lockstep::{self, Outcome, StepSink};
 use crate::log::{LogCompression, McapLog, RunEnd};
-use crate::plant::{self, Bridge, MujocoPlant, PYTHON_DIR};
+use crate::plant::{self, Bridge, MujocoPlant};
 use crate::run::{log_settings, prepare_scenario, Prepared, RunParts};
-use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::scenario::Scenario;
 use crate::sinks::MetricsSink;
 use crate::Error;
 use std::path::{Path, PathBuf};
@@ -78,7 +78,7 @@ pub struct Args {
 
 /// The scenario planned for exactly `steps` plant steps, emitted into `out`.
 fn prepare(scenario: Option<&Path>, steps: usize, out: &Path) -> Result<Prepared, Error> {
-    let path = scenario.map_or_else(|| PathBuf::from(DEFAULT_SCENARIO), Path::to_path_buf);
+    let path = scenario.map_or_else(crate::resources::default_scenario, Path::to_path_buf);
     let mut scenario = Scenario::load(&path)?;
     if steps == 0 {
         return Err(Error::Usage("--steps must be at least 1".into()));
@@ -427,10 +427,11 @@ fn rss_probe(prepared: &Prepared, steps: usize) -> Result<(), Error> {
 /// Peak RSS, KiB, of `millsim report --no-plot` on the log the memory probe of `steps`
 /// steps left (removed after).
 fn report_peak_rss(steps: usize, out: &Path) -> Result<u64, Error> {
-    let exe =
-        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
+    let (exe, leading) = crate::resources::millsim_command()
+        .map_err(|e| Error::io("cannot find the millsim executable", e))?;
     let log = out.join(format!("rss-{steps}")).join("rss-probe.mcap");
     let output = std::process::Command::new(&exe)
+        .args(&leading)
         .args(["report", "--no-plot", "--print-peak-rss"])
         .arg(&log)
         .output()
@@ -454,11 +455,12 @@ fn report_peak_rss(steps: usize, out: &Path) -> Result<u64, Error> {
 
 /// Runs `millsim bench --rss-probe --steps <steps>` and returns its peak RSS, KiB.
 fn child_peak_rss(args: &Args, steps: usize, out: &Path) -> Result<u64, Error> {
-    let exe =
-        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim executable", e))?;
+    let (exe, leading) = crate::resources::millsim_command()
+        .map_err(|e| Error::io("cannot find the millsim executable", e))?;
     let dir = out.join(format!("rss-{steps}"));
     let mut command = std::process::Command::new(&exe);
     command
+        .args(&leading)
         .args([
             "bench",
             "--rss-probe",
@@ -610,7 +612,7 @@ fn bench(args: &Args, out: &Path) -> Result<(), Error> {
     // (d) plain Python.
     progress("plain-Python IDPD");
     let python = plant::venv_path().join("bin").join("python");
-    let script = Path::new(PYTHON_DIR).join("bench_python_idpd.py");
+    let script = crate::resources::python_dir().join("bench_python_idpd.py");
     let (python_wall, python_cpu) = bench::python_idpd(&PythonIdpd {
         python: &python,
         script: &script,

@@ -29,7 +29,11 @@ const PYTHON_IDPD: &str = "python:examples.python_controller:Idpd";
 /// The holding controller of row (h1).
 const PYTHON_HOLD: &str = "python:bench_hold_controller:Hold";
 /// The C source of row (g2).
-const C_IDPD: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/c_controller/idpd.c");
+fn c_idpd_source() -> PathBuf {
+    crate::resources::examples_dir()
+        .join("c_controller")
+        .join("idpd.c")
+}
 
 /// U = G(q) of the first measurement, held: a controller with no work per call.
 struct Hold {
@@ -82,19 +86,21 @@ enum Subject {
 /// Compiles the C IDPD into `out`; `Err` says why it cannot (no compiler, ...).
 fn compile_c_idpd(out: &Path) -> Result<PathBuf, String> {
     let library = out.join("libidpd.so");
-    let include = Path::new(env!("CARGO_MANIFEST_DIR")).join("include");
+    let include = crate::resources::include_dir();
+    let source = c_idpd_source();
     let compiler = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let done = std::process::Command::new(&compiler)
         .args(["-shared", "-fPIC", "-O2", "-I"])
         .arg(&include)
         .arg("-o")
         .arg(&library)
-        .arg(C_IDPD)
+        .arg(&source)
         .output()
         .map_err(|e| format!("cannot run the C compiler '{compiler}': {e}"))?;
     if !done.status.success() {
         return Err(format!(
-            "'{compiler}' failed on {C_IDPD}: {}",
+            "'{compiler}' failed on {}: {}",
+            source.display(),
             String::from_utf8_lossy(&done.stderr)
                 .lines()
                 .next()
@@ -113,9 +119,9 @@ pub fn controller_rows(
     warm_up: usize,
 ) -> Result<usize, Error> {
     // `examples.python_controller` and `python/bench_hold_controller.py` import from the
-    // checkout, wherever the bench is started.
-    crate::control::python::prepend_python_path(Path::new(env!("CARGO_MANIFEST_DIR")))?;
-    crate::control::python::prepend_python_path(Path::new(crate::plant::PYTHON_DIR))?;
+    // checkout (or the installed package's data), wherever the bench is started.
+    crate::control::python::prepend_python_path(crate::resources::data_root())?;
+    crate::control::python::prepend_python_path(&crate::resources::python_dir())?;
     let plugin = compile_c_idpd(&prepared.out);
     let mut rows: Vec<(&str, Subject)> = vec![
         ("(g)  built-in idpd", Subject::Named("idpd".into())),

@@ -4,7 +4,7 @@
 use crate::metrics::RunMetrics;
 use crate::run::{interrupt_flag, run_controller, MetricsFile};
 use crate::Error;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Default relative drift allowed. The same build on the same MuJoCo reproduces a run bit for
 /// bit (drift 0); another CPU or libm may round the cutting model's sin/cos differently in
@@ -152,7 +152,7 @@ pub fn run(args: Args) -> Result<(), Error> {
     baseline.scenario.base_dir = args
         .model_dir
         .clone()
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("models"));
+        .unwrap_or_else(crate::resources::models_dir);
     baseline
         .scenario
         .validate(&args.baseline.display().to_string())?;

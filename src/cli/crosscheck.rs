@@ -119,7 +119,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             let path = args
                 .model
                 .clone()
-                .unwrap_or_else(|| PathBuf::from(crate::cli::DEFAULT_MODEL));
+                .unwrap_or_else(crate::resources::default_model);
             let scratch = ScratchDir::new()?;
             let (model, references) = model_references(&path, scratch.path(), use_pinocchio)?;
             (model, references, Some(scratch))
@@ -148,7 +148,7 @@ pub fn run(args: Args) -> Result<(), Error> {
             .urdf
             .clone()
             .or_else(|| args.model.clone())
-            .unwrap_or_else(|| PathBuf::from(crate::cli::DEFAULT_MODEL));
+            .unwrap_or_else(crate::resources::default_model);
         let result = batch::FileResult {
             file: file.display().to_string(),
             robot: report.robot.clone(),

@@ -16,9 +16,10 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Robot model file (TOML).
-    #[arg(long, value_name = "FILE", default_value = super::DEFAULT_MODEL)]
+    #[arg(long, value_name = "FILE", default_value = crate::resources::arg::default_model())]
     pub model: PathBuf,
-    /// Directory to write into [default: the model file's directory].
+    /// Directory to write into [default: the model file's directory; the current directory for
+    /// the installed package's built-in model].
     #[arg(long, value_name = "DIR")]
     pub out_dir: Option<PathBuf>,
     /// MJCF simulation time step `<option timestep>`, seconds.
@@ -48,6 +49,12 @@ pub fn run(args: Args) -> Result<(), crate::Error> {
     }
     let out_dir = match args.out_dir {
         Some(dir) => dir,
+        // The installed package's own models are not the user's to rewrite.
+        None if crate::resources::installed()
+            && args.model.starts_with(crate::resources::data_root()) =>
+        {
+            PathBuf::from(".")
+        }
         None => match args.model.parent() {
             Some(parent) if !parent.as_os_str().is_empty() => parent.to_path_buf(),
             _ => PathBuf::from("."),

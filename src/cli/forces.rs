@@ -21,7 +21,7 @@ pub const CSV_HEADER: &str = "case,time_s,spindle_angle_rad,fx_n,fy_n,fz_n,mz_nm
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Model file with the [tool], [process] and [[cutting_case]] sections.
-    #[arg(long, value_name = "FILE", default_value = super::DEFAULT_MODEL)]
+    #[arg(long, value_name = "FILE", default_value = crate::resources::arg::default_model())]
     pub model: PathBuf,
 
     /// Which cutting-coefficient case of the model file to evaluate: a case number

@@ -20,13 +20,10 @@ use crate::control::{ControllerSpec, CONTROLLER_NAMES};
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
-/// Default model file: the Table 1 robot of the seed paper.
-pub const DEFAULT_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
-
 #[derive(Parser, Debug)]
 #[command(
     name = "millsim",
-    version,
+    version = VERSION,
     about = "MuJoCo-backed validation harness for robotic milling controllers",
     long_about = "MuJoCo-backed validation harness for robotic milling controllers.\n\n\
         The built-in model is the 6-DOF milling robot of Table 1 of the seed paper \
@@ -84,10 +81,36 @@ enum Command {
     Diff(diff::Args),
 }
 
+/// `millsim --version`: the crate's version and the commit it was built from.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("MILLSIM_GIT_COMMIT"),
+    ")"
+);
+
+/// The `millsim` binary's entry point.
 pub fn main() -> ExitCode {
+    ExitCode::from(main_with_args(std::env::args_os()))
+}
+
+/// Runs one command line (`args` begins with the program's name) and returns the exit
+/// status: what the binary and the Python package's `millsim` command both call.
+pub fn main_with_args<I, T>(args: I) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
     crate::output::ignore_file_size_signal();
     crate::output::default_broken_pipe_signal();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(error) => {
+            // --help and --version print to stdout and exit 0; a usage error to stderr, 2.
+            let _ = error.print();
+            return u8::try_from(error.exit_code()).unwrap_or(2);
+        }
+    };
     let result = match cli.command {
         Command::Crosscheck(args) => crosscheck::run(args),
         Command::Emit(args) => emit::run(args),
@@ -105,27 +128,27 @@ pub fn main() -> ExitCode {
         Command::Diff(args) => diff::run(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => 0,
         // 128 + SIGINT, as a shell reports a process stopped by Ctrl-C.
         Err(crate::Error::Interrupted(message)) => {
             eprintln!("millsim: {message}");
-            ExitCode::from(130)
+            130
         }
         // A request the command line cannot make: clap's exit code for a bad flag.
         Err(crate::Error::Usage(message)) => {
             eprintln!("error: {}", crate::model::one_line(&message));
-            ExitCode::from(2)
+            2
         }
         // A failed check prints its report, over several lines on purpose.
         Err(error @ crate::Error::CheckFailed(_)) => {
             eprintln!("error: {error}");
-            ExitCode::FAILURE
+            1
         }
         Err(error) => {
             // Every message already carries its cause (file, key, value, fix), on one line
             // (a value it echoes may hold a line break).
             eprintln!("error: {}", crate::model::one_line(&error.to_string()));
-            ExitCode::FAILURE
+            1
         }
     }
 }

@@ -35,7 +35,7 @@ sigma_min";
         within the margin of a singularity.")]
 pub struct Args {
     /// Model file with the [path], [workpiece], [process] and [tool] sections.
-    #[arg(long, value_name = "FILE", default_value = super::DEFAULT_MODEL)]
+    #[arg(long, value_name = "FILE", default_value = crate::resources::arg::default_model())]
     pub model: PathBuf,
 
     /// Draw the path on the workpiece (top view, mm) and q_d(t) of the six joints (deg) to

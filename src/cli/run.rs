@@ -11,7 +11,7 @@ use crate::run::{
     execute, Finished, Logs, OnDivergence, RunReport, RunRequest, ScenarioSource, TimingOverrides,
 };
 use crate::scenario::overrides::Setting;
-use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::scenario::Scenario;
 use crate::Error;
 use std::path::{Path, PathBuf};
 
@@ -80,6 +80,33 @@ pub struct RunArgs {
     no_log: bool,
     #[command(flatten)]
     log_options: LogOptions,
+    #[command(flatten)]
+    live: LiveArgs,
+}
+
+/// The live view.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LiveArgs {
+    /// Serve the run live over the Foxglove WebSocket protocol while it runs (Foxglove: Open
+    /// connection, ws://HOST:PORT): /step, /tf and /scene at 50 Hz of simulated time
+    /// (/<controller>/... per controller in compare); the MCAP log is written as before.
+    /// Port 0 picks a free one [default: 127.0.0.1:8765]
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = crate::log::live::DEFAULT_LIVE_ADDRESS)]
+    live: Option<String>,
+    /// With --live: pace the run so that simulated time does not run ahead of the wall
+    /// clock
+    #[arg(long, requires = "live")]
+    realtime: bool,
+}
+
+impl LiveArgs {
+    fn options(&self) -> Result<Option<crate::log::live::LiveOptions>, Error> {
+        self.live
+            .as_deref()
+            .map(|text| crate::log::live::LiveOptions::parse(text, self.realtime))
+            .transpose()
+            .map_err(Error::Usage)
+    }
 }
 
 /// How the MCAP logs are written.
@@ -124,6 +151,8 @@ pub struct CompareArgs {
     no_log: bool,
     #[command(flatten)]
     log_options: LogOptions,
+    #[command(flatten)]
+    live: LiveArgs,
 }
 
 impl ScenarioArgs {
@@ -164,7 +193,7 @@ impl ScenarioArgs {
             scenario: ScenarioSource::File(
                 self.scenario
                     .clone()
-                    .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENARIO)),
+                    .unwrap_or_else(crate::resources::default_scenario),
             ),
             settings: self.settings()?,
             overrides: TimingOverrides {
@@ -343,6 +372,7 @@ pub fn run(args: RunArgs) -> Result<(), Error> {
         },
         log_format: args.log_options.format(),
         on_divergence: OnDivergence::Fail,
+        live: args.live.options()?,
         ..args.scenario.request()?
     };
     let report = execute(&request)?;
@@ -367,6 +397,7 @@ pub fn compare(args: CompareArgs) -> Result<(), Error> {
         logs: if args.no_log { Logs::None } else { Logs::InOut },
         log_format: args.log_options.format(),
         on_divergence: OnDivergence::Record,
+        live: args.live.options()?,
         ..args.scenario.request()?
     };
     // The default plot lies in the output directory, known once the scenario is read.

@@ -14,12 +14,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The study shipped with millsim.
-pub const DEFAULT_STUDY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/studies/robustness");
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Directory of scenario files, one condition each, run in file-name order
-    #[arg(value_name = "DIR", default_value = DEFAULT_STUDY)]
+    #[arg(value_name = "DIR", default_value = crate::resources::arg::default_study())]
     dir: PathBuf,
     #[arg(long, value_name = "A,B,...", value_delimiter = ',', default_values_t = CONTROLLER_NAMES.map(String::from), value_parser = super::controller_name, help = super::controller_help("The controllers, comma separated (the first is the reference of the ratios)"))]
     controllers: Vec<String>,
@@ -117,11 +116,10 @@ fn scenario_files(dir: &Path) -> Result<Vec<PathBuf>, Error> {
 
 pub fn run(args: Args) -> Result<(), Error> {
     let files = scenario_files(&args.dir)?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("logs")
-            .join("study")
-    });
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::resources::logs_root().join("study"));
     crate::run::install_interrupt_handler();
     let mut settings: Vec<crate::scenario::overrides::Setting> = Vec::new();
     for (key, value) in [

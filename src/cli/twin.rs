@@ -11,7 +11,7 @@ use crate::lockstep::{self, Outcome};
 use crate::model::{one_line, robot_file, urdf_import, RobotModel};
 use crate::plant::{Bridge, MujocoPlant, PlantError};
 use crate::run::{interrupt_flag, prepare_scenario, RunParts};
-use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::scenario::Scenario;
 use crate::Error;
 use std::path::Path;
 
@@ -238,7 +238,7 @@ fn twin_file(urdf: &Path, relative: &str, args: &TwinArgs) -> Result<TwinFileRes
 /// The Table 1 robot in the paper's scenario: IDPD-HC on MuJoCo, the twin replaying its U
 /// and the cutting wrench.
 fn paper_twin(args: &TwinArgs) -> Result<TwinReport, Error> {
-    let mut scenario = Scenario::load(Path::new(DEFAULT_SCENARIO))?;
+    let mut scenario = Scenario::load(&crate::resources::default_scenario())?;
     let dt = scenario.timing.plant_dt_s;
     // One step more than compared: the state after step k is read at the start of k + 1.
     let loop_steps = args.steps + 1;

@@ -219,8 +219,8 @@ mod tests {
     use crate::scenario::Scenario;
 
     fn context() -> ControllerContext {
-        let scenario = Scenario::load(std::path::Path::new(crate::scenario::DEFAULT_SCENARIO))
-            .expect("the paper's scenario");
+        let scenario =
+            Scenario::load(&crate::resources::default_scenario()).expect("the paper's scenario");
         let file = robot_file::load(&scenario.model_path()).expect("Table 1");
         let process = process_from_table(&file.table, "Table 1").expect("Table 2");
         ControllerContext {

@@ -44,7 +44,7 @@ pub fn crosscheck(request: &CrosscheckRequest) -> Result<(Report, bool), Error> 
             let path = request
                 .model
                 .clone()
-                .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
+                .unwrap_or_else(crate::resources::default_model);
             let scratch = ScratchDir::new()?;
             let (model, references) = model_references(&path, scratch.path(), use_pinocchio)?;
             (model, references, Some(scratch))
@@ -64,9 +64,6 @@ pub fn crosscheck(request: &CrosscheckRequest) -> Result<(Report, bool), Error> 
 
 /// The references of one robot, MuJoCo first.
 pub type References = Vec<Box<dyn Reference>>;
-
-/// The built-in model: the Table 1 robot of the seed paper.
-pub const DEFAULT_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
 
 fn urdf_references(
     urdf: &Path,

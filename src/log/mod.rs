@@ -29,9 +29,11 @@
 
 pub mod diff;
 pub mod digest;
+pub mod live;
 pub mod read;
 mod scene;
 pub mod schema;
+mod step_message;
 pub mod stream;
 pub mod writer;
 

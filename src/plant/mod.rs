@@ -44,7 +44,7 @@ pub use self::direct::{
 pub use self::mujoco::MujocoPlant;
 pub use self::pinocchio::{pinocchio_available, pinocchio_loads, pinocchio_reference};
 pub use self::python_env::{
-    python_env, run_in_host_interpreter, venv_path, PythonEnv, DEFAULT_VENV, PYTHON_DIR,
+    python_env, run_in_host_interpreter, venv_path, PythonEnv, DEFAULT_VENV,
 };
 pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
 

@@ -13,7 +13,7 @@ use super::{
     ToolPoint, UrdfPlantMount,
 };
 
-/// Name of the Python adapter module (in [`super::PYTHON_DIR`]).
+/// Name of the Python adapter module (in [`crate::resources::python_dir`]).
 const ADAPTER: &str = "millsim_plant";
 
 /// A compiled MuJoCo model (`MjModel`) with its workspace (`MjData`).

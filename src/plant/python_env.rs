@@ -31,9 +31,6 @@ use pyo3::prelude::*;
 
 use super::PlantError;
 
-/// Directory of the Python side of millsim (`millsim_plant.py`, `pinocchio_ref.py`).
-pub const PYTHON_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/python");
-
 /// The venv used when `MILLSIM_VENV` is not set.
 pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
 
@@ -386,12 +383,13 @@ fn adapters_and_mujoco(py: Python<'_>, sys: &Bound<'_, PyModule>) -> Result<Stri
         move |e: PyErr| PlantError::python(py, during, e)
     };
     // The adapter's directory first on sys.path, then mujoco.
+    let adapters = crate::resources::python_dir().display().to_string();
     let path = sys.getattr("path").map_err(py_err("reading sys.path"))?;
     let already: bool = path
-        .contains(PYTHON_DIR)
+        .contains(&adapters)
         .map_err(py_err("reading sys.path"))?;
     if !already {
-        path.call_method1("insert", (0, PYTHON_DIR))
+        path.call_method1("insert", (0, &adapters))
             .map_err(py_err("extending sys.path"))?;
     }
     let mujoco = py.import("mujoco").map_err(|e| PlantError::ModuleImport {

@@ -229,6 +229,11 @@ pub(super) struct Stepper {
     qd_before: Vec<f64>,
     /// `(mjtWarning index, name)` of the warnings that mean divergence.
     divergence_warnings: Vec<(usize, String)>,
+    /// Every warning's name, by mjtWarning index.
+    warning_names: Vec<String>,
+    /// Simulated time of the step at which MuJoCo first raised a warning that is not a
+    /// divergence (a full contact buffer, a bad inertia, ...), since the last reset.
+    other_warning_since: Option<f64>,
     /// Joint of each dof, when every joint has exactly one (hinges and slides).
     dof_names: Option<Vec<String>>,
     actuator_names: Vec<String>,
@@ -266,7 +271,7 @@ impl Stepper {
         // MuJoCo's default log handler writes every warning into MUJOCO_LOG.TXT in the
         // current directory; divergence warnings arrive here as errors instead.
         adapter
-            .getattr("log_to_console_only")
+            .getattr("quiet_log")
             .and_then(|f| f.call0())
             .map_err(|e| PlantError::python(py, "configuring MuJoCo's log", e))?;
         let views = adapter
@@ -359,6 +364,8 @@ impl Stepper {
             qacc_from_velocity_change,
             qd_before: vec![0.0; nv],
             divergence_warnings,
+            warning_names: field(&views, "warning_names")?,
+            other_warning_since: None,
             dof_names,
             actuator_names,
             nu,
@@ -452,6 +459,15 @@ impl Stepper {
     /// `mj_resetData` zeroes every counter, so any non-zero count is new.
     fn raised_warnings(&mut self, ctrl: Option<&[f64]>) -> Option<String> {
         self.warning_number.read(&mut self.warnings);
+        if self.other_warning_since.is_none()
+            && self
+                .warnings
+                .iter()
+                .enumerate()
+                .any(|(i, n)| *n > 0 && !self.divergence_warnings.iter().any(|(d, _)| *d == i))
+        {
+            self.other_warning_since = Some(self.sensors.time);
+        }
         if self
             .divergence_warnings
             .iter()
@@ -487,6 +503,31 @@ impl Stepper {
             parts.push(format!("{name}: {what}"));
         }
         Some(parts.join("; "))
+    }
+
+    /// The warnings other than divergence that MuJoCo raised since the last reset, with
+    /// their counts and the time of the first (`None` if none).
+    fn other_warnings_since_reset_cleared(&mut self) {
+        self.other_warning_since = None;
+    }
+
+    pub(super) fn other_warnings(&mut self) -> Option<String> {
+        let since = self.other_warning_since?;
+        self.warning_number.read(&mut self.warnings);
+        let raised: Vec<String> = self
+            .warnings
+            .iter()
+            .enumerate()
+            .filter(|(i, n)| **n > 0 && !self.divergence_warnings.iter().any(|(d, _)| d == i))
+            .map(|(i, n)| {
+                let name = self
+                    .warning_names
+                    .get(i)
+                    .map_or("a warning", String::as_str);
+                format!("{name} {n} times")
+            })
+            .collect();
+        Some(format!("{} from t = {since:.6} s", raised.join(", ")))
     }
 
     /// The first entry of the new state that is not finite or beyond `mjMAXVAL`.
@@ -822,9 +863,18 @@ impl MujocoPlant {
         Python::attach(|py| {
             stepper.sensors.step = 0;
             stepper.sensors.qdd_last.fill(0.0);
+            stepper.other_warnings_since_reset_cleared();
             stepper.phase = Phase::Ready;
             stepper.sync_state(py)
         })
+    }
+
+    /// The warnings other than divergence MuJoCo raised since the last reset (a full
+    /// contact or constraint buffer, a bad inertia, ...): their names and counts and the time
+    /// of the first, for the run to report (MuJoCo's own console print is off); `None` if
+    /// none.
+    pub fn other_warnings(&mut self) -> Option<String> {
+        self.stepper.as_mut()?.other_warnings()
     }
 
     /// The first half of a step: `mj_step1` at the current state, then the sensors.

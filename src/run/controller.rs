@@ -5,6 +5,7 @@ use super::prepare::{Prepared, RunParts};
 use super::series::{RunSeries, SeriesSink};
 use crate::control::ControllerFactory;
 use crate::lockstep::{self, Outcome, StepSink};
+use crate::log::live::LiveServer;
 use crate::log::{
     LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WrittenLog,
 };
@@ -84,6 +85,8 @@ pub struct RunOptions<'a> {
     pub series_every: Option<usize>,
     /// A progress bar on stderr (off in sweep workers, whose parent draws its own).
     pub progress: bool,
+    /// The live view this run is served on, when there is one.
+    pub live: Option<&'a LiveServer>,
 }
 
 impl Default for RunOptions<'_> {
@@ -94,6 +97,7 @@ impl Default for RunOptions<'_> {
             format: LogFormat::default(),
             series_every: None,
             progress: true,
+            live: None,
         }
     }
 }
@@ -211,9 +215,25 @@ pub fn run_controller_with(
         every: options.format.every,
         inner: MetricsSink::new(model.dof_count(), s.timing.transient_s),
     });
+    let mut live = match options.live {
+        Some(server) => {
+            let tool_path = scene_tool_path(prepared);
+            Some(server.sink(
+                name,
+                model,
+                &prepared.scene,
+                &tool_path,
+                s.timing.plant_dt_s,
+            )?)
+        }
+        None => None,
+    };
     let started = std::time::Instant::now();
     let result = {
         let mut sinks: Vec<&mut dyn StepSink> = vec![&mut metrics];
+        if let Some(live) = live.as_mut() {
+            sinks.push(live);
+        }
         if let Some(progress) = progress.as_mut() {
             sinks.push(progress);
         }
@@ -243,6 +263,12 @@ pub fn run_controller_with(
     };
     if let Some(progress) = &progress {
         progress.finish();
+    }
+    if let Some(warnings) = plant.other_warnings() {
+        eprintln!(
+            "millsim: warning: run '{name}' of scenario '{}': MuJoCo raised {warnings}",
+            s.scenario.name
+        );
     }
     let chatter = vibration.as_ref().map(|v| v.record.metrics());
     let mut end = match &result {
@@ -363,19 +389,7 @@ pub fn log_settings(
         media_type: "application/toml".into(),
         data: toml::to_string(s).unwrap_or_default().into_bytes(),
     });
-    let duration = s.timing.duration_s;
-    let tool_path = (0..SCENE_PATH_POINTS)
-        .map(|k| {
-            let t = duration * k as f64 / (SCENE_PATH_POINTS - 1) as f64;
-            prepared
-                .path
-                .reference(t)
-                .0
-                .world_from_tool
-                .translation
-                .vector
-        })
-        .collect();
+    let tool_path = scene_tool_path(prepared);
     LogSettings {
         path: path.to_path_buf(),
         model: model.clone(),
@@ -390,6 +404,24 @@ pub fn log_settings(
         fields: LogFields::Full,
         tuning: Default::default(),
     }
+}
+
+/// The desired tool path drawn on `/scene` (the log's and the live view's): points of the
+/// reference, base frame, m.
+fn scene_tool_path(prepared: &Prepared) -> Vec<nalgebra::Vector3<f64>> {
+    let duration = prepared.scenario.timing.duration_s;
+    (0..SCENE_PATH_POINTS)
+        .map(|k| {
+            let t = duration * k as f64 / (SCENE_PATH_POINTS - 1) as f64;
+            prepared
+                .path
+                .reference(t)
+                .0
+                .world_from_tool
+                .translation
+                .vector
+        })
+        .collect()
 }
 
 /// What the log says of the run's random numbers.

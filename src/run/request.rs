@@ -9,10 +9,11 @@ use crate::control::extension::check_custom_name;
 use crate::control::{ControllerFactory, ControllerSpec};
 use crate::lockstep::Outcome;
 use crate::log::digest_log;
+use crate::log::live::{LiveOptions, LiveServer};
 use crate::metrics::RunMetrics;
 use crate::plant::Bridge;
 use crate::scenario::overrides::{self, Setting};
-use crate::scenario::{Scenario, DEFAULT_SCENARIO};
+use crate::scenario::Scenario;
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -32,7 +33,7 @@ pub enum ScenarioSource {
 
 impl Default for ScenarioSource {
     fn default() -> Self {
-        ScenarioSource::File(PathBuf::from(DEFAULT_SCENARIO))
+        ScenarioSource::File(crate::resources::default_scenario())
     }
 }
 
@@ -101,6 +102,8 @@ pub struct RunRequest {
     /// Ctrl-C and SIGTERM stop the run before its next step (the CLI); an embedding host
     /// such as Python keeps its own signal handling.
     pub handle_signals: bool,
+    /// Serve the runs live over the Foxglove WebSocket protocol ([`crate::log::live`]).
+    pub live: Option<LiveOptions>,
 }
 
 impl Default for RunRequest {
@@ -120,6 +123,7 @@ impl Default for RunRequest {
             series_every: None,
             progress: true,
             handle_signals: true,
+            live: None,
         }
     }
 }
@@ -225,11 +229,10 @@ pub fn resolve_scenario(request: &RunRequest) -> Result<Scenario, Error> {
     Ok(scenario)
 }
 
-/// `logs/<scenario name>` in the checkout.
+/// `logs/<scenario name>`: in the checkout for a source build, in the current directory for
+/// the installed package ([`crate::resources::logs_root`]).
 pub fn default_out(scenario: &Scenario) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("logs")
-        .join(&scenario.scenario.name)
+    crate::resources::logs_root().join(&scenario.scenario.name)
 }
 
 fn check_controllers(request: &RunRequest) -> Result<(), Error> {
@@ -282,6 +285,18 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
             "a log file names the log of one controller; with several, logs go to DIR/<controller>.mcap".into(),
         ));
     }
+    // Bound first, so that a port in use stops the request before it writes anything.
+    let live = match &request.live {
+        Some(options) => {
+            let server = LiveServer::start(options, &request.controllers)?;
+            eprintln!(
+                "millsim: live view on {} (Foxglove: Open connection, Foxglove WebSocket)",
+                server.url()
+            );
+            Some(server)
+        }
+        None => None,
+    };
     let scenario = resolve_scenario(request)?;
     let out = request
         .out
@@ -333,6 +348,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
             format: request.log_format,
             series_every: request.series_every,
             progress: request.progress,
+            live: live.as_ref(),
         };
         let finished = run_controller_with(&prepared, name, interrupt_flag(), &options)?;
         if let Some(message) = diverged(&finished) {
@@ -350,6 +366,9 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         if interrupted {
             break;
         }
+    }
+    if let Some(server) = live {
+        server.stop();
     }
     let metrics: Vec<&RunMetrics> = runs.iter().map(|r| &r.metrics).collect();
     let metrics_json = metrics_text(&prepared.scenario, &metrics, &divergences)?;

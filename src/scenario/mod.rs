@@ -273,10 +273,6 @@ pub struct ControllerSection {
     pub coefficient_scale: Option<f64>,
 }
 
-/// The built-in scenario: the paper's.
-pub const DEFAULT_SCENARIO: &str =
-    concat!(env!("CARGO_MANIFEST_DIR"), "/models/paper_scenario.toml");
-
 /// Longest run accepted, in plant steps (a guard against a typo like `duration_s = 5e6`).
 pub const MAX_STEPS: f64 = 1e8;
 

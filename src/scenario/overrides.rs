@@ -161,10 +161,9 @@ pub fn apply_keys(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::DEFAULT_SCENARIO;
 
     fn paper() -> Scenario {
-        Scenario::load(std::path::Path::new(DEFAULT_SCENARIO)).unwrap()
+        Scenario::load(&crate::resources::default_scenario()).unwrap()
     }
 
     fn set(texts: &[&str]) -> Result<Scenario, String> {

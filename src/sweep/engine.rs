@@ -87,10 +87,10 @@ pub fn last_line(log: &Path) -> Option<String> {
 }
 
 fn local_worker(index: usize, dir: &Path, sender: &Sender<Event>) -> Result<Worker, Error> {
-    let exe =
-        std::env::current_exe().map_err(|e| Error::io("cannot find the millsim binary", e))?;
-    let mut command = Command::new(&exe);
-    command.arg("sweep-worker");
+    let (program, leading) = crate::resources::millsim_command()
+        .map_err(|e| Error::io("cannot find the millsim binary", e))?;
+    let mut command = Command::new(&program);
+    command.args(&leading).arg("sweep-worker");
     let log = dir.join(format!("worker-{index}.log"));
     let child = spawn(command, index, &log, sender)?;
     Ok(Worker::new(child, 1, log))
@@ -150,8 +150,8 @@ impl Pool {
                 }
             }
             Engine::Ray { address, jobs } => {
-                let python = crate::plant::venv_path().join("bin").join("python");
-                let script = PathBuf::from(crate::plant::PYTHON_DIR).join("millsim_ray.py");
+                let python = crate::resources::python_executable();
+                let script = crate::resources::python_dir().join("millsim_ray.py");
                 let mut command = Command::new(&python);
                 command.arg(&script).arg("--jobs").arg(jobs.to_string());
                 if let Some(address) = address {

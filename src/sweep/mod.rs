@@ -332,12 +332,10 @@ fn write_csv(out: &Path, table: &Table) -> Result<PathBuf, Error> {
 pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
     let started = std::time::Instant::now();
     let spec = SweepSpec::load(&request.spec)?;
-    let out = request.out.clone().unwrap_or_else(|| {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("logs")
-            .join("sweep")
-            .join(&spec.name)
-    });
+    let out = request
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::resources::logs_root().join("sweep").join(&spec.name));
     let mut outputs = OutputDirs::default();
     outputs.claim(&out, "--out")?;
     crate::run::single_threaded_blas();

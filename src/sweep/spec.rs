@@ -162,7 +162,7 @@ impl SweepSpec {
         });
         let scenario_file = match string("scenario")? {
             Some(file) => dir.join(file),
-            None => PathBuf::from(crate::scenario::DEFAULT_SCENARIO),
+            None => crate::resources::default_scenario(),
         };
         let controllers = match sweep.get("controllers") {
             None => crate::control::factory::DEFAULT_COMPARISON
@@ -583,7 +583,7 @@ mod tests {
     fn parse(body: &str) -> Result<SweepSpec, String> {
         let text = format!(
             "[sweep]\nscenario = \"{}\"\n{body}",
-            crate::scenario::DEFAULT_SCENARIO
+            crate::resources::default_scenario().display()
         );
         SweepSpec::parse(Path::new("spec.toml"), &text).map_err(|e| e.to_string())
     }

@@ -133,7 +133,7 @@ fn run<'py>(
         };
     }
     // A directory of its own: Python's runs never mix with the command line's outputs in
-    // `logs/<scenario name>` (docs/python.md).
+    // `logs/<scenario name>` (of the current directory: docs/python.md).
     if request.out.is_none() {
         let scenario = millsim::run::resolve_scenario(&request).map_err(error)?;
         request.out = Some(millsim::run::default_out(&scenario).join(PYTHON_OUT));
@@ -198,6 +198,21 @@ fn run_task(task: &str) -> PyResult<String> {
         .map_err(|e| MillsimError::new_err(format!("cannot encode a result: {e}")))
 }
 
+/// Declares the installed package's layout: `data` (the package's `data` folder: models,
+/// adapters, header, examples) and the interpreter that runs it (`sys.executable`, which
+/// child processes such as sweep workers run as `python -m millsim`).
+#[pyfunction]
+fn use_installed(data: PathBuf, python: PathBuf) {
+    millsim::resources::use_installed(data, python);
+}
+
+/// Runs a `millsim` command line (`argv[0]` the program's name) in this interpreter and
+/// returns its exit status: the package's `millsim` command.
+#[pyfunction]
+fn cli(argv: Vec<std::ffi::OsString>) -> u8 {
+    millsim::cli::main_with_args(argv)
+}
+
 /// The version of the millsim crate this module was built from, and its git commit.
 #[pyfunction]
 fn version() -> (&'static str, &'static str) {
@@ -212,6 +227,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(crosscheck, m)?)?;
     m.add_function(wrap_pyfunction!(run_task, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
+    m.add_function(wrap_pyfunction!(use_installed, m)?)?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
     m.add("MillsimError", m.py().get_type::<MillsimError>())?;
     m.add_class::<millsim::control::python::PyRobot>()?;
     m.add_class::<millsim::control::python::PyMeasurement>()?;

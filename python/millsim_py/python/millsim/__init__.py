@@ -15,6 +15,7 @@ import json
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -27,6 +28,11 @@ __all__ = ["run", "compare", "crosscheck", "Run", "Comparison", "MillsimError", 
            "Measurement", "LastStep", "Desired", "__version__"]
 
 __version__, GIT_COMMIT = _native.version()
+
+# The package carries its own models, adapters and examples (``millsim/data``): runs,
+# defaults and the ``millsim`` command use them, never the checkout it was built from.
+DATA_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+_native.use_installed(DATA_DIR, sys.executable)
 
 
 def _toml(value: Any, key: str) -> str:
@@ -194,9 +200,9 @@ def run(
         directory; they are the keys ``robot.file``, ``robot.tool_link``, ``path.file``.
     log: the MCAP log of every step (None: no log).
     out: the output directory (``metrics.json``, the emitted MJCF); default
-        ``logs/<scenario name>/python`` in the checkout: a directory of its own, apart from
-        the command line's ``logs/<scenario name>``. A run replaces the files an earlier run
-        wrote into its directory.
+        ``logs/<scenario name>/python`` of the current directory: a directory of its own,
+        apart from the command line's ``logs/<scenario name>``. A run replaces the files an
+        earlier run wrote into its directory.
     every: keep every N-th step in the arrays (1: all).
     bridge: "direct" (Rust calls MuJoCo's C step) or "python" (``mujoco.mj_step1/2``).
 

@@ -1,0 +1,1 @@
+../../../../../millsim_plant.py

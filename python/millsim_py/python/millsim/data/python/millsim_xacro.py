@@ -1,0 +1,1 @@
+../../../../../millsim_xacro.py

@@ -1,0 +1,1 @@
+../../../../../pinocchio_ref.py

@@ -1,0 +1,164 @@
+"""The live view: `millsim run --live` and `compare --live` serve the run over the Foxglove
+WebSocket protocol while it runs. A client (Python's `websockets`, subprotocol
+`foxglove.sdk.v1`) checks the advertised channels and decodes messages of each with the
+schemas the server advertises; after the run no port is left open; a port in use is a
+one-line error before anything is written.
+
+The binary is `target/release/millsim` (built by `cargo test --release`)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import socket
+import struct
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from websockets.sync.client import connect
+
+REPO = Path(__file__).resolve().parents[2]
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+BINARY = TARGET / "release" / "millsim"
+SUBPROTOCOL = "foxglove.sdk.v1"
+# The server announces its address on stderr before the run starts.
+ANNOUNCED = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
+
+
+def start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, int]:
+    process = subprocess.Popen(
+        [str(BINARY), *args, "--live", "127.0.0.1:0", "--realtime", "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 30
+    assert process.stderr is not None
+    while time.monotonic() < deadline:
+        line = process.stderr.readline()
+        found = ANNOUNCED.search(line)
+        if found:
+            return process, int(found.group(1))
+        if not line and process.poll() is not None:
+            break
+    process.kill()
+    pytest.fail(f"millsim announced no live view: {process.stderr.read()}")
+
+
+def decoder(channel: dict):
+    """A protobuf class of the channel's advertised schema (a FileDescriptorSet, base64)."""
+    assert channel["encoding"] == "protobuf" and channel["schemaEncoding"] == "protobuf"
+    files = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
+    pool = descriptor_pool.DescriptorPool()
+    for file in files.file:
+        pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+
+
+def watch(port: int, seconds: float) -> tuple[dict[str, dict], dict[str, list]]:
+    """Subscribes to every channel for `seconds`; the channels by topic and the decoded
+    messages by topic, each with its log time."""
+    channels: dict[int, dict] = {}
+    received: dict[str, list] = {}
+    with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]) as ws:
+        assert ws.subprotocol == SUBPROTOCOL
+        while not channels:
+            message = json.loads(ws.recv(timeout=10))
+            if message["op"] == "advertise":
+                channels = {c["id"]: c for c in message["channels"]}
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": k, "channelId": c} for k, c in enumerate(channels)]}))
+        by_subscription = dict(enumerate(channels.values()))
+        classes = {c["topic"]: decoder(c) for c in channels.values()}
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            try:
+                frame = ws.recv(timeout=max(end - time.monotonic(), 0.01))
+            except TimeoutError:
+                break
+            if not isinstance(frame, bytes):
+                continue
+            opcode, subscription, log_time = struct.unpack_from("<BIQ", frame)
+            assert opcode == 1  # MessageData
+            topic = by_subscription[subscription]["topic"]
+            decoded = classes[topic].FromString(frame[13:])
+            received.setdefault(topic, []).append((log_time, decoded))
+    return {c["topic"]: c for c in channels.values()}, received
+
+
+def port_is_closed(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_a_run_is_served_live_and_its_port_closes(tmp_path):
+    started = time.monotonic()
+    process, port = start(tmp_path, "run", "--controller", "idpd-hc", "--duration", "2.5")
+    channels, received = watch(port, 1.8)
+    process.wait(timeout=60)
+    wall = time.monotonic() - started
+    assert process.returncode == 0, process.stderr.read()
+    assert {t: c["schemaName"] for t, c in channels.items()} == {
+        "/step": "millsim.Step", "/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate"}
+    # 50 Hz of simulated time, paced to the wall clock: about 90 in 1.8 s (at least half).
+    steps = received["/step"]
+    assert len(steps) > 45, len(steps)
+    times = [m.time for _, m in steps]
+    assert times == sorted(times) and times[-1] > times[0]
+    log_time, first = steps[0]
+    assert log_time == round(first.time * 1e9)
+    assert len(first.joints.position) == 6 and len(first.joints.error) == 6
+    assert first.cutting.spindle_angle != 0.0 or first.step == 0
+    transforms = received["/tf"][-1][1].transforms
+    assert {"tool_tip", "tool_tip_desired"} <= {t.child_frame_id for t in transforms}
+    assert {t.parent_frame_id for t in transforms} == {"base_link"}
+    # The scene goes out again every second of wall time for viewers that join late.
+    scene = received["/scene"][0][1]
+    assert len(scene.entities) > 5 and all(e.frame_id for e in scene.entities)
+    # Paced: 2.5 s of simulated time took at least that long.
+    assert wall >= 2.5
+    # The log is written as without --live.
+    assert (tmp_path / "out" / "idpd-hc.mcap").stat().st_size > 0
+    assert port_is_closed(port)
+
+
+def test_compare_serves_one_channel_set_per_controller(tmp_path):
+    process, port = start(tmp_path, "compare", "--controllers", "idpd,idpd-hc", "--duration",
+                          "0.6", "--no-log")
+    channels, received = watch(port, 1.0)
+    process.wait(timeout=60)
+    assert process.returncode == 0, process.stderr.read()
+    assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]}
+    # The first controller runs while the client watches.
+    assert len(received.get("/idpd/step", [])) > 10
+    assert port_is_closed(port)
+
+
+def test_a_port_in_use_is_one_line_and_nothing_is_written(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        done = subprocess.run(
+            [str(BINARY), "run", "--duration", "0.3", "--live", f"127.0.0.1:{port}",
+             "--out", str(tmp_path / "out")],
+            capture_output=True, text=True,
+        )
+    assert done.returncode == 1
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith(f"error: --live 127.0.0.1:{port}: cannot serve there: ")
+    assert "Address already in use" in done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_malformed_address_is_a_usage_error():
+    done = subprocess.run([str(BINARY), "run", "--live", "localhost"], capture_output=True,
+                          text=True)
+    assert done.returncode == 2
+    assert done.stderr == "error: --live localhost: expected HOST:PORT, such as 127.0.0.1:8765\n"
+    realtime_alone = subprocess.run([str(BINARY), "run", "--realtime"], capture_output=True,
+                                    text=True)
+    assert realtime_alone.returncode == 2 and "--live" in realtime_alone.stderr

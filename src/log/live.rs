@@ -1,0 +1,335 @@
+//! The live view: a run served over the Foxglove WebSocket protocol while it runs
+//! (`millsim run --live`, `compare --live`), for Foxglove's "Open connection".
+//!
+//! The same messages as the log, at the display rate: `/step` (the full `millsim.Step`),
+//! `/tf` and `/scene` every [`LIVE_RATE_HZ`] of simulated time, `/scene` again every
+//! [`SCENE_REPEAT_S`] of wall time so that a viewer that connects late draws the robot. A
+//! browser cannot take a message per plant step (10 000 a second in the paper's run): the
+//! MCAP log keeps every step. With several controllers (`compare`) each has its own set,
+//! `/<controller>/step`, `/<controller>/tf`, `/<controller>/scene`. Log times are the
+//! simulated time in ns, as in the log. `--realtime` paces the loop so that simulated time
+//! does not run ahead of the wall clock (a run that steps slower than real time is not
+//! slowed further).
+//!
+//! The server lives from before the first run to after the last; stopping it waits for
+//! its connections to close, so no port stays open after the command.
+
+use super::scene::{frame_transforms, scene_update, timestamp, FrameNames};
+use super::schema::{self, log_time_ns, proto};
+use super::step_message::{full_step, Block, StepSample};
+use crate::emit::Scene;
+use crate::kinematics::{forward_kinematics, Kinematics};
+use crate::lockstep::{StepRecord, StepSink};
+use crate::model::RobotModel;
+use foxglove::websocket::Capability;
+use foxglove::{
+    ChannelBuilder, Context, Encode, PartialMetadata, RawChannel, Schema, WebSocketServer,
+    WebSocketServerHandle,
+};
+use nalgebra::Vector3;
+use prost::Message;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Messages per topic per second of simulated time (the log's `/tf` rate).
+pub const LIVE_RATE_HZ: f64 = 50.0;
+/// `/scene` is sent again after this much wall time, s, for viewers that connect late.
+pub const SCENE_REPEAT_S: f64 = 1.0;
+
+/// Where to serve, and how fast.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LiveOptions {
+    pub host: String,
+    pub port: u16,
+    /// Simulated time not ahead of the wall clock.
+    pub realtime: bool,
+}
+
+/// The default address of `--live` without a value: Foxglove's usual port, this machine
+/// only.
+pub const DEFAULT_LIVE_ADDRESS: &str = "127.0.0.1:8765";
+
+impl LiveOptions {
+    /// `HOST:PORT` (port 0: any free port).
+    pub fn parse(text: &str, realtime: bool) -> Result<Self, String> {
+        let (host, port) = text.rsplit_once(':').ok_or_else(|| {
+            format!("--live {text}: expected HOST:PORT, such as {DEFAULT_LIVE_ADDRESS}")
+        })?;
+        let port = port.parse::<u16>().map_err(|_| {
+            format!("--live {text}: the port '{port}' is not a number from 0 to 65535")
+        })?;
+        if host.is_empty() {
+            return Err(format!(
+                "--live {text}: no host; give one, such as 127.0.0.1:{port}"
+            ));
+        }
+        Ok(Self {
+            host: host.trim_matches(['[', ']']).to_string(),
+            port,
+            realtime,
+        })
+    }
+}
+
+/// The running server and every controller's channels, advertised from the start so that
+/// a viewer can subscribe to all of them at once.
+pub struct LiveServer {
+    /// The channels' context: the server and the channels hold it weakly only.
+    _context: Arc<Context>,
+    handle: Option<WebSocketServerHandle>,
+    options: LiveOptions,
+    /// (controller, its channels), in the order of the runs.
+    channels: Vec<(String, Channels)>,
+}
+
+/// One controller's topics.
+#[derive(Clone)]
+struct Channels {
+    step: Arc<RawChannel>,
+    transforms: Arc<RawChannel>,
+    scene: Arc<RawChannel>,
+}
+
+impl Channels {
+    /// `PREFIX/step`, `PREFIX/tf`, `PREFIX/scene` with their protobuf schemas.
+    fn create(context: &Arc<Context>, prefix: &str) -> Result<Self, crate::Error> {
+        let channel = |topic: &str, schema: Schema| -> Result<Arc<RawChannel>, crate::Error> {
+            ChannelBuilder::new(format!("{prefix}{topic}"))
+                .context(context)
+                .message_encoding(schema::ENCODING)
+                .schema(schema)
+                .build_raw()
+                .map_err(|e| crate::Error::Input(format!("live view: channel {topic}: {e}")))
+        };
+        let no_schema = |topic: &str| {
+            crate::Error::Input(format!(
+                "live view: the foxglove crate gives no schema for {topic}"
+            ))
+        };
+        let transforms_schema = foxglove::schemas::FrameTransforms::get_schema()
+            .ok_or_else(|| no_schema(schema::TRANSFORMS))?;
+        let scene_schema =
+            foxglove::schemas::SceneUpdate::get_schema().ok_or_else(|| no_schema(schema::SCENE))?;
+        Ok(Self {
+            step: channel(
+                schema::STEP,
+                Schema::new(schema::STEP_SCHEMA, schema::ENCODING, schema::DESCRIPTORS),
+            )?,
+            transforms: channel(schema::TRANSFORMS, transforms_schema)?,
+            scene: channel(schema::SCENE, scene_schema)?,
+        })
+    }
+}
+
+impl LiveServer {
+    /// Binds and starts the server, with the channels of `controllers` (prefixed with
+    /// their names when there are several); a port in use is a one-line error naming it.
+    pub fn start(options: &LiveOptions, controllers: &[String]) -> Result<Self, crate::Error> {
+        let context = Context::new();
+        let handle = WebSocketServer::new()
+            .name("millsim")
+            .context(&context)
+            .capabilities([Capability::Time])
+            .bind(options.host.clone(), options.port)
+            .start_blocking()
+            .map_err(|e| {
+                crate::Error::Input(format!(
+                    "--live {}:{}: cannot serve there: {e}; give another port (--live {}:0 picks a free one)",
+                    options.host, options.port, options.host
+                ))
+            })?;
+        let mut channels = Vec::new();
+        for controller in controllers {
+            let prefix = if controllers.len() > 1 {
+                format!("/{controller}")
+            } else {
+                String::new()
+            };
+            channels.push((controller.clone(), Channels::create(&context, &prefix)?));
+        }
+        Ok(Self {
+            _context: context,
+            handle: Some(handle),
+            options: options.clone(),
+            channels,
+        })
+    }
+
+    /// The port it listens on (the one given, or the one picked for port 0).
+    pub fn port(&self) -> u16 {
+        self.handle.as_ref().map_or(0, WebSocketServerHandle::port)
+    }
+
+    /// `ws://HOST:PORT`, what a viewer opens.
+    pub fn url(&self) -> String {
+        format!("ws://{}:{}", self.options.host, self.port())
+    }
+
+    /// A sink serving one controller's run.
+    pub fn sink(
+        &self,
+        controller: &str,
+        model: &RobotModel,
+        scene: &Scene,
+        tool_path: &[Vector3<f64>],
+        plant_dt_s: f64,
+    ) -> Result<LiveSink, crate::Error> {
+        let channels = self
+            .channels
+            .iter()
+            .find(|(name, _)| name == controller)
+            .map(|(_, channels)| channels.clone())
+            .ok_or_else(|| {
+                crate::Error::Input(format!(
+                    "live view: no channels for controller '{controller}'"
+                ))
+            })?;
+        let names = FrameNames::new(model);
+        Ok(LiveSink {
+            step: channels.step,
+            transforms: channels.transforms,
+            scene: channels.scene,
+            scene_message: scene_update(model, &names, scene, tool_path),
+            scene_sent: None,
+            names,
+            kinematics: Kinematics::new(model),
+            model: model.clone(),
+            sample: StepSample::new(model.dof_count()),
+            message: proto::Step {
+                joints: Some(Default::default()),
+                reference: Some(Default::default()),
+                control: Some(Default::default()),
+                cutting: Some(Default::default()),
+                tool: Some(Default::default()),
+                ..Default::default()
+            },
+            transforms_message: Default::default(),
+            buf: Vec::with_capacity(4096),
+            display_every: ((1.0 / (LIVE_RATE_HZ * plant_dt_s)).round() as usize).max(1),
+            realtime: self.options.realtime,
+            started: Instant::now(),
+        })
+    }
+
+    /// Stops serving and waits until every connection is closed.
+    pub fn stop(mut self) {
+        if let Some(handle) = self.handle.take() {
+            handle.stop().wait_blocking();
+        }
+    }
+}
+
+impl Drop for LiveServer {
+    fn drop(&mut self) {
+        if let Some(handle) = self.handle.take() {
+            handle.stop().wait_blocking();
+        }
+    }
+}
+
+/// One controller's channels; a [`StepSink`] of the lockstep loop.
+pub struct LiveSink {
+    step: Arc<RawChannel>,
+    transforms: Arc<RawChannel>,
+    scene: Arc<RawChannel>,
+    scene_message: foxglove::schemas::SceneUpdate,
+    /// Wall time the scene was last sent.
+    scene_sent: Option<Instant>,
+    names: FrameNames,
+    kinematics: Kinematics,
+    model: RobotModel,
+    sample: StepSample,
+    message: proto::Step,
+    transforms_message: foxglove::schemas::FrameTransforms,
+    buf: Vec<u8>,
+    display_every: usize,
+    realtime: bool,
+    started: Instant,
+}
+
+impl LiveSink {
+    fn send(channel: &RawChannel, buf: &mut Vec<u8>, message: &impl Message, log_time: u64) {
+        buf.clear();
+        // Cannot fail: a Vec grows as needed.
+        let _ = message.encode(buf);
+        channel.log_with_meta(
+            buf,
+            PartialMetadata {
+                log_time: Some(log_time),
+            },
+        );
+    }
+}
+
+impl StepSink for LiveSink {
+    fn record(&mut self, record: &StepRecord) -> Result<(), crate::Error> {
+        if record.step % self.display_every != 0 {
+            return Ok(());
+        }
+        if self.realtime {
+            let ahead = record.time - self.started.elapsed().as_secs_f64();
+            if ahead > 0.0 {
+                std::thread::sleep(Duration::from_secs_f64(ahead));
+            }
+        }
+        self.sample.fill(record)?;
+        let s = &self.sample;
+        let log_time = log_time_ns(s.time);
+        let m = &mut self.message;
+        m.time = s.time;
+        m.step = s.step;
+        m.program_line = s.program_line;
+        full_step(m, s);
+        Self::send(&self.step, &mut self.buf, &self.message, log_time);
+        let repeat = Duration::from_secs_f64(SCENE_REPEAT_S);
+        if self.scene_sent.is_none_or(|sent| sent.elapsed() >= repeat) {
+            let stamp = timestamp(log_time);
+            for entity in &mut self.scene_message.entities {
+                entity.timestamp = Some(stamp);
+            }
+            Self::send(&self.scene, &mut self.buf, &self.scene_message, log_time);
+            self.scene_sent = Some(Instant::now());
+        }
+        forward_kinematics(&self.model, s.block(Block::Q), &mut self.kinematics);
+        frame_transforms(
+            &self.model,
+            &self.names,
+            &self.kinematics,
+            &s.tool_desired,
+            log_time,
+            &mut self.transforms_message,
+        );
+        Self::send(
+            &self.transforms,
+            &mut self.buf,
+            &self.transforms_message,
+            log_time,
+        );
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_address_is_host_and_port_and_a_bad_one_says_what_it_expects() {
+        assert_eq!(
+            LiveOptions::parse("127.0.0.1:8765", false).unwrap(),
+            LiveOptions {
+                host: "127.0.0.1".into(),
+                port: 8765,
+                realtime: false
+            }
+        );
+        assert_eq!(LiveOptions::parse("[::1]:0", true).unwrap().host, "::1");
+        let no_port = LiveOptions::parse("localhost", false).unwrap_err();
+        assert!(no_port.contains("expected HOST:PORT"), "{no_port}");
+        let bad_port = LiveOptions::parse("localhost:99999", false).unwrap_err();
+        assert!(bad_port.contains("'99999' is not a number"), "{bad_port}");
+        assert!(LiveOptions::parse(":80", false)
+            .unwrap_err()
+            .contains("no host"));
+    }
+}
