@@ -7,7 +7,9 @@
 #                              python/millsim_py (rebuilt only when its sources changed)
 #   python/setup.sh --ray      also Ray (python/requirements-ray.txt) and the package
 #   python/setup.sh --test     also Ray, the package and the test-only packages
-#                              (python/requirements-test.txt)
+#                              (python/requirements-test.txt), Debian's chromium and
+#                              chromium-driver (as root) and the Foxglove Studio web app
+#                              (npm ci from python/viewer/package-lock.json into .viewer/)
 #
 # The venv is <repo>/.venv, or $MILLSIM_VENV when set (the Rust side reads the same variable).
 # It is built from Debian's /usr/bin/python3.11, the interpreter pyo3 links (see
@@ -38,7 +40,7 @@ for arg in "$@"; do
         --ray) with_ray=1 with_package=1 ;;
         --package) with_package=1 ;;
         -h | --help)
-            sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+            sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
             exit 0
             ;;
         *) die "unknown argument '$arg' (usage: python/setup.sh [--package] [--ray] [--test])" ;;
@@ -173,6 +175,44 @@ install() {
     printf '%s\n' "$want" >"$stamp"
 }
 
+# Whether this shell may install Debian packages.
+can_apt() {
+    [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null
+}
+# apt_install [OPTIONS] PACKAGES...: quietly, refreshing the package lists once if that fails.
+apt_install() {
+    { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null 2>&1 ||
+        { apt-get update -qq >/dev/null 2>&1 &&
+            DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null 2>&1; }; }
+}
+
+# The Foxglove Studio web app for the browser test: @foxglove/studio-base (its prebuilt bundle,
+# MPL-2.0) and React 17, exactly as python/viewer/package-lock.json pins them, installed with
+# `npm ci` into <repo>/.viewer (git ignores it; python/viewer/serve.py serves it from there).
+# --ignore-scripts: the bundle is prebuilt, nothing of it is to run at install time. Redone
+# only when package.json or the lock changed (a stamp of their hash) or the bundle is gone.
+# About 10 s and 182 MB. Without npm the browser test is skipped and says why.
+install_viewer() {
+    local viewer="$repo_dir/.viewer" pins=("$python_dir/viewer/package.json" "$python_dir/viewer/package-lock.json")
+    local stamp="$viewer/.millsim-npm.stamp" want
+    want="$(cat "${pins[@]}" | sha256sum | cut -d' ' -f1)"
+    if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] &&
+        [ -f "$viewer/node_modules/@foxglove/studio-base/assets/index.js" ]; then
+        return 0
+    fi
+    if ! command -v npm >/dev/null; then
+        note "npm not found (Debian: apt-get install npm): the browser test will be skipped"
+        return 0
+    fi
+    note "installing the Foxglove Studio web app into .viewer/ (npm ci from python/viewer/package-lock.json)"
+    mkdir -p "$viewer"
+    rm -f "$stamp"
+    cp "${pins[@]}" "$viewer/"
+    (cd "$viewer" && exec npm ci --ignore-scripts --no-audit --no-fund --loglevel=error) >&2 ||
+        die "npm ci could not install python/viewer/package-lock.json into $viewer (npm registry unreachable?); fix it and run python/setup.sh again"
+    printf '%s\n' "$want" >"$stamp"
+}
+
 install runtime "$runtime_req" "$runtime_req"
 "$venv_python" -c 'import mujoco, numpy' ||
     die "'import mujoco, numpy' fails in $venv; remove $venv and run python/setup.sh again"
@@ -185,16 +225,29 @@ if [ "$with_test" = 1 ]; then
     # installed from Debian when missing and this shell may (root, apt-get present); otherwise
     # that one test is skipped and says why.
     if ! command -v check_urdf >/dev/null; then
-        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        if can_apt; then
             note "installing liburdfdom-tools (check_urdf) from Debian"
-            { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools >/dev/null 2>&1 ||
-                { apt-get update -qq >/dev/null 2>&1 &&
-                    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools >/dev/null 2>&1; }; } ||
+            apt_install liburdfdom-tools ||
                 note "could not install liburdfdom-tools: the check_urdf test will be skipped"
         else
             note "check_urdf not found (Debian: apt-get install liburdfdom-tools): its test will be skipped"
         fi
     fi
+    # The browser test (python/tests/test_viewer_browser.py) plays a log in the Foxglove Studio
+    # web app in Debian's headless Chromium, driven through Debian's chromedriver (the pinned
+    # selenium above needs no browser download of its own). The same rule as check_urdf: from
+    # Debian when missing and possible, else that test is skipped and says why. Without the
+    # recommended packages (desktop services, printing, sound: none of them used headless).
+    if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
+        if can_apt; then
+            note "installing chromium and chromium-driver from Debian (about 30 s, 430 MB)"
+            apt_install --no-install-recommends chromium chromium-driver ||
+                note "could not install chromium and chromium-driver: the browser test will be skipped"
+        else
+            note "chromium or chromedriver not found (Debian: apt-get install chromium chromium-driver): the browser test will be skipped"
+        fi
+    fi
+    install_viewer
 fi
 
 wait_background_build
@@ -204,10 +257,12 @@ wait_background_build
 # rebuilds only what changed) and installed over the previous build. PYO3_PYTHON is the
 # interpreter the binary's build uses too (.cargo/config.toml), so that the two builds share
 # pyo3's build configuration instead of rebuilding each other's. Skipped when the installed
-# package was built from these very sources (a stamp of their hash, kept in the venv).
+# package was built from these very sources (a stamp of their hash, kept in the venv; `find
+# -L` follows the links of the package's data folder into models/, python/, include/ and
+# examples/, which the wheel carries).
 install build "$build_req" "$build_req"
 package_stamp="$venv/.millsim-package.stamp"
-package_sources="$(cd "$repo_dir" && find Cargo.toml Cargo.lock build.rs src proto python/millsim_py \
+package_sources="$(cd "$repo_dir" && find -L Cargo.toml Cargo.lock build.rs src proto python/millsim_py \
     -type f ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ -f "$package_stamp" ] && [ "$(cat "$package_stamp")" = "$package_sources" ] &&
     "$venv_python" -c 'import millsim' 2>/dev/null; then
