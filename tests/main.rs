@@ -16,6 +16,7 @@ mod defaults_unchanged;
 mod dynamics_identities;
 mod emit_golden;
 mod emit_roundtrip;
+mod error_table;
 mod forces_cli;
 mod fuzz_parsers;
 mod lobes;

@@ -203,7 +203,7 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
         (
             "missing file",
             vec!["--robot", "/nonexistent/arm.urdf"],
-            "cannot read model file /nonexistent/arm.urdf",
+            "cannot read arm file (robot.file, --robot) /nonexistent/arm.urdf",
         ),
         (
             "a robot file as the arm",

@@ -212,8 +212,11 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 /// Errors of loading and validating a model. Messages name the file, the key and the value.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("cannot read model file {path}: {source}")]
+    /// A file that cannot be read, said as what it is (`what`: "robot file", "URDF file",
+    /// "sweep spec", ...).
+    #[error("cannot read {what} {path}: {source}")]
     Io {
+        what: &'static str,
         path: String,
         #[source]
         source: std::io::Error,

@@ -128,6 +128,7 @@ pub fn load(path: &Path) -> Result<RobotFile, ModelError> {
 pub fn read_model_text(path: &Path) -> Result<(String, String), ModelError> {
     let path_text = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        what: "robot file",
         path: path_text.clone(),
         source,
     })?;

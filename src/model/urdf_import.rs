@@ -72,6 +72,7 @@ pub fn load_with(
 ) -> Result<Imported, ModelError> {
     let path_text = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        what: "URDF file",
         path: path_text.clone(),
         source,
     })?;

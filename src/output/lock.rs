@@ -163,9 +163,18 @@ pub fn check_file_path(file: &Path, flag: &'static str) -> Result<(), OutputErro
     };
     let text = file.as_os_str().to_string_lossy();
     if file.is_dir() {
-        return Err(refuse(
-            "it is a directory; give a file name in it, e.g. DIR/run.mcap".into(),
-        ));
+        let example = match flag {
+            "--plot" => "fig7.png",
+            "--json" => "report.json",
+            "--junit" => "report.xml",
+            "--csv" => "table.csv",
+            "--markdown" => "table.md",
+            _ => "run.mcap",
+        };
+        return Err(refuse(format!(
+            "it is a directory; give a file name in it, e.g. {}/{example}",
+            file.display()
+        )));
     }
     if text.ends_with('/') || file.file_name().is_none() {
         return Err(refuse("it names no file (it ends in a directory)".into()));

@@ -24,7 +24,7 @@ pub mod job;
 pub mod lock;
 
 pub use atomic::{incomplete_path, publish, temp_path, write_file};
-pub use lock::{DirLock, OutputDirs, LOCK_FILE};
+pub use lock::{check_file_path, DirLock, OutputDirs, LOCK_FILE};
 
 use std::path::PathBuf;
 

@@ -70,6 +70,7 @@ pub fn load_scenario_arm(
     let (urdf_text, expanded) = if is_xacro(&source) {
         if !source.is_file() {
             return Err(ModelError::Io {
+                what: "arm file (robot.file, --robot)",
                 path: label,
                 source: std::io::Error::from(std::io::ErrorKind::NotFound),
             }
@@ -88,6 +89,7 @@ pub fn load_scenario_arm(
         )
     } else {
         let text = std::fs::read_to_string(&source).map_err(|source| ModelError::Io {
+            what: "arm file (robot.file, --robot)",
             path: label.clone(),
             source,
         })?;

@@ -302,6 +302,14 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         .out
         .clone()
         .unwrap_or_else(|| default_out(&scenario));
+    // A log or plot path that cannot be written is refused before the output directory is
+    // claimed: claiming replaces the previous job's files there.
+    if let Logs::File(log) = &request.logs {
+        check_output_file(log, "--log", &out)?;
+    }
+    if let Some(plot) = &request.plot {
+        check_output_file(plot, "--plot", &out)?;
+    }
     let mut prepared = prepare_scenario(scenario, out)?;
     prepared.bridge = request.bridge;
     if request.progress && !prepared.replaced.is_empty() {
@@ -390,6 +398,20 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         plot,
         vibration_plots,
     })
+}
+
+/// [`crate::output::check_file_path`], except for a file directly in an output directory
+/// not made yet: the run makes it.
+fn check_output_file(file: &Path, flag: &'static str, out: &Path) -> Result<(), Error> {
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let in_new_out = !out.exists()
+        && file
+            .parent()
+            .is_some_and(|parent| absolute(parent) == absolute(out));
+    if !in_new_out {
+        crate::output::check_file_path(file, flag)?;
+    }
+    Ok(())
 }
 
 /// Per run with a regenerative chip, `DIR/vibration_<controller>.png`.

@@ -99,6 +99,7 @@ impl SweepSpec {
     pub fn load(path: &Path) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path).map_err(|source| {
             Error::Model(ModelError::Io {
+                what: "sweep spec",
                 path: path.display().to_string(),
                 source,
             })

@@ -89,22 +89,35 @@ _PYTHON_TYPES = {"f64": "a float", "u32": "an int", "u64": "an int", "usize": "a
 _INVALID_TYPE = re.compile(r"with --set: `([^`]+)` = .*?: invalid type: (.+?), expected (.+)$")
 
 
+# The command line's words in the library's messages, and a Python caller's.
+_PYTHON_WORDS = [("with --set:", "with overrides:"), ("(--scenario takes", "(scenario= takes")]
+
+
 def _native_run(*args: Any) -> dict[str, Any]:
     """``_native.run``, with a wrong type in ``overrides`` raised as Python's ``TypeError``
-    naming the key and the Python type it takes (the command line's words are ``--set``'s)."""
+    naming the key and the Python type it takes, and the other refusals in a Python caller's
+    words (``overrides``, ``scenario=``; the command line's are ``--set``, ``--scenario``)."""
     try:
         return _native.run(*args)
     except MillsimError as error:
-        found = _INVALID_TYPE.search(str(error))
+        text = str(error)
+        found = _INVALID_TYPE.search(text)
         if found is None:
-            raise
+            for cli, python in _PYTHON_WORDS:
+                text = text.replace(cli, python)
+            raise MillsimError(text) from None
         key, got, expected = found.groups()
         expected = _PYTHON_TYPES.get(expected, expected)
         raise TypeError(f"overrides[{key!r}]: expected {expected}, got {got}") from None
 
 
-def _path(p: str | os.PathLike[str] | None) -> str | None:
-    return None if p is None else os.fspath(p)
+def _path(p: str | os.PathLike[str] | None, name: str = "path") -> str | None:
+    """A path argument as text; a wrong type is a ``TypeError`` naming the argument."""
+    if p is None:
+        return None
+    if not isinstance(p, (str, os.PathLike)):
+        raise TypeError(f"{name}: expected a str or os.PathLike, got {type(p).__name__} ({p!r})")
+    return os.fspath(p)
 
 
 @dataclass(frozen=True)
@@ -210,8 +223,8 @@ def run(
     names the step and the value).
     """
     report = _native_run(
-        _path(scenario), [controller], _settings(overrides, robot, tool_link, path),
-        _path(out), _path(log),
+        _path(scenario, "scenario"), [controller], _settings(overrides, robot, tool_link, path),
+        _path(out, "out"), _path(log, "log"),
         every, bridge, False, None,
     )
     (only,) = _runs(report).values()
@@ -243,9 +256,9 @@ def compare(
     if plot is not None and not logs:
         raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
     report = _native_run(
-        _path(scenario), list(controllers), _settings(overrides, robot, tool_link, path),
-        _path(out),
-        "dir" if logs else None, every, bridge, True, _path(plot),
+        _path(scenario, "scenario"), list(controllers), _settings(overrides, robot, tool_link, path),
+        _path(out, "out"),
+        "dir" if logs else None, every, bridge, True, _path(plot, "plot"),
     )
     return Comparison(
         runs=_runs(report),
@@ -268,7 +281,7 @@ def crosscheck(
     """Our kinematics and dynamics against MuJoCo (and Pinocchio when installed), as
     ``millsim crosscheck --json`` reports them: robot, samples, pass, rows."""
     text, used = _native.crosscheck(
-        _path(model), _path(urdf), tool, samples, seed, tolerance, pinocchio
+        _path(model, "model"), _path(urdf, "urdf"), tool, samples, seed, tolerance, pinocchio
     )
     report = json.loads(text)
     report["pinocchio_used"] = used
