@@ -109,12 +109,26 @@ pub fn millsim_command() -> Result<(PathBuf, Vec<OsString>), std::io::Error> {
     }
 }
 
+/// The venv a source build's binary runs its embedded interpreter as, when `MILLSIM_VENV`
+/// is not set.
+pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
+
+/// The venv path: `MILLSIM_VENV` if set (and not empty; relative to the current
+/// directory), else `<checkout>/.venv`.
+pub fn venv_path() -> PathBuf {
+    let path = match std::env::var_os("MILLSIM_VENV") {
+        Some(path) if !path.is_empty() => PathBuf::from(path),
+        _ => PathBuf::from(DEFAULT_VENV),
+    };
+    std::path::absolute(&path).unwrap_or(path)
+}
+
 /// The interpreter of millsim's Python side for child processes (the Ray driver): the
 /// package's interpreter when installed, else the venv's.
 pub fn python_executable() -> PathBuf {
     match INSTALLED.get() {
         Some(installed) => installed.python.clone(),
-        None => crate::plant::venv_path().join("bin").join("python"),
+        None => venv_path().join("bin").join("python"),
     }
 }
 

@@ -31,8 +31,7 @@ use pyo3::prelude::*;
 
 use super::PlantError;
 
-/// The venv used when `MILLSIM_VENV` is not set.
-pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
+pub use crate::resources::{venv_path, DEFAULT_VENV};
 
 /// The runtime pins; the start-up guard compares the imported mujoco with its pin.
 const RUNTIME_REQUIREMENTS: &str = include_str!("../../python/requirements.txt");
@@ -56,16 +55,6 @@ pub struct PythonEnv {
 }
 
 static PYTHON_ENV: OnceLock<Result<PythonEnv, PlantError>> = OnceLock::new();
-
-/// The venv path: `MILLSIM_VENV` if set (and not empty; relative to the current
-/// directory), else `<repo>/.venv`.
-pub fn venv_path() -> PathBuf {
-    let path = match std::env::var_os("MILLSIM_VENV") {
-        Some(path) if !path.is_empty() => PathBuf::from(path),
-        _ => PathBuf::from(DEFAULT_VENV),
-    };
-    std::path::absolute(&path).unwrap_or(path)
-}
 
 /// Whether this process's interpreter is a host's (the extension module `millsim._native`
 /// loaded by the user's Python) rather than one millsim starts.
