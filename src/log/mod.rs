@@ -30,6 +30,7 @@
 pub mod diff;
 pub mod digest;
 pub mod live;
+pub mod options;
 pub mod read;
 mod scene;
 pub mod schema;
@@ -38,12 +39,12 @@ pub mod stream;
 pub mod writer;
 
 pub use digest::{digest_log, LogDigest};
+pub use options::{
+    LogAttachment, LogCompression, LogFields, LogSettings, RunEnd, WriterTuning, WrittenLog,
+};
 pub use read::{read_log, LoggedRun};
 pub use stream::{stream_log, LogEnd, LogInfo};
-pub use writer::{
-    LogAttachment, LogCompression, LogFields, LogSettings, McapLog, RunEnd, WriterTuning,
-    WrittenLog,
-};
+pub use writer::McapLog;
 
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 //! whose run was killed (`NAME.mcap.incomplete-<pid>`, no summary, a torn last chunk) reads
 //! to the end of its last complete chunk.
 //!
-//! Memory: the reader holds one chunk (at most [`super::writer::CHUNK_MAX_BYTES`] plus a
+//! Memory: the reader holds one chunk (at most [`super::options::CHUNK_MAX_BYTES`] plus a
 //! message, compressed and decompressed) and the attachments (the model files, a few
 //! hundred kB); what a caller keeps per step is its own business ([`super::read`] keeps
 //! everything, [`super::digest`] a metrics accumulator and a decimated plot series).
