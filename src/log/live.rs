@@ -14,11 +14,11 @@
 //! The server lives from before the first run to after the last; stopping it waits for
 //! its connections to close, so no port stays open after the command.
 
-use super::scene::{frame_transforms, scene_update, timestamp, FrameNames};
+use super::options::LogFields;
+use super::scene::{stamp, Display};
 use super::schema::{self, log_time_ns, proto};
-use super::step_message::{full_step, Block, StepSample};
+use super::step_message::{empty_step, fill_step, Block, StepSample};
 use crate::emit::Scene;
-use crate::kinematics::{forward_kinematics, Kinematics};
 use crate::lockstep::{StepRecord, StepSink};
 use crate::model::RobotModel;
 use foxglove::websocket::Capability;
@@ -184,26 +184,16 @@ impl LiveServer {
                     "live view: no channels for controller '{controller}'"
                 ))
             })?;
-        let names = FrameNames::new(model);
+        let display = Display::new(model.clone());
         Ok(LiveSink {
             step: channels.step,
             transforms: channels.transforms,
             scene: channels.scene,
-            scene_message: scene_update(model, &names, scene, tool_path),
+            scene_message: display.scene(scene, tool_path),
             scene_sent: None,
-            names,
-            kinematics: Kinematics::new(model),
-            model: model.clone(),
+            display,
             sample: StepSample::new(model.dof_count()),
-            message: proto::Step {
-                joints: Some(Default::default()),
-                reference: Some(Default::default()),
-                control: Some(Default::default()),
-                cutting: Some(Default::default()),
-                tool: Some(Default::default()),
-                ..Default::default()
-            },
-            transforms_message: Default::default(),
+            message: empty_step(),
             buf: Vec::with_capacity(4096),
             display_every: ((1.0 / (LIVE_RATE_HZ * plant_dt_s)).round() as usize).max(1),
             realtime: self.options.realtime,
@@ -211,11 +201,10 @@ impl LiveServer {
         })
     }
 
-    /// Stops serving and waits until every connection is closed.
-    pub fn stop(mut self) {
-        if let Some(handle) = self.handle.take() {
-            handle.stop().wait_blocking();
-        }
+    /// Stops serving and waits until every connection is closed (what dropping it does:
+    /// an early return stops the server too).
+    pub fn stop(self) {
+        drop(self);
     }
 }
 
@@ -235,12 +224,9 @@ pub struct LiveSink {
     scene_message: foxglove::schemas::SceneUpdate,
     /// Wall time the scene was last sent.
     scene_sent: Option<Instant>,
-    names: FrameNames,
-    kinematics: Kinematics,
-    model: RobotModel,
+    display: Display,
     sample: StepSample,
     message: proto::Step,
-    transforms_message: foxglove::schemas::FrameTransforms,
     buf: Vec<u8>,
     display_every: usize,
     realtime: bool,
@@ -275,36 +261,18 @@ impl StepSink for LiveSink {
         self.sample.fill(record)?;
         let s = &self.sample;
         let log_time = log_time_ns(s.time);
-        let m = &mut self.message;
-        m.time = s.time;
-        m.step = s.step;
-        m.program_line = s.program_line;
-        full_step(m, s);
+        fill_step(&mut self.message, s, LogFields::Full);
         Self::send(&self.step, &mut self.buf, &self.message, log_time);
         let repeat = Duration::from_secs_f64(SCENE_REPEAT_S);
         if self.scene_sent.is_none_or(|sent| sent.elapsed() >= repeat) {
-            let stamp = timestamp(log_time);
-            for entity in &mut self.scene_message.entities {
-                entity.timestamp = Some(stamp);
-            }
+            stamp(&mut self.scene_message, log_time);
             Self::send(&self.scene, &mut self.buf, &self.scene_message, log_time);
             self.scene_sent = Some(Instant::now());
         }
-        forward_kinematics(&self.model, s.block(Block::Q), &mut self.kinematics);
-        frame_transforms(
-            &self.model,
-            &self.names,
-            &self.kinematics,
-            &s.tool_desired,
-            log_time,
-            &mut self.transforms_message,
-        );
-        Self::send(
-            &self.transforms,
-            &mut self.buf,
-            &self.transforms_message,
-            log_time,
-        );
+        let transforms = self
+            .display
+            .transforms(s.block(Block::Q), &s.tool_desired, log_time);
+        Self::send(&self.transforms, &mut self.buf, transforms, log_time);
         Ok(())
     }
 }

@@ -7,7 +7,7 @@
 
 use super::schema::{DESIRED_TOOL_FRAME, ROOT_FRAME};
 use crate::emit::{emitted_frame_name, Scene};
-use crate::kinematics::{frame_pose, Kinematics};
+use crate::kinematics::{forward_kinematics, frame_pose, Kinematics};
 use crate::model::RobotModel;
 use foxglove::schemas::{
     line_primitive, Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
@@ -25,14 +25,14 @@ const PATH_THICKNESS_PX: f64 = 2.0;
 
 /// The frame names on `/tf`, in order: bodies, then named frames (the tool frame as
 /// `tool_tip`, as in the emitted MJCF and URDF), then the desired tool frame.
-pub(super) struct FrameNames {
+struct FrameNames {
     bodies: Vec<String>,
     /// (frame index, name), skipping a name a body already has.
     frames: Vec<(usize, String)>,
 }
 
 impl FrameNames {
-    pub(super) fn new(model: &RobotModel) -> Self {
+    fn new(model: &RobotModel) -> Self {
         let bodies: Vec<String> = model.bodies.iter().map(|b| b.name.clone()).collect();
         let frames = (0..model.frames.len())
             .map(|i| (i, emitted_frame_name(model, i).to_string()))
@@ -43,6 +43,59 @@ impl FrameNames {
 
     fn tool(&self, model: &RobotModel) -> String {
         emitted_frame_name(model, model.tool_frame).to_string()
+    }
+}
+
+/// What `/tf` and `/scene` are drawn from, with the reused `/tf` message: one for the log
+/// writer and one for each live sink, so both draw the same frames.
+pub(super) struct Display {
+    model: RobotModel,
+    names: FrameNames,
+    kinematics: Kinematics,
+    transforms: FrameTransforms,
+}
+
+impl Display {
+    pub(super) fn new(model: RobotModel) -> Self {
+        Self {
+            names: FrameNames::new(&model),
+            kinematics: Kinematics::new(&model),
+            transforms: FrameTransforms::default(),
+            model,
+        }
+    }
+
+    /// The `/scene` message of this robot with `scene` and the desired `tool_path`.
+    pub(super) fn scene(&self, scene: &Scene, tool_path: &[Vector3<f64>]) -> SceneUpdate {
+        scene_update(&self.model, &self.names, scene, tool_path)
+    }
+
+    /// The `/tf` message at joint positions `q` (our forward kinematics) and the desired
+    /// tool pose, stamped `log_time_ns`.
+    pub(super) fn transforms(
+        &mut self,
+        q: &[f64],
+        tool_desired: &Isometry3<f64>,
+        log_time_ns: u64,
+    ) -> &FrameTransforms {
+        forward_kinematics(&self.model, q, &mut self.kinematics);
+        frame_transforms(
+            &self.model,
+            &self.names,
+            &self.kinematics,
+            tool_desired,
+            log_time_ns,
+            &mut self.transforms,
+        );
+        &self.transforms
+    }
+}
+
+/// Every entity of `scene` stamped `log_time_ns` (the time it is sent at).
+pub(super) fn stamp(scene: &mut SceneUpdate, log_time_ns: u64) {
+    let stamp = timestamp(log_time_ns);
+    for entity in &mut scene.entities {
+        entity.timestamp = Some(stamp);
     }
 }
 
@@ -89,7 +142,7 @@ fn color(rgba: [f64; 4]) -> Option<Color> {
 
 /// Fills `message` with the frames at this step (the first call sizes it; later calls
 /// only overwrite numbers).
-pub(super) fn frame_transforms(
+fn frame_transforms(
     model: &RobotModel,
     names: &FrameNames,
     kinematics: &Kinematics,
@@ -181,7 +234,7 @@ fn entity(id: &str, frame_id: &str) -> SceneEntity {
 }
 
 /// The scene, stamped later with the first step's time.
-pub(super) fn scene_update(
+fn scene_update(
     model: &RobotModel,
     names: &FrameNames,
     scene: &Scene,

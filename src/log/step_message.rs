@@ -3,6 +3,7 @@
 //! field ([`full_step`]) or the lean set ([`lean_step`]). Shared by the MCAP writer and the
 //! live view, so that both send the same bytes for a step.
 
+use super::options::LogFields;
 use super::schema::proto;
 use super::LogError;
 use crate::lockstep::StepRecord;
@@ -262,7 +263,7 @@ fn wrench(force: &Vector3<f64>, moment: &Vector3<f64>) -> Option<proto::Wrench> 
 }
 
 /// Every field of the step into the reused message `m` (`LogFields::Full`).
-pub(super) fn full_step(m: &mut proto::Step, s: &StepSample) {
+fn full_step(m: &mut proto::Step, s: &StepSample) {
     if let Some(j) = m.joints.as_mut() {
         fill(&mut j.position, s.block(Block::Q));
         fill(&mut j.velocity, s.block(Block::Qd));
@@ -330,7 +331,7 @@ fn fill_estimate(c: &mut proto::Control, s: &StepSample) {
 /// The lean record into `m` (`LogFields::Lean`): the fields the metrics and the plot read,
 /// and the controller's output. The other fields are never filled in a lean log's reused
 /// message, so they stay empty.
-pub(super) fn lean_step(m: &mut proto::Step, s: &StepSample) {
+fn lean_step(m: &mut proto::Step, s: &StepSample) {
     if let Some(j) = m.joints.as_mut() {
         fill(&mut j.position, s.block(Block::Q));
         fill_difference(&mut j.error, s.block(Block::QDesired), s.block(Block::Q));
@@ -349,5 +350,30 @@ pub(super) fn lean_step(m: &mut proto::Step, s: &StepSample) {
     if let Some(t) = m.tool.as_mut() {
         // The same numbers `full_step` writes.
         fill_tool_errors(t, s);
+    }
+}
+
+/// A `/step` message with every group present, to be filled step after step (its vectors
+/// keep their capacity).
+pub(super) fn empty_step() -> proto::Step {
+    proto::Step {
+        joints: Some(Default::default()),
+        reference: Some(Default::default()),
+        control: Some(Default::default()),
+        cutting: Some(Default::default()),
+        tool: Some(Default::default()),
+        ..Default::default()
+    }
+}
+
+/// The step `s` into the reused message `m`: its time, number and program line, and the
+/// `fields` chosen.
+pub(super) fn fill_step(m: &mut proto::Step, s: &StepSample, fields: LogFields) {
+    m.time = s.time;
+    m.step = s.step;
+    m.program_line = s.program_line;
+    match fields {
+        LogFields::Full => full_step(m, s),
+        LogFields::Lean => lean_step(m, s),
     }
 }

@@ -33,13 +33,11 @@
 //! wants one; `mcap recover` writes a copy with one) and keeps the `.incomplete-<pid>` name.
 
 use super::options::{LogCompression, LogFields, LogSettings, RunEnd, WrittenLog};
-use super::scene::{frame_transforms, scene_update, FrameNames};
+use super::scene::{stamp, Display};
 use super::schema::{self, log_time_ns, proto};
-use super::step_message::{full_step, lean_step, Block, StepSample};
+use super::step_message::{empty_step, fill_step, Block, StepSample};
 use super::LogError;
-use crate::kinematics::{forward_kinematics, Kinematics};
 use crate::lockstep::{StepRecord, StepSink};
-use crate::model::RobotModel;
 use crate::output;
 use foxglove::Encode;
 use mcap::records::{MessageHeader, Metadata};
@@ -237,10 +235,10 @@ struct Encoder {
     channels: Channels,
     sequences: [u32; 4],
     buf: Vec<u8>,
-    messages: Messages,
-    model: RobotModel,
-    kinematics: Kinematics,
-    names: FrameNames,
+    /// The reused `/step` message.
+    step_message: proto::Step,
+    /// What `/tf` and `/scene` are drawn from.
+    display: Display,
     scene: Option<foxglove::schemas::SceneUpdate>,
     display_every: u64,
     /// The first step at or after which the next `/tf` goes out: with `--log-every` the
@@ -266,28 +264,6 @@ const SEQ_STEP: usize = 0;
 const SEQ_STATUS: usize = 1;
 const SEQ_TRANSFORMS: usize = 2;
 const SEQ_SCENE: usize = 3;
-
-/// Reused messages: their vectors keep their capacity from step to step.
-struct Messages {
-    step: proto::Step,
-    transforms: foxglove::schemas::FrameTransforms,
-}
-
-impl Default for Messages {
-    fn default() -> Self {
-        Self {
-            step: proto::Step {
-                joints: Some(Default::default()),
-                reference: Some(Default::default()),
-                control: Some(Default::default()),
-                cutting: Some(Default::default()),
-                tool: Some(Default::default()),
-                ..Default::default()
-            },
-            transforms: Default::default(),
-        }
-    }
-}
 
 /// The log's file under the MCAP writer, noting where complete chunks end.
 ///
@@ -497,13 +473,8 @@ impl Encoder {
             .len();
         complete_end.store(written, Ordering::Relaxed);
 
-        let names = FrameNames::new(&settings.model);
-        let scene_message = scene_update(
-            &settings.model,
-            &names,
-            &settings.scene,
-            &settings.tool_path,
-        );
+        let display = Display::new(settings.model);
+        let scene_message = display.scene(&settings.scene, &settings.tool_path);
         let display_every = ((1.0 / (DISPLAY_RATE_HZ * settings.plant_dt_s)).round() as u64).max(1);
         Ok(Self {
             path,
@@ -520,10 +491,8 @@ impl Encoder {
             },
             sequences: [0; 4],
             buf: Vec::with_capacity(4096),
-            messages: Messages::default(),
-            kinematics: Kinematics::new(&settings.model),
-            model: settings.model,
-            names,
+            step_message: empty_step(),
+            display,
             scene: Some(scene_message),
             display_every,
             next_display: 0,
@@ -679,38 +648,22 @@ impl Encoder {
 
     fn write_step(&mut self, s: &StepSample) -> Result<(), LogError> {
         let log_time = log_time_ns(s.time);
-        let m = &mut self.messages.step;
-        m.time = s.time;
-        m.step = s.step;
-        m.program_line = s.program_line;
-        match self.fields {
-            LogFields::Full => full_step(m, s),
-            LogFields::Lean => lean_step(m, s),
-        }
-        Self::encode(&mut self.buf, &self.messages.step);
+        fill_step(&mut self.step_message, s, self.fields);
+        Self::encode(&mut self.buf, &self.step_message);
         self.put(self.channels.step, SEQ_STEP, log_time)?;
         self.step_messages += 1;
 
         if s.step >= self.next_display {
             self.next_display = (s.step / self.display_every + 1) * self.display_every;
             if let Some(mut scene) = self.scene.take() {
-                let stamp = super::scene::timestamp(log_time);
-                for entity in &mut scene.entities {
-                    entity.timestamp = Some(stamp);
-                }
+                stamp(&mut scene, log_time);
                 Self::encode(&mut self.buf, &scene);
                 self.put(self.channels.scene, SEQ_SCENE, log_time)?;
             }
-            forward_kinematics(&self.model, s.block(Block::Q), &mut self.kinematics);
-            frame_transforms(
-                &self.model,
-                &self.names,
-                &self.kinematics,
-                &s.tool_desired,
-                log_time,
-                &mut self.messages.transforms,
-            );
-            Self::encode(&mut self.buf, &self.messages.transforms);
+            let transforms = self
+                .display
+                .transforms(s.block(Block::Q), &s.tool_desired, log_time);
+            Self::encode(&mut self.buf, transforms);
             self.put(self.channels.transforms, SEQ_TRANSFORMS, log_time)?;
         }
         self.steps += 1;

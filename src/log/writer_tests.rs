@@ -350,8 +350,8 @@ fn writer_options() {
     let mut encoder = Encoder::create(settings(dir.join("bench.mcap"))).unwrap();
     let start = crate::bench::thread_cpu_seconds();
     for s in &samples {
-        full_step(&mut encoder.messages.step, s);
-        Encoder::encode(&mut encoder.buf, &encoder.messages.step);
+        fill_step(&mut encoder.step_message, s, LogFields::Full);
+        Encoder::encode(&mut encoder.buf, &encoder.step_message);
     }
     let encode = crate::bench::thread_cpu_seconds() - start;
     println!(

@@ -229,8 +229,9 @@ pub(super) struct Stepper {
     qd_before: Vec<f64>,
     /// `(mjtWarning index, name)` of the warnings that mean divergence.
     divergence_warnings: Vec<(usize, String)>,
-    /// Every warning's name, by mjtWarning index.
-    warning_names: Vec<String>,
+    /// `(mjtWarning index, name)` of every other warning (a full contact buffer, a bad
+    /// inertia, ...): counted, reported after the run.
+    other_warnings: Vec<(usize, String)>,
     /// Simulated time of the step at which MuJoCo first raised a warning that is not a
     /// divergence (a full contact buffer, a bad inertia, ...), since the last reset.
     other_warning_since: Option<f64>,
@@ -305,6 +306,13 @@ impl Stepper {
                 detail: format!("{name} = {index} is not below mjNWARNING = {warning_count}"),
             });
         }
+        let warning_names: Vec<String> = field(&views, "warning_names")?;
+        let other_warnings: Vec<(usize, String)> = warning_names
+            .into_iter()
+            .enumerate()
+            // Within the counters read (mjNWARNING of them), so indexing them cannot fail.
+            .filter(|(i, _)| *i < warning_count && !divergence_warnings.iter().any(|(d, _)| d == i))
+            .collect();
         let step = |name: &str| -> Result<Py<PyAny>, PlantError> {
             Ok(views
                 .get_item(name)
@@ -363,8 +371,8 @@ impl Stepper {
             dof_joints,
             qacc_from_velocity_change,
             qd_before: vec![0.0; nv],
+            other_warnings,
             divergence_warnings,
-            warning_names: field(&views, "warning_names")?,
             other_warning_since: None,
             dof_names,
             actuator_names,
@@ -461,10 +469,9 @@ impl Stepper {
         self.warning_number.read(&mut self.warnings);
         if self.other_warning_since.is_none()
             && self
-                .warnings
+                .other_warnings
                 .iter()
-                .enumerate()
-                .any(|(i, n)| *n > 0 && !self.divergence_warnings.iter().any(|(d, _)| *d == i))
+                .any(|(i, _)| self.warnings[*i] > 0)
         {
             self.other_warning_since = Some(self.sensors.time);
         }
@@ -507,25 +514,14 @@ impl Stepper {
 
     /// The warnings other than divergence that MuJoCo raised since the last reset, with
     /// their counts and the time of the first (`None` if none).
-    fn other_warnings_since_reset_cleared(&mut self) {
-        self.other_warning_since = None;
-    }
-
-    pub(super) fn other_warnings(&mut self) -> Option<String> {
+    pub(super) fn raised_other_warnings(&mut self) -> Option<String> {
         let since = self.other_warning_since?;
         self.warning_number.read(&mut self.warnings);
         let raised: Vec<String> = self
-            .warnings
+            .other_warnings
             .iter()
-            .enumerate()
-            .filter(|(i, n)| **n > 0 && !self.divergence_warnings.iter().any(|(d, _)| d == i))
-            .map(|(i, n)| {
-                let name = self
-                    .warning_names
-                    .get(i)
-                    .map_or("a warning", String::as_str);
-                format!("{name} {n} times")
-            })
+            .filter(|(i, _)| self.warnings[*i] > 0)
+            .map(|(i, name)| format!("{name} {} times", self.warnings[*i]))
             .collect();
         Some(format!("{} from t = {since:.6} s", raised.join(", ")))
     }
@@ -863,7 +859,7 @@ impl MujocoPlant {
         Python::attach(|py| {
             stepper.sensors.step = 0;
             stepper.sensors.qdd_last.fill(0.0);
-            stepper.other_warnings_since_reset_cleared();
+            stepper.other_warning_since = None;
             stepper.phase = Phase::Ready;
             stepper.sync_state(py)
         })
@@ -874,7 +870,7 @@ impl MujocoPlant {
     /// of the first, for the run to report (MuJoCo's own console print is off); `None` if
     /// none.
     pub fn other_warnings(&mut self) -> Option<String> {
-        self.stepper.as_mut()?.other_warnings()
+        self.stepper.as_mut()?.raised_other_warnings()
     }
 
     /// The first half of a step: `mj_step1` at the current state, then the sensors.
