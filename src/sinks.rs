@@ -20,28 +20,23 @@ pub fn tool_pose_errors(actual: &Isometry3<f64>, desired: &Isometry3<f64>) -> (f
 /// Feeds [`MetricsAccumulator`].
 pub struct MetricsSink {
     pub accumulator: MetricsAccumulator,
-    joint_error: Vec<f64>,
 }
 
 impl MetricsSink {
     pub fn new(dof: usize, transient_s: f64) -> Self {
         Self {
             accumulator: MetricsAccumulator::new(dof, transient_s),
-            joint_error: vec![0.0; dof],
         }
     }
 }
 
 impl StepSink for MetricsSink {
     fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
-        for (i, e) in self.joint_error.iter_mut().enumerate() {
-            *e = step.desired.q[i] - step.q[i];
-        }
         let (position, orientation) = tool_pose_errors(step.tool_actual, step.tool_desired);
         let estimate = &step.estimate.wrench;
         self.accumulator.add(&StepErrors {
             time: step.time,
-            joint_error: &self.joint_error,
+            joint_error: step.joint_error,
             tool_position_error_m: position,
             tool_orientation_error_rad: orientation,
             wrench_force_error_n: (estimate.force - step.true_wrench.force).norm(),
@@ -76,8 +71,8 @@ impl StepSink for ErrorSeriesSink {
     fn record(&mut self, step: &StepRecord) -> Result<(), crate::Error> {
         if step.step % self.every == 0 {
             let mut e = [0.0; 6];
-            for (i, value) in e.iter_mut().enumerate().take(step.q.len()) {
-                *value = step.desired.q[i] - step.q[i];
+            for (value, error) in e.iter_mut().zip(step.joint_error) {
+                *value = *error;
             }
             self.time_s.push(step.time);
             self.errors.push(e);

@@ -19,6 +19,7 @@ mod emit_roundtrip;
 mod error_table;
 mod forces_cli;
 mod fuzz_parsers;
+mod import_graph;
 mod lobes;
 mod lockstep_mujoco;
 mod log_diff;

@@ -24,7 +24,6 @@ use millsim::cutting::CuttingModel;
 use millsim::dynamics::{mass_matrix, Dynamics};
 use millsim::emit::{self, EmitOptions};
 use millsim::kinematics::{forward_kinematics, frame_jacobian, Kinematics};
-use millsim::mismatch::plant_model;
 use millsim::model::process::load_process;
 use millsim::model::robot_file::{self, RobotFile};
 use millsim::plant::{MujocoPlant, ToolPoint};
@@ -41,6 +40,15 @@ fn nominal_section() -> PlantSection {
     PlantSection::nominal(1)
 }
 
+/// The plant's robot: `nominal` with the mismatch of `section` (resolved at `DT`).
+fn plant_model(
+    nominal: &millsim::model::RobotModel,
+    section: &PlantSection,
+) -> millsim::model::RobotModel {
+    let spec = section.resolve(nominal.dof_count(), DT, "test").unwrap();
+    millsim::mismatch::plant_model(nominal, &spec.mismatch)
+}
+
 fn file() -> RobotFile {
     robot_file::load(Path::new(MODEL)).unwrap()
 }
@@ -49,7 +57,7 @@ fn file() -> RobotFile {
 fn mismatched_plant(section: &PlantSection, name: &str) -> MujocoPlant {
     let file = file();
     let scene = emit::scene_from_file(&file, MODEL).unwrap();
-    let robot = plant_model(&file.robot, section, "test").unwrap();
+    let robot = plant_model(&file.robot, section);
     let text = emit::mjcf::to_string(&robot, &scene, &EmitOptions::default(), "test").unwrap();
     let dir = std::env::temp_dir().join(format!("millsim-mismatch-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -218,7 +226,7 @@ fn the_payload_changes_the_plants_mass_matrix_by_its_jacobian_term() {
     section.payload_mass_kg = Some(5.0);
     let nominal = file().robot;
     let mut plant = mismatched_plant(&section, "payload");
-    let heavy = plant_model(&nominal, &section, "test").unwrap();
+    let heavy = plant_model(&nominal, &section);
     let q = [0.3, -0.4, 0.5, 0.2, -0.6, 0.1];
     let tool = ToolPoint {
         body_name: nominal.bodies[nominal.tool().body].name.clone(),
@@ -270,8 +278,8 @@ fn elastic_joints_start_at_their_static_deflection_and_hold_under_gravity_torque
     section.joint_stiffness_nm_per_rad = Some(PerJoint::Each(stiffness.to_vec()));
     let file = file();
     let scene = emit::scene_from_file(&file, MODEL).unwrap();
-    let elastic = millsim::mismatch::plant_elasticity(&section, 6, "test").unwrap();
-    let robot = plant_model(&file.robot, &section, "test").unwrap();
+    let elastic = section.resolve(6, DT, "test").unwrap().elastic;
+    let robot = plant_model(&file.robot, &section);
     let text = emit::mjcf::to_string_of_plant(
         &robot,
         &scene,
@@ -328,7 +336,7 @@ fn link_scale_factors_reach_the_plants_mass_matrix_and_gravity() {
     section.com_scale = Some(PerJoint::Each(vec![1.0, 1.0, 1.0, 1.0, 1.05, 1.05]));
     section.inertia_scale = Some(PerJoint::Each(vec![1.0, 1.0, 1.0, 1.0, 1.1, 1.1]));
     let nominal = file().robot;
-    let scaled = plant_model(&nominal, &section, "test").unwrap();
+    let scaled = plant_model(&nominal, &section);
     let mut plant = mismatched_plant(&section, "scaled");
     let q = [0.3, -0.4, 0.5, 0.2, -0.6, 0.1];
     let tool = ToolPoint {

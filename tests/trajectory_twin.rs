@@ -10,9 +10,8 @@
 //! a factor 100 of room so that another BLAS or MuJoCo build does not fail them.
 
 use crate::common::{millsim, scratch, text};
-use millsim::crosscheck::twin::{
-    run_excitation, TwinComparison, CONDITION_FACTOR, ONE_STEP_REL_BOUND,
-};
+use millsim::crosscheck::excitation::run_excitation;
+use millsim::crosscheck::twin::{TwinComparison, CONDITION_FACTOR, ONE_STEP_REL_BOUND};
 use millsim::model::robot_file;
 use millsim::plant::MujocoPlant;
 use std::path::{Path, PathBuf};

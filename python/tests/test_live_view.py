@@ -126,9 +126,11 @@ def test_a_run_is_served_live_and_its_port_closes(tmp_path):
 
 
 def test_compare_serves_one_channel_set_per_controller(tmp_path):
+    # 1.5 s paced per controller: the client has over a second to connect and subscribe (a
+    # loaded CI machine took 0.46 s of a 0.6 s run) and still sees more than ten messages.
     process, port = start(tmp_path, "compare", "--controllers", "idpd,idpd-hc", "--duration",
-                          "0.6", "--no-log")
-    channels, received = watch(port, 1.0)
+                          "1.5", "--no-log")
+    channels, received = watch(port, 1.4)
     process.wait(timeout=60)
     assert process.returncode == 0, process.stderr.read()
     assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]}

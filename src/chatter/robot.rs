@@ -48,17 +48,14 @@ pub fn robot_cut(path: &Path) -> Result<RobotCut, Error> {
     let prepared = crate::run::prepare_scenario(scenario, scratch.clone());
     let _ = std::fs::remove_dir_all(&scratch);
     let prepared = prepared?;
-    let robot = crate::mismatch::plant_model(
-        &prepared.file.robot,
-        &prepared.scenario.plant,
+    let plant = prepared.scenario.plant.resolve(
+        prepared.file.robot.dof_count(),
+        prepared.scenario.timing.plant_dt_s,
         &path.display().to_string(),
     )?;
+    let robot = crate::mismatch::plant_model(&prepared.file.robot, &plant.mismatch);
     let n = robot.dof_count();
-    let elastic = crate::mismatch::plant_elasticity(
-        &prepared.scenario.plant,
-        n,
-        &path.display().to_string(),
-    )?;
+    let elastic = &plant.elastic;
     let (tool_ref, joints) = prepared.path.reference(0.0);
     let q0: Vec<f64> = joints.q.iter().copied().collect();
     let process = &prepared.process;
@@ -131,10 +128,9 @@ pub fn robot_cut(path: &Path) -> Result<RobotCut, Error> {
             output,
         )?)
     };
-    let tool_modes =
-        crate::mismatch::plant_tool_modes(&prepared.scenario.plant, &path.display().to_string())?;
+    let tool_modes = &plant.tool_modes;
     let tool = (!tool_modes.is_empty())
-        .then(|| tool_structure(&tool_modes, &tool_ref.world_from_tool.rotation, &feed_axes))
+        .then(|| tool_structure(tool_modes, &tool_ref.world_from_tool.rotation, &feed_axes))
         .transpose()?;
     let structure = match (arm, tool) {
         (Some(arm), Some(tool)) => Some(arm.in_series(&tool)?),

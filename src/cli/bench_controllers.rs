@@ -13,7 +13,7 @@
 //! Each row runs once per round, `repeats` rounds, so that a drift of the machine falls on
 //! every row alike; the ratios are of medians of one run.
 
-use super::bench::{lockstep_run, RowTiming};
+use super::bench_rows::{lockstep_run, RowTiming};
 use crate::bench::Timings;
 use crate::control::services::ModelServices;
 use crate::control::{

@@ -3,6 +3,7 @@
 
 mod bench;
 mod bench_controllers;
+mod bench_rows;
 mod check;
 mod crosscheck;
 mod diff;

@@ -3,7 +3,8 @@
 //! scenario on MuJoCo, its U and cutting wrench applied to the twin), or on any robot file or
 //! URDF under the [`Excitation`].
 
-use crate::crosscheck::twin::{run_excitation, Excitation, TwinComparison, TwinReport, TwinSink};
+use crate::crosscheck::excitation::{run_excitation, Excitation};
+use crate::crosscheck::twin::{TwinComparison, TwinReport, TwinSink};
 use crate::crosscheck::twin_batch::{self, TwinFileResult, TwinVerdict};
 use crate::crosscheck::urdf::find_urdfs;
 use crate::emit::{self, EmitOptions, Scene};

@@ -42,25 +42,7 @@ pub use idpd_rls::IdpdRls;
 use crate::spatial::Wrench;
 use nalgebra::UnitQuaternion;
 
-/// The diagonal gains of eq. (5).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Gains {
-    /// k_P,i, 1/s^2.
-    pub kp: Vec<f64>,
-    /// k_D,i, 1/s.
-    pub kd: Vec<f64>,
-}
-
-impl Gains {
-    /// The paper's gains: K_P = diag(22500 x4, 16900 x2), K_D = diag(300 x4, 260 x2) —
-    /// critically damped pairs (300 = 2 sqrt(22500), 260 = 2 sqrt(16900)).
-    pub fn paper() -> Self {
-        Self {
-            kp: vec![22500.0, 22500.0, 22500.0, 22500.0, 16900.0, 16900.0],
-            kd: vec![300.0, 300.0, 300.0, 300.0, 260.0, 260.0],
-        }
-    }
-}
+pub use crate::scenario::Gains;
 
 /// The joint sensors' reading of the previous plant step.
 #[derive(Clone, Debug, PartialEq)]

@@ -17,6 +17,7 @@
 
 pub mod api;
 pub mod compare;
+pub mod excitation;
 pub mod reference;
 pub mod sampling;
 pub mod twin;

@@ -38,15 +38,7 @@ const FRAME_SITE_RADIUS_M: f64 = 0.01;
 const RGBA_TOOL_TIP: [f64; 4] = [0.9, 0.1, 0.1, 1.0];
 const RGBA_FRAME: [f64; 4] = [0.2, 0.6, 0.9, 0.6];
 
-/// A joint made elastic in the plant: motor and link coupled by a torsional spring and
-/// damper (the gear), the motor driven by the actuator.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ElasticJoint {
-    /// k, N*m/rad.
-    pub stiffness_nm_per_rad: f64,
-    /// c of the spring, N*m*s/rad.
-    pub damping_nms_per_rad: f64,
-}
+pub use crate::model::ElasticJoint;
 
 /// Suffix of the motor-side body and joint of an elastic joint (`joint3_motor`).
 pub const MOTOR_SUFFIX: &str = "_motor";

@@ -17,6 +17,7 @@
 //! `[platform]`).
 
 pub mod inertia;
+pub mod per_joint;
 pub mod process;
 pub mod robot_file;
 pub mod tool_mode;
@@ -28,6 +29,7 @@ pub mod workcell;
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
 
 pub use inertia::RigidInertia;
+pub use per_joint::{ElasticJoint, PerJoint};
 
 /// The motion a joint allows between its parent and its body.
 #[derive(Clone, Debug, PartialEq)]

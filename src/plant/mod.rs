@@ -27,9 +27,10 @@
 
 mod convert;
 mod direct;
-mod mujoco;
+mod model;
 mod pinocchio;
 mod python_env;
+mod stepper;
 mod stepping;
 
 use std::path::PathBuf;
@@ -41,12 +42,13 @@ pub use self::direct::{
     check_abi, mujoco_library_path, set_profiling_timer, CHECKED_MUJOCO_VERSION,
     CHECKED_MUJOCO_VERSION_STRING,
 };
-pub use self::mujoco::MujocoPlant;
+pub use self::model::{MujocoModel, DEFAULT_TOOL_SITE};
 pub use self::pinocchio::{pinocchio_available, pinocchio_loads, pinocchio_reference};
 pub use self::python_env::{
     python_env, run_in_host_interpreter, venv_path, PythonEnv, DEFAULT_VENV,
 };
-pub use self::stepping::{PlantSensors, DEFAULT_TOOL_SITE, MUJOCO_MAX_VALUE};
+pub use self::stepper::{PlantSensors, MUJOCO_MAX_VALUE};
+pub use self::stepping::MujocoPlant;
 
 /// How the stepping API reaches MuJoCo ([`MujocoPlant::set_bridge`]). Both step the same
 /// `mjModel` / `mjData`, compiled and owned by the Python package, with bitwise-identical

@@ -6,7 +6,7 @@ use std::sync::OnceLock;
 
 use pyo3::prelude::*;
 
-use super::mujoco::check_len;
+use super::model::check_len;
 use super::{convert, python_env, Evaluation, JointType, PlantError, PlantInfo, ToolPoint};
 
 const REFERENCE: &str = "pinocchio_ref";

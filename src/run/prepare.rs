@@ -100,12 +100,10 @@ impl Prepared {
             Some(factory) => factory.build(context)?,
             None => build_controller(&ControllerSpec::parse(name)?, context)?,
         };
-        let sensing = JointSensing::new(
-            s.sensing.as_ref(),
-            self.file.robot.dof_count(),
-            s.timing.plant_dt_s,
-            "the scenario",
-        )?;
+        let (dof, h) = (self.file.robot.dof_count(), s.timing.plant_dt_s);
+        let sensing_spec =
+            crate::scenario::sensing::resolve(s.sensing.as_ref(), dof, h, "the scenario")?;
+        let sensing = JointSensing::new(&sensing_spec, dof, h);
         Ok(RunParts {
             plant_cutting,
             controller,
@@ -228,29 +226,24 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
     // The plant loads the MJCF emitted from this very model file, kept beside the outputs.
     let emitted = emit::emit(&file.robot, &scene, &EmitOptions::default(), &model_text)?;
     let [mjcf, urdf] = emit::write_files(&file.robot, &emitted, &out)?;
-    let elastic =
-        crate::mismatch::plant_elasticity(&scenario.plant, file.robot.dof_count(), "the scenario")?;
-    let joint_stiffness: Vec<f64> = if elastic.iter().any(Option::is_some) {
-        elastic
-            .iter()
-            .map(|e| e.map_or(f64::INFINITY, |e| e.stiffness_nm_per_rad))
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let plant_mjcf = if crate::mismatch::is_nominal(&scenario.plant) {
+    // `[plant]` resolved once: the elastic joints, the mismatch and the tool's modes.
+    let plant = scenario.plant.resolve(
+        file.robot.dof_count(),
+        scenario.timing.plant_dt_s,
+        "the scenario",
+    )?;
+    let joint_stiffness = plant.joint_stiffness();
+    let plant_mjcf = if plant.nominal {
         mjcf.clone()
     } else {
-        let plant_robot =
-            crate::mismatch::plant_model(&file.robot, &scenario.plant, "the scenario")?;
-        let tool_modes = crate::mismatch::plant_tool_modes(&scenario.plant, "the scenario")?;
+        let plant_robot = crate::mismatch::plant_model(&file.robot, &plant.mismatch);
         let text = emit::mjcf::to_string_of_plant(
             &plant_robot,
             &scene,
             &EmitOptions::default(),
             &format!("{model_text} with the scenario's plant mismatch"),
-            &elastic,
-            &tool_modes,
+            &plant.elastic,
+            &plant.tool_modes,
         )?;
         let path = out.join(format!("{}_plant.xml", file.robot.name));
         crate::output::atomic::write_file(&path, text.as_bytes())?;

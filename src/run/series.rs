@@ -67,7 +67,7 @@ impl StepSink for SeriesSink {
         s.time_s.push(step.time);
         for i in 0..s.dof {
             s.q.push(step.q[i]);
-            s.e.push(step.desired.q[i] - step.q[i]);
+            s.e.push(step.joint_error[i]);
             s.u.push(step.torque[i]);
             s.true_load.push(step.true_load[i]);
             s.estimated_load.push(step.estimate.generalized[i]);

@@ -10,36 +10,16 @@
 //! attachments as before they existed.
 
 pub mod overrides;
+pub mod plant;
+pub mod sensing;
 
-use crate::control::Gains;
+pub use crate::model::PerJoint;
+pub use plant::{PlantSection, PlantSpec};
+pub use sensing::{SensingSection, SensingSpec};
+
 use crate::model::ModelError;
-use crate::sensing::SensingSection;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// A per-joint (or per-link) value written once for all joints or once per joint.
-#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
-#[serde(untagged)]
-pub enum PerJoint {
-    One(f64),
-    Each(Vec<f64>),
-}
-
-impl PerJoint {
-    /// The `n` values; `key` and `origin` name them in the error of a wrong count.
-    pub fn values(&self, key: &str, n: usize, origin: &str) -> Result<Vec<f64>, ModelError> {
-        match self {
-            PerJoint::One(v) => Ok(vec![*v; n]),
-            PerJoint::Each(values) if values.len() == n => Ok(values.clone()),
-            PerJoint::Each(values) => Err(ModelError::BadValue {
-                path: origin.to_string(),
-                key: key.to_string(),
-                value: format!("{} values", values.len()),
-                reason: format!("needs one value for all joints or one per joint ({n})"),
-            }),
-        }
-    }
-}
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -180,79 +160,6 @@ pub struct StartSection {
 
 #[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct PlantSection {
-    pub cutting_case: u32,
-    /// How the plant differs from the nominal model the controllers use (all absent: it is
-    /// the nominal model). Link scale factors are one value or one per moving link.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mass_scale: Option<PerJoint>,
-    /// Scales each link's centre of mass (its position in the link frame).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub com_scale: Option<PerJoint>,
-    /// Scales each link's rotational inertia about its centre of mass.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub inertia_scale: Option<PerJoint>,
-    /// A rigid payload fixed to the tool (spindle, holder): mass, kg.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub payload_mass_kg: Option<f64>,
-    /// Its centre of mass in the tool frame E, m.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub payload_com_m: Option<Vec<f64>>,
-    /// Its inertia about its centre of mass in tool axes, kg*m^2: xx, yy, zz, xy, xz, yz.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub payload_inertia_kg_m2: Option<Vec<f64>>,
-    /// Viscous joint friction, N*m*s/rad (MuJoCo joint damping).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub viscous_friction_nms_per_rad: Option<PerJoint>,
-    /// Coulomb joint friction, N*m (MuJoCo frictionloss).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub coulomb_friction_nm: Option<PerJoint>,
-    /// Rotor inertia reflected to the joint, kg*m^2 (MuJoCo armature; on the motor side of
-    /// an elastic joint).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub armature_kg_m2: Option<PerJoint>,
-    /// Elastic joints: the torsional stiffness between motor and link, N*m/rad (`inf`: that
-    /// joint stays rigid). An elastic joint needs a rotor inertia (`armature_kg_m2` > 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub joint_stiffness_nm_per_rad: Option<PerJoint>,
-    /// The damping of that spring, N*m*s/rad (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub joint_spring_damping_nms_per_rad: Option<PerJoint>,
-    /// The tool's modes at its tip, `"DIRECTION:FN_HZ:ZETA:K_N_PER_M"` each (DIRECTION `feed`
-    /// = the tool frame's x_E, `normal` = y_E; several per direction allowed): slide joints
-    /// with springs between the tool's link and the tip (`crate::emit::mjcf::write_tool_modes`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tool_modes: Option<Vec<String>>,
-    /// `"urdf"`: the plant's motors saturate at the joints' URDF effort limits; `"none"`
-    /// (absent): they do not (torques over a limit are counted in the metrics either way).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub torque_limits: Option<String>,
-}
-
-impl PlantSection {
-    /// The nominal plant (no mismatch key) cutting with Table 2 case `cutting_case`.
-    pub fn nominal(cutting_case: u32) -> Self {
-        Self {
-            cutting_case,
-            mass_scale: None,
-            com_scale: None,
-            inertia_scale: None,
-            payload_mass_kg: None,
-            payload_com_m: None,
-            payload_inertia_kg_m2: None,
-            viscous_friction_nms_per_rad: None,
-            coulomb_friction_nm: None,
-            armature_kg_m2: None,
-            joint_stiffness_nm_per_rad: None,
-            joint_spring_damping_nms_per_rad: None,
-            torque_limits: None,
-            tool_modes: None,
-        }
-    }
-}
-
-#[derive(Deserialize, Serialize, Debug, Clone, PartialEq)]
-#[serde(deny_unknown_fields)]
 pub struct ControllerSection {
     pub cutting_case: u32,
     pub kp_per_s2: Vec<f64>,
@@ -271,6 +178,35 @@ pub struct ControllerSection {
     /// times this factor: a coefficient error of known size (1: none; absent: 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coefficient_scale: Option<f64>,
+}
+
+/// The diagonal gains of eq. (5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gains {
+    /// k_P,i, 1/s^2.
+    pub kp: Vec<f64>,
+    /// k_D,i, 1/s.
+    pub kd: Vec<f64>,
+}
+
+impl Gains {
+    /// The paper's gains: K_P = diag(22500 x4, 16900 x2), K_D = diag(300 x4, 260 x2) —
+    /// critically damped pairs (300 = 2 sqrt(22500), 260 = 2 sqrt(16900)).
+    pub fn paper() -> Self {
+        Self {
+            kp: vec![22500.0, 22500.0, 22500.0, 22500.0, 16900.0, 16900.0],
+            kd: vec![300.0, 300.0, 300.0, 300.0, 260.0, 260.0],
+        }
+    }
+}
+
+/// The sections of a checked scenario that build runtime parts, resolved: every default
+/// filled in, every value checked, so that their constructors cannot fail.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioSpecs {
+    pub sensing: SensingSpec,
+    pub plant: PlantSpec,
+    pub gains: Gains,
 }
 
 /// Longest run accepted, in plant steps (a guard against a typo like `duration_s = 5e6`).
@@ -300,6 +236,13 @@ impl Scenario {
 
     /// Checks every field; `origin` names where the values came from (file or flags).
     pub fn validate(&self, origin: &str) -> Result<(), ModelError> {
+        self.resolve(origin).map(drop)
+    }
+
+    /// Checks every field and resolves the sections that build runtime parts (the joint
+    /// sensors, the plant's mismatch) into checked specs; `origin` names where the values
+    /// came from (file or flags).
+    pub fn resolve(&self, origin: &str) -> Result<ScenarioSpecs, ModelError> {
         let bad = |key: &str, value: String, reason: &str| ModelError::BadValue {
             path: origin.to_string(),
             key: key.to_string(),
@@ -390,23 +333,8 @@ impl Scenario {
             ));
         }
         let n = self.start.initial_offset_rad.len();
-        crate::sensing::JointSensing::new(self.sensing.as_ref(), n, t.plant_dt_s, origin)?;
-        if let Some(sensing) = self.sensing.as_ref() {
-            let ignored = sensing.encoder_keys_set();
-            if sensing.mode == crate::sensing::SensingMode::Ideal && !ignored.is_empty() {
-                return Err(bad(
-                    &format!("sensing.{}", ignored[0]),
-                    "set".into(),
-                    "applies to sensing.mode = \"encoder\" only (ideal sensing reads the exact state): set the mode or remove the key",
-                ));
-            }
-        }
-        crate::mismatch::validate(&self.plant, n, origin)?;
-        crate::mismatch::check_tool_modes_step(
-            &crate::mismatch::plant_tool_modes(&self.plant, origin)?,
-            t.plant_dt_s,
-            origin,
-        )?;
+        let sensing = sensing::resolve(self.sensing.as_ref(), n, t.plant_dt_s, origin)?;
+        let plant = self.plant.resolve(n, t.plant_dt_s, origin)?;
         if let Some(gain) = c.dob_gain_per_s {
             if !(gain.is_finite() && gain > 0.0 && gain * t.plant_dt_s < 1.0) {
                 return Err(bad(
@@ -447,7 +375,11 @@ impl Scenario {
                 ));
             }
         }
-        Ok(())
+        Ok(ScenarioSpecs {
+            sensing,
+            plant,
+            gains: self.gains(),
+        })
     }
 
     /// `[robot]`, `[workpiece]` and `plant.torque_limits`.
@@ -539,7 +471,7 @@ impl Scenario {
         if robot.tool_link.as_deref() == Some("") {
             return Err(bad("robot.tool_link", "\"\"".into(), "must name a link"));
         }
-        if !crate::mismatch::is_nominal(&self.plant) {
+        if !self.plant.is_nominal() {
             return Err(bad(
                 "plant",
                 "mismatch keys".into(),

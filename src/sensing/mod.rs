@@ -13,13 +13,11 @@
 //! q'(0) with zero acceleration (the run's initial condition, known to the controller as
 //! q'_d(0)): the sample history is `q(0) - j h q'(0)`.
 
-pub mod config;
 pub mod encoder;
 pub mod estimate;
 
-pub use config::{EstimatorKind, SensingMode, SensingSection};
+pub use crate::scenario::sensing::{EstimatorKind, SensingMode, SensingSection, SensingSpec};
 
-use crate::model::ModelError;
 use encoder::Encoder;
 use estimate::{Kalman, Lowpass};
 use std::collections::VecDeque;
@@ -63,131 +61,59 @@ pub struct JointSensing {
 }
 
 impl JointSensing {
-    /// The stage of `section` (`None`: ideal) for `dof` joints at plant step `h`; `origin`
-    /// names where the values came from, for errors.
-    pub fn new(
-        section: Option<&SensingSection>,
-        dof: usize,
-        h: f64,
-        origin: &str,
-    ) -> Result<Self, ModelError> {
+    /// The sensors of `spec` for `dof` joints at plant step `h` (s). The spec is checked
+    /// already (`crate::scenario::sensing::resolve`): nothing here can fail.
+    pub fn new(spec: &SensingSpec, dof: usize, h: f64) -> Self {
         let measured = MeasuredJoints {
             q: vec![0.0; dof],
             qd: vec![0.0; dof],
             qdd_last: vec![0.0; dof],
         };
-        let Some(section) = section.filter(|s| s.mode == SensingMode::Encoder) else {
-            return Ok(Self {
+        let SensingSpec::Encoder(spec) = spec else {
+            return Self {
                 stage: Stage::Ideal,
                 measured,
-            });
+            };
         };
-        let bad = |key: &str, value: String, reason: &str| ModelError::BadValue {
-            path: origin.to_string(),
-            key: format!("sensing.{key}"),
-            value,
-            reason: reason.to_string(),
-        };
-        let counts = match &section.counts_per_rev {
-            Some(v) => v.values("sensing.counts_per_rev", dof, origin)?,
-            None => vec![config::DEFAULT_COUNTS_PER_REV; dof],
-        };
-        if let Some(c) = counts.iter().find(|c| c.is_nan() || **c <= 0.0) {
-            return Err(bad(
-                "counts_per_rev",
-                c.to_string(),
-                "must be a positive number of counts per revolution (inf for an unquantized reading)",
-            ));
-        }
-        let gear = match &section.gear_ratio {
-            Some(v) => v.values("sensing.gear_ratio", dof, origin)?,
-            None => vec![1.0; dof],
-        };
-        if let Some(g) = gear.iter().find(|g| !(g.is_finite() && **g > 0.0)) {
-            return Err(bad(
-                "gear_ratio",
-                g.to_string(),
-                "must be a positive finite ratio of motor to joint revolutions",
-            ));
-        }
-        let noise = section.noise_rad.unwrap_or(0.0);
-        if !(noise.is_finite() && noise >= 0.0) {
-            return Err(bad(
-                "noise_rad",
-                noise.to_string(),
-                "must be zero or a positive finite standard deviation, rad",
-            ));
-        }
-        let cutoff = section
-            .lowpass_cutoff_hz
-            .unwrap_or(config::DEFAULT_LOWPASS_CUTOFF_HZ);
-        let nyquist = 0.5 / h;
-        let uses_lowpass = [section.velocity_estimate, section.acceleration_estimate]
-            .contains(&Some(EstimatorKind::Lowpass));
-        let check_cutoff = uses_lowpass || section.lowpass_cutoff_hz.is_some();
-        if check_cutoff && !(cutoff.is_finite() && cutoff > 0.0 && cutoff < nyquist) {
-            return Err(bad(
-                "lowpass_cutoff_hz",
-                cutoff.to_string(),
-                &format!("must be positive and below the Nyquist frequency 1 / (2 plant_dt_s) = {nyquist} Hz"),
-            ));
-        }
-        let jerk_psd = section
-            .kalman_jerk_psd
-            .unwrap_or(config::DEFAULT_KALMAN_JERK_PSD);
-        if !(jerk_psd.is_finite() && jerk_psd > 0.0) {
-            return Err(bad(
-                "kalman_jerk_psd",
-                jerk_psd.to_string(),
-                "must be a positive finite spectral density, rad^2/s^5",
-            ));
-        }
-        let delay_steps = section.delay_steps.unwrap_or(0) as usize;
-        if delay_steps > 10_000 {
-            return Err(bad(
-                "delay_steps",
-                delay_steps.to_string(),
-                "must be at most 10000 plant steps",
-            ));
-        }
-        let encoder = Encoder::new(&counts, &gear, noise, section.seed.unwrap_or(0));
+        let encoder = Encoder::new(
+            &spec.counts_per_rev,
+            &spec.gear_ratio,
+            spec.noise_rad,
+            spec.seed,
+        );
+        let noise = spec.noise_rad;
         let kalman = encoder
             .resolution()
             .iter()
-            .map(|r| Kalman::new(h, jerk_psd, r * r / 12.0 + noise * noise))
+            .map(|r| Kalman::new(h, spec.kalman_jerk_psd, r * r / 12.0 + noise * noise))
             .collect();
-        let chain = EncoderChain {
+        // Filters only for the estimators that use them (the cutoff is checked for those).
+        let lowpass = |kind: EstimatorKind| {
+            if kind == EstimatorKind::Lowpass {
+                vec![Lowpass::new(spec.lowpass_cutoff_hz, h); dof]
+            } else {
+                Vec::new()
+            }
+        };
+        let delay_steps = spec.delay_steps;
+        let mut chain = Box::new(EncoderChain {
             encoder,
             h,
             delay: VecDeque::with_capacity(delay_steps + 1),
-            velocity_kind: section
-                .velocity_estimate
-                .unwrap_or(EstimatorKind::Difference),
-            acceleration_kind: section
-                .acceleration_estimate
-                .unwrap_or(EstimatorKind::Difference),
+            velocity_kind: spec.velocity_estimate,
+            acceleration_kind: spec.acceleration_estimate,
             previous_sample: vec![0.0; dof],
             previous_velocity: vec![0.0; dof],
-            // Filters only for the estimators that use them (the cutoff is checked for those).
-            velocity_lowpass: if section.velocity_estimate == Some(EstimatorKind::Lowpass) {
-                vec![Lowpass::new(cutoff, h); dof]
-            } else {
-                Vec::new()
-            },
-            acceleration_lowpass: if section.acceleration_estimate == Some(EstimatorKind::Lowpass) {
-                vec![Lowpass::new(cutoff, h); dof]
-            } else {
-                Vec::new()
-            },
+            velocity_lowpass: lowpass(spec.velocity_estimate),
+            acceleration_lowpass: lowpass(spec.acceleration_estimate),
             kalman,
             reading: vec![0.0; dof],
-        };
-        let mut chain = Box::new(chain);
+        });
         chain.delay.resize(delay_steps + 1, vec![0.0; dof]);
-        Ok(Self {
+        Self {
             stage: Stage::Encoder(chain),
             measured,
-        })
+        }
     }
 
     /// How many steps old a measurement is (0 in ideal mode).
@@ -303,9 +229,14 @@ mod tests {
     fn encoder_section() -> SensingSection {
         SensingSection {
             mode: SensingMode::Encoder,
-            counts_per_rev: Some(crate::scenario::PerJoint::One(f64::INFINITY)),
+            counts_per_rev: Some(crate::model::PerJoint::One(f64::INFINITY)),
             ..Default::default()
         }
+    }
+
+    fn sensing(section: &SensingSection, h: f64) -> JointSensing {
+        let spec = crate::scenario::sensing::resolve(Some(section), 1, h, "test").unwrap();
+        JointSensing::new(&spec, 1, h)
     }
 
     /// Semi-implicit Euler positions: unlimited resolution and differences give back the
@@ -313,7 +244,7 @@ mod tests {
     #[test]
     fn differences_of_exact_euler_positions_are_the_plants_rates() {
         let h = 1e-4;
-        let mut sensing = JointSensing::new(Some(&encoder_section()), 1, h, "test").unwrap();
+        let mut sensing = sensing(&encoder_section(), h);
         let (mut q, mut v) = (0.7, 0.05);
         sensing.reset(&[q], &[v]);
         let mut previous_acceleration = 0.0;
@@ -334,42 +265,13 @@ mod tests {
     fn a_delay_hands_over_the_sample_of_d_steps_before() {
         let mut section = encoder_section();
         section.delay_steps = Some(3);
-        let mut sensing = JointSensing::new(Some(&section), 1, 1e-3, "test").unwrap();
+        let mut sensing = sensing(&section, 1e-3);
         sensing.reset(&[0.0], &[0.0]);
         for k in 0..10 {
             sensing.measure(&[k as f64], &[0.0], &[0.0], &[k as f64]);
             let m = sensing.measured();
             let expected = if k >= 3 { (k - 3) as f64 } else { 0.0 };
             assert_eq!(m.q[0], expected);
-        }
-    }
-
-    #[test]
-    fn bad_values_are_refused_by_key() {
-        type Change = fn(&mut SensingSection);
-        let cases: [(Change, &str); 4] = [
-            (
-                |s| s.counts_per_rev = Some(crate::scenario::PerJoint::One(0.0)),
-                "sensing.counts_per_rev",
-            ),
-            (
-                |s| s.gear_ratio = Some(crate::scenario::PerJoint::One(-2.0)),
-                "sensing.gear_ratio",
-            ),
-            (|s| s.noise_rad = Some(f64::NAN), "sensing.noise_rad"),
-            (
-                |s| s.lowpass_cutoff_hz = Some(6000.0),
-                "sensing.lowpass_cutoff_hz",
-            ),
-        ];
-        for (change, key) in cases {
-            let mut section = encoder_section();
-            change(&mut section);
-            let error = JointSensing::new(Some(&section), 6, 1e-4, "s.toml")
-                .err()
-                .map(|e| e.to_string())
-                .unwrap_or_default();
-            assert!(error.contains(key), "{key}: {error}");
         }
     }
 }

@@ -1,5 +1,10 @@
-//! [`MujocoPlant`]: a MuJoCo model and its data, owned by the embedded interpreter and driven
-//! through `python/millsim_plant.py`.
+//! [`MujocoModel`]: a MuJoCo model and its data, owned by the embedded interpreter and driven
+//! through `python/millsim_plant.py`: loading, the model's sizes and names, evaluation of the
+//! dynamics at a given state (M, bias, Jacobians, `mj_inverse`), and the setters.
+//!
+//! The lower of the plant's two layers: it knows nothing of stepping. The stepping plant
+//! (`super::stepping::MujocoPlant`) owns one and reaches it only through accessors that tell
+//! its stepper when the state or the model moved under it.
 
 use std::path::{Path, PathBuf};
 
@@ -7,11 +12,16 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use super::convert::{self, field};
-use super::stepping::{Stepper, DEFAULT_TOOL_SITE};
+use super::direct::DirectCalls;
 use super::{
-    python_env, Bridge, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame,
-    ToolPoint, UrdfPlantMount,
+    python_env, Evaluation, JointType, ModelFormat, PlantError, PlantInfo, SiteFrame, ToolPoint,
+    UrdfPlantMount,
 };
+use nalgebra::Vector3;
+
+/// The site the stepping API uses unless `MujocoPlant::set_tool_site` names another: the
+/// tool frame E of an MJCF emitted by `millsim emit` (`crate::emit::TOOL_TIP`).
+pub const DEFAULT_TOOL_SITE: &str = "tool_tip";
 
 /// Name of the Python adapter module (in [`crate::resources::python_dir`]).
 const ADAPTER: &str = "millsim_plant";
@@ -19,23 +29,17 @@ const ADAPTER: &str = "millsim_plant";
 /// A compiled MuJoCo model (`MjModel`) with its workspace (`MjData`).
 ///
 /// The Python objects live as long as this value; nothing else in the process touches them.
-pub struct MujocoPlant {
-    pub(super) adapter: Py<PyModule>,
-    pub(super) model: Py<PyAny>,
-    pub(super) data: Py<PyAny>,
-    pub(super) info: PlantInfo,
+pub struct MujocoModel {
+    adapter: Py<PyModule>,
+    model: Py<PyAny>,
+    data: Py<PyAny>,
+    info: PlantInfo,
     source: PathBuf,
-    /// The site where the stepping API reads the tool pose and applies the tool wrench.
-    pub(super) tool_site: String,
-    /// Who calls MuJoCo's step functions ([`MujocoPlant::set_bridge`]).
-    pub(super) bridge: Bridge,
-    /// Views and buffers of the stepping API, made on first use (`stepping.rs`).
-    pub(super) stepper: Option<Stepper>,
 }
 
-impl std::fmt::Debug for MujocoPlant {
+impl std::fmt::Debug for MujocoModel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MujocoPlant")
+        f.debug_struct("MujocoModel")
             .field("source", &self.source)
             .field("info", &self.info)
             .finish_non_exhaustive()
@@ -50,7 +54,7 @@ fn import_adapter<'py>(py: Python<'py>, module: &str) -> Result<Bound<'py, PyMod
     })
 }
 
-impl MujocoPlant {
+impl MujocoModel {
     /// Compiles an MJCF file as it is (`mujoco.MjModel.from_xml_path`).
     pub fn load_mjcf(path: &Path) -> Result<Self, PlantError> {
         Self::load(path, ModelFormat::Mjcf)
@@ -161,15 +165,12 @@ impl MujocoPlant {
                     .map_err(|e| PlantError::python(py, loader, e))?,
             );
             let info = read_info(py, &adapter, &model)?;
-            Ok(MujocoPlant {
+            Ok(MujocoModel {
                 adapter: adapter.unbind(),
                 model: model.unbind(),
                 data: data.unbind(),
                 info,
                 source: path.to_path_buf(),
-                tool_site: DEFAULT_TOOL_SITE.to_owned(),
-                bridge: Bridge::default(),
-                stepper: None,
             })
         })
     }
@@ -177,6 +178,28 @@ impl MujocoPlant {
     /// Sizes and names of the model.
     pub fn info(&self) -> &PlantInfo {
         &self.info
+    }
+
+    /// The adapter module, the `MjModel` and the `MjData` (for the stepping layer's views
+    /// and calls).
+    pub(super) fn handles<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (
+        &Bound<'py, PyModule>,
+        &Bound<'py, PyAny>,
+        &Bound<'py, PyAny>,
+    ) {
+        (
+            self.adapter.bind(py),
+            self.model.bind(py),
+            self.data.bind(py),
+        )
+    }
+
+    /// MuJoCo's C entry points on this very `mjModel` / `mjData` (`direct.rs`).
+    pub(super) fn direct_calls(&self) -> Result<DirectCalls, PlantError> {
+        Python::attach(|py| DirectCalls::new(py, self.model.bind(py), self.data.bind(py)))
     }
 
     /// The file the model was loaded from.
@@ -227,8 +250,7 @@ impl MujocoPlant {
 
     /// MuJoCo's dynamics and kinematics at `(q, qd, qdd)`, with the Jacobian at `tool` and the
     /// generalized force of the wrench (`force_world` at the tool point, `torque_world` about
-    /// it, both in the world frame). Leaves the plant's data at that state, so a stepping
-    /// plant must be [`MujocoPlant::reset`] before its next step.
+    /// it, both in the world frame). Leaves the data at that state.
     pub fn evaluate(
         &mut self,
         q: &[f64],
@@ -247,11 +269,6 @@ impl MujocoPlant {
                 name: tool.body_name.clone(),
                 known: self.info.body_names.clone(),
             });
-        }
-        if let Some(stepper) = self.stepper.as_mut() {
-            stepper.state_overwritten(
-                "evaluate() moved the plant's state: reset() the plant before stepping again",
-            );
         }
         Python::attach(|py| {
             let args = (
@@ -273,6 +290,114 @@ impl MujocoPlant {
                 .map_err(|e| PlantError::python(py, "evaluating the MuJoCo model", e))?;
             convert::evaluation(&result, nv, self.info.body_names.len())
         })
+    }
+
+    /// `opt.timestep = dt` (s); `dt` must be finite and positive.
+    pub fn set_timestep(&mut self, dt: f64) -> Result<(), PlantError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(PlantError::InvalidInput {
+                what: "timestep",
+                value: format!("{dt} s"),
+                requirement: "a finite positive number of seconds",
+            });
+        }
+        Python::attach(|py| {
+            self.adapter
+                .bind(py)
+                .getattr("set_timestep")
+                .and_then(|f| f.call1((self.model.bind(py), dt)))
+                .map_err(|e| PlantError::python(py, "setting opt.timestep", e))
+                .map(drop)
+        })?;
+        self.info.timestep = dt;
+        Ok(())
+    }
+
+    /// `opt.gravity = gravity` (m/s^2, world frame).
+    pub fn set_gravity(&mut self, gravity: Vector3<f64>) -> Result<(), PlantError> {
+        if gravity.iter().any(|g| !g.is_finite()) {
+            return Err(PlantError::InvalidInput {
+                what: "gravity",
+                value: format!("{:?} m/s^2", gravity.as_slice()),
+                requirement: "finite components",
+            });
+        }
+        Python::attach(|py| {
+            self.adapter
+                .bind(py)
+                .getattr("set_gravity")
+                .and_then(|f| f.call1((self.model.bind(py), [gravity.x, gravity.y, gravity.z])))
+                .map_err(|e| PlantError::python(py, "setting opt.gravity", e))
+                .map(drop)
+        })?;
+        self.info.gravity = gravity;
+        Ok(())
+    }
+
+    /// The data at `(q, q')` with time 0: `mj_resetData` (which also clears `ctrl`, applied
+    /// forces, warnings and solver state), `qpos = q`, `qvel = q'`, `mj_forward`.
+    pub fn reset_state(&mut self, q: &[f64], qd: &[f64]) -> Result<(), PlantError> {
+        check_len("q", q, self.info.nq)?;
+        check_len("qd", qd, self.info.nv)?;
+        Python::attach(|py| {
+            self.adapter
+                .bind(py)
+                .getattr("reset")
+                .and_then(|f| {
+                    f.call1((
+                        self.model.bind(py),
+                        self.data.bind(py),
+                        q.to_vec(),
+                        qd.to_vec(),
+                    ))
+                })
+                .map_err(|e| mujoco_error(py, "resetting the plant", e))
+                .map(drop)
+        })
+    }
+
+    /// Runs MuJoCo's `mj_step` `steps` times on the data as it stands, through the C entry
+    /// point in one guarded loop, and nothing else: no ctrl, no wrench, no sensors, no checks.
+    /// With `profiling_timer` the timer callback that `import mujoco` installs (`mjcb_time`)
+    /// is put back and the loop runs attached to the interpreter; without it the timer is off,
+    /// as for every direct step.
+    pub fn run_bare_steps(
+        &mut self,
+        steps: usize,
+        profiling_timer: bool,
+    ) -> Result<(), PlantError> {
+        let mut calls = self.direct_calls()?;
+        let library = calls.library();
+        let result = if profiling_timer {
+            Python::attach(|_| {
+                library.set_profiling_timer(true);
+                calls.steps(steps)
+            })
+        } else {
+            library.set_profiling_timer(false);
+            calls.steps(steps)
+        };
+        result.map_err(|message| PlantError::MujocoFatal {
+            during: "running mj_step".into(),
+            message,
+        })
+    }
+}
+
+/// `mujoco.FatalError` (MuJoCo called `mju_error`; the bindings turn that into an exception
+/// instead of letting the default handler exit the process), [`PlantError::Python`] otherwise.
+pub(super) fn mujoco_error(py: Python<'_>, during: &str, err: PyErr) -> PlantError {
+    let fatal = py
+        .import("mujoco")
+        .and_then(|m| m.getattr("FatalError"))
+        .is_ok_and(|fatal| err.get_type(py).is_subclass(&fatal).unwrap_or(false));
+    if fatal {
+        PlantError::MujocoFatal {
+            during: during.to_owned(),
+            message: err.value(py).to_string(),
+        }
+    } else {
+        PlantError::python(py, during, err)
     }
 }
 
