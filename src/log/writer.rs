@@ -229,6 +229,11 @@ struct Encoder {
     /// File offset where the last complete chunk (or, before the first, the records ahead of
     /// it) ends; shared with the [`LogFile`] the writer owns.
     complete_end: Arc<AtomicU64>,
+    /// The uncompressed size past which the open chunk is closed before the next message,
+    /// bytes (the MCAP writer's own rule, applied here: `LogFile`), and the open chunk's
+    /// uncompressed size so far.
+    chunk_target: u64,
+    chunk_bytes: u64,
     /// `/step` messages written, and how many of them are in complete chunks.
     step_messages: u64,
     steps_in_complete_chunks: u64,
@@ -267,11 +272,12 @@ const SEQ_SCENE: usize = 3;
 
 /// The log's file under the MCAP writer, noting where complete chunks end.
 ///
-/// The mcap crate (pinned at 0.26.0) finishes a chunk by seeking back to overwrite its
-/// placeholder header, then seeking to the end (`SeekFrom::End(0)`) to append again; it seeks
-/// the file to its end nowhere else (its other such seeks are into in-memory record buffers).
-/// Everything before the offset that seek returns is complete records (the `BufWriter` above
-/// flushes before any seek), so that is where a failed log is cut back to ([`Encoder::cut`]).
+/// The encoder decides where chunks end: the MCAP writer is told not to close chunks itself
+/// (`chunk_size(None)`), and the encoder calls its public `flush()`, which finishes the open
+/// chunk and flushes the `BufWriter` above into this file, down to [`LogFile::flush`]. Only
+/// those calls flush the file (the `BufWriter` writes its buffer without flushing when it
+/// fills or seeks), so the file's position at a flush is the end of complete records: where
+/// a failed log is cut back to ([`Encoder::cut`]).
 struct LogFile {
     file: File,
     complete_end: Arc<AtomicU64>,
@@ -295,25 +301,54 @@ impl Write for LogFile {
     }
 
     fn flush(&mut self) -> std::io::Result<()> {
-        self.file.flush()
+        self.file.flush()?;
+        let offset = self.file.stream_position()?;
+        self.complete_end.store(offset, Ordering::Relaxed);
+        // Starts writing the finished chunk to the disk now, without waiting for it, so
+        // that the fsync before the rename has only the last chunk left to wait for
+        // (measured: 25 ms for the whole 44 MB log of a 5 s run, all in its end).
+        // Only a hint: a failure shows in that fsync.
+        // SAFETY: a syscall on a descriptor this struct owns; no memory is passed.
+        unsafe {
+            libc::sync_file_range(self.file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE);
+        }
+        Ok(())
     }
 }
 
 impl Seek for LogFile {
     fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
-        let offset = self.file.seek(pos)?;
-        if pos == SeekFrom::End(0) {
-            self.complete_end.store(offset, Ordering::Relaxed);
-            // Starts writing the finished chunk to the disk now, without waiting for it, so
-            // that the fsync before the rename has only the last chunk left to wait for
-            // (measured: 25 ms for the whole 44 MB log of a 5 s run, all in its end).
-            // Only a hint: a failure shows in that fsync.
-            // SAFETY: a syscall on a descriptor this struct owns; no memory is passed.
-            unsafe {
-                libc::sync_file_range(self.file.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE);
-            }
-        }
-        Ok(offset)
+        self.file.seek(pos)
+    }
+}
+
+/// Bytes of MCAP records (the specification's "Records": an opcode, a u64 length, then the
+/// fields; a string or byte array is a u32 length and its bytes), as the MCAP writer counts
+/// a chunk's uncompressed size.
+mod record_len {
+    use std::collections::BTreeMap;
+
+    const HEAD: u64 = 1 + 8;
+
+    fn string(s: &str) -> u64 {
+        4 + s.len() as u64
+    }
+
+    /// Schema: id u16, name, encoding, data.
+    pub fn schema(name: &str, encoding: &str, data: &[u8]) -> u64 {
+        HEAD + 2 + string(name) + string(encoding) + 4 + data.len() as u64
+    }
+
+    /// Channel: id u16, schema id u16, topic, message encoding, metadata (a u32 byte length,
+    /// then key and value strings).
+    pub fn channel(topic: &str, encoding: &str, metadata: &BTreeMap<String, String>) -> u64 {
+        let map: u64 = metadata.iter().map(|(k, v)| string(k) + string(v)).sum();
+        HEAD + 2 + 2 + string(topic) + string(encoding) + 4 + map
+    }
+
+    /// Message: channel id u16, sequence u32, log time u64, publish time u64, data.
+    pub fn message(data_len: usize) -> u64 {
+        HEAD + 2 + 4 + 8 + 8 + data_len as u64
     }
 }
 
@@ -388,7 +423,8 @@ impl Encoder {
             .compression_level(level)
             // No zstd worker threads: the machine's other core steps the plant.
             .compression_threads(0)
-            .chunk_size(Some(chunk))
+            // The encoder closes the chunks itself (`Encoder::put`).
+            .chunk_size(None)
             .create(BufWriter::with_capacity(1 << 16, file))
             .map_err(mcap_error("cannot start the file"))?;
 
@@ -427,51 +463,57 @@ impl Encoder {
         writer
             .flush()
             .map_err(mcap_error("cannot write the log's header"))?;
-        let millsim_schema = |writer: &mut Writer<_>, name: &str| {
-            writer.add_schema(name, schema::ENCODING, schema::DESCRIPTORS)
-        };
+        // The schema and channel records open the first chunk: they count in its
+        // uncompressed size, as the messages after them do.
         let no_metadata = BTreeMap::new();
-        let step_schema = millsim_schema(&mut writer, schema::STEP_SCHEMA)
-            .map_err(mcap_error("cannot add a schema"))?;
-        let step = writer
-            .add_channel(step_schema, schema::STEP, schema::ENCODING, &no_metadata)
-            .map_err(mcap_error("cannot add a channel"))?;
-        let status_schema = millsim_schema(&mut writer, schema::STATUS_SCHEMA)
-            .map_err(mcap_error("cannot add a schema"))?;
-        let status = writer
-            .add_channel(
-                status_schema,
-                schema::STATUS,
-                schema::ENCODING,
-                &no_metadata,
-            )
-            .map_err(mcap_error("cannot add a channel"))?;
-        let mut foxglove_channel = |schema: Option<foxglove::Schema>, topic: &str| {
-            let schema = schema.ok_or_else(|| LogError::Content {
+        let mut chunk_bytes = 0u64;
+        let mut channel = |writer: &mut Writer<_>,
+                           (name, encoding, data): (&str, &str, &[u8]),
+                           topic: &str|
+         -> Result<u16, LogError> {
+            let id = writer
+                .add_schema(name, encoding, data)
+                .map_err(mcap_error("cannot add a schema"))?;
+            chunk_bytes += record_len::schema(name, encoding, data);
+            let channel = writer
+                .add_channel(id, topic, schema::ENCODING, &no_metadata)
+                .map_err(mcap_error("cannot add a channel"))?;
+            chunk_bytes += record_len::channel(topic, schema::ENCODING, &no_metadata);
+            Ok(channel)
+        };
+        let ours = |name| (name, schema::ENCODING, schema::DESCRIPTORS);
+        let step = channel(&mut writer, ours(schema::STEP_SCHEMA), schema::STEP)?;
+        let status = channel(&mut writer, ours(schema::STATUS_SCHEMA), schema::STATUS)?;
+        let foxglove_schema = |schema: Option<foxglove::Schema>, topic: &str| {
+            schema.ok_or_else(|| LogError::Content {
                 path: path.clone(),
                 what: format!("the foxglove crate gives no schema for {topic}"),
-            })?;
-            let id = writer
-                .add_schema(&schema.name, &schema.encoding, &schema.data)
-                .map_err(mcap_error("cannot add a schema"))?;
-            writer
-                .add_channel(id, topic, schema::ENCODING, &no_metadata)
-                .map_err(mcap_error("cannot add a channel"))
+            })
         };
-        let transforms = foxglove_channel(
+        let transforms_schema = foxglove_schema(
             foxglove::schemas::FrameTransforms::get_schema(),
             schema::TRANSFORMS,
         )?;
-        let scene = foxglove_channel(foxglove::schemas::SceneUpdate::get_schema(), schema::SCENE)?;
-
-        let written = std::fs::metadata(&path)
-            .map_err(|source| LogError::Io {
-                path: path.clone(),
-                context: "cannot read the log file's size",
-                source,
-            })?
-            .len();
-        complete_end.store(written, Ordering::Relaxed);
+        let scene_schema =
+            foxglove_schema(foxglove::schemas::SceneUpdate::get_schema(), schema::SCENE)?;
+        let transforms = channel(
+            &mut writer,
+            (
+                &transforms_schema.name,
+                &transforms_schema.encoding,
+                &transforms_schema.data,
+            ),
+            schema::TRANSFORMS,
+        )?;
+        let scene = channel(
+            &mut writer,
+            (
+                &scene_schema.name,
+                &scene_schema.encoding,
+                &scene_schema.data,
+            ),
+            schema::SCENE,
+        )?;
 
         let display = Display::new(settings.model);
         let scene_message = display.scene(&settings.scene, &settings.tool_path);
@@ -481,6 +523,8 @@ impl Encoder {
             final_path,
             writer,
             complete_end,
+            chunk_target: chunk,
+            chunk_bytes,
             step_messages: 0,
             steps_in_complete_chunks: 0,
             channels: Channels {
@@ -619,7 +663,9 @@ impl Encoder {
         };
         self.sequences[seq] = self.sequences[seq].wrapping_add(1);
         self.messages_written += 1;
-        let chunk_end = self.complete_end.load(Ordering::Relaxed);
+        if self.chunk_bytes > self.chunk_target {
+            self.finish_chunk("cannot write a message")?;
+        }
         self.writer
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| LogError::Mcap {
@@ -627,17 +673,22 @@ impl Encoder {
                 context: "cannot write a message",
                 source,
             })?;
-        self.note_complete_chunks(chunk_end);
+        self.chunk_bytes += record_len::message(self.buf.len());
         Ok(())
     }
 
-    /// After a write that may have finished a chunk (the offset was `chunk_end` before it):
-    /// when it did, every `/step` message written before is in complete chunks (a message
-    /// that overflows a chunk goes into the next one).
-    fn note_complete_chunks(&mut self, chunk_end: u64) {
-        if self.complete_end.load(Ordering::Relaxed) != chunk_end {
-            self.steps_in_complete_chunks = self.step_messages;
-        }
+    /// Closes the open chunk through the MCAP writer's public `flush()` (which also flushes
+    /// the file: [`LogFile::flush`] notes where it ends). Every `/step` message written
+    /// before is then in complete chunks.
+    fn finish_chunk(&mut self, context: &'static str) -> Result<(), LogError> {
+        self.writer.flush().map_err(|source| LogError::Mcap {
+            path: self.path.clone(),
+            context,
+            source,
+        })?;
+        self.chunk_bytes = 0;
+        self.steps_in_complete_chunks = self.step_messages;
+        Ok(())
     }
 
     fn encode(buf: &mut Vec<u8>, message: &impl Message) {
@@ -694,8 +745,9 @@ impl Encoder {
         for (key, value) in &end.summary {
             metadata.entry(key.clone()).or_insert_with(|| value.clone());
         }
-        // Finishes the open chunk, which holds the last steps and `/run/status`.
-        let chunk_end = self.complete_end.load(Ordering::Relaxed);
+        // Finishes the open chunk, which holds the last steps and `/run/status` (a metadata
+        // record goes outside chunks).
+        self.finish_chunk("cannot write the outcome")?;
         self.writer
             .write_metadata(&Metadata {
                 name: schema::METADATA_OUTCOME.into(),
@@ -706,7 +758,6 @@ impl Encoder {
                 context: "cannot write the outcome",
                 source,
             })?;
-        self.note_complete_chunks(chunk_end);
         Ok(())
     }
 }
