@@ -9,8 +9,10 @@
 # points' result.json were written (from the second result of each worker/CPU on, so the
 # start-up and each worker's first run are out); the fixed cost, wall minus runs at the
 # steady rate (start-up, first imports, shut-down); the overheads against `local 2`; the
-# peak resident memory of one worker process (sampled every 0.1 s). Overheads are against
-# `local 2`: of the wall time, and of the steady rate (the per-point cost).
+# peak resident memory of one worker process (sampled every 0.1 s); the workers' share of
+# task time in the closed loop (stepping the plant with the controller), as the sweep prints
+# it. Overheads are against `local 2`: of the wall time, and of the steady rate (the
+# per-point cost).
 #
 # Each case runs REPEATS times, the cases interleaved (this machine is shared and its speed
 # drifts over minutes), and the table shows medians.
@@ -100,13 +102,16 @@ for repeat in $(seq 1 "$repeats"); do
             exit 1
         }
         steady=$(steady_rate "$out" "$jobs")
-        echo "$1 $2 $repeat $wall $steady $(cat "$dir/rss-$tag")" >>"$rows"
+        # The sweep's own figure: the workers' share of task time in the closed loop.
+        loop=$(sed -n 's/^workers: \([0-9.]*\)% of their task time in the closed loop.*/\1/p' \
+            "$dir/sweep-$tag.log")
+        echo "$1 $2 $repeat $wall $steady $(cat "$dir/rss-$tag") ${loop:-0}" >>"$rows"
         rm -rf "$out"
     done
 done
 echo "$points points x 2 controllers = $runs runs of 1 s without logs; $repeats repeats, cases interleaved"
-printf '%-22s %8s %9s %11s %8s %9s %11s %10s\n' \
-    case wall_s runs/min steady/min fixed_s overhead steady_ovh worker_MB
+printf '%-22s %8s %9s %11s %8s %9s %11s %10s %7s\n' \
+    case wall_s runs/min steady/min fixed_s overhead steady_ovh worker_MB loop%
 median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'; }
 ref_wall=$(awk '$1 == "local" && $2 == 2 {print $4}' "$rows" | median)
 ref_steady=$(awk '$1 == "local" && $2 == 2 {print $5}' "$rows" | median)
@@ -115,15 +120,16 @@ for case in "${cases[@]}"; do
     wall=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $4}' "$rows" | median)
     steady=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $5}' "$rows" | median)
     rss=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $6}' "$rows" | sort -g | tail -1)
+    loop=$(awk -v e="$1" -v j="$2" '$1 == e && $2 == j {print $7}' "$rows" | median)
     fixed=$(echo "$wall - 60 * $runs / $steady" | bc -l)
     overhead="-" steady_overhead="-"
     if [ "$1 $2" != "local 2" ] && [ "$1" != local ]; then
         overhead=$(printf '%+.1f%%' "$(echo "100 * ($wall / $ref_wall - 1)" | bc -l)")
         steady_overhead=$(printf '%+.1f%%' "$(echo "100 * ($ref_steady / $steady - 1)" | bc -l)")
     fi
-    printf '%-22s %8.2f %9.1f %11.1f %8.2f %9s %11s %10.1f\n' "$1 --jobs $2" "$wall" \
+    printf '%-22s %8.2f %9.1f %11.1f %8.2f %9s %11s %10.1f %7.0f\n' "$1 --jobs $2" "$wall" \
         "$(echo "60 * $runs / $wall" | bc -l)" "$steady" "$fixed" "$overhead" \
-        "$steady_overhead" "$(echo "$rss / 1024" | bc -l)"
+        "$steady_overhead" "$(echo "$rss / 1024" | bc -l)" "$loop"
 done
 if grep -q '^local 1 ' "$rows"; then
     one=$(awk '$1 == "local" && $2 == 1 {print $4}' "$rows" | median)
@@ -131,6 +137,7 @@ if grep -q '^local 1 ' "$rows"; then
         "$(echo "$one / $ref_wall" | bc -l)" \
         "$(echo "$ref_steady / $(awk '$1 == "local" && $2 == 1 {print $5}' "$rows" | median)" | bc -l)"
 fi
-echo "medians over the repeats; worker_MB: the largest peak RSS of one worker process"
-echo "each repeat (case jobs repeat wall_s steady_runs_per_min worker_peak_kB):"
+echo "medians over the repeats; worker_MB: the largest peak RSS of one worker process;"
+echo "loop%: the workers' task time in the closed loop (the sweep's 'workers:' line)"
+echo "each repeat (case jobs repeat wall_s steady_runs_per_min worker_peak_kB loop_percent):"
 cat "$rows"

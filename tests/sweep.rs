@@ -44,6 +44,20 @@ fn each_row_is_a_single_run_bit_for_bit() {
         out.to_str().unwrap(),
     ]);
     assert!(run.status.success(), "{}", text(&run));
+    // The workers' share of task time in the closed loop is reported, never written into a
+    // point's files (they do not depend on the wall clock).
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let share: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("workers: "))
+        .and_then(|l| l.split('%').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no workers: line in {stdout}"));
+    assert!(share > 0.0 && share <= 100.0, "{stdout}");
+    for point in std::fs::read_dir(out.join("points")).unwrap() {
+        let result = std::fs::read_to_string(point.unwrap().path().join("result.json")).unwrap();
+        assert!(!result.contains("timing"), "{result}");
+    }
     let table = rows(&out);
     assert_eq!(table.len(), 4, "2 periods x 2 controllers");
     for row in &table {
@@ -206,8 +220,10 @@ fn failing_points_are_rows_and_the_sweep_goes_on() {
     );
 }
 
-/// Starts a sweep of `spec` into `out` on `jobs` workers and waits until its table holds at
-/// least `rows_wanted` rows.
+/// Starts a sweep of `spec` into `out` on `jobs` workers and waits until at least
+/// `rows_wanted` points have their `result.json` (the table, rewritten at most once a second,
+/// exists from the first). Waiting for the table's rows instead let a sweep whose points reuse
+/// one planned path finish all 24 runs before the first rewrite.
 fn sweep_until(spec: &Path, out: &Path, jobs: &str, rows_wanted: usize) -> std::process::Child {
     let child = Command::new(env!("CARGO_BIN_EXE_millsim"))
         .args([
@@ -223,12 +239,12 @@ fn sweep_until(spec: &Path, out: &Path, jobs: &str, rows_wanted: usize) -> std::
         .spawn()
         .unwrap();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    while !(out.join("results.csv").is_file() && rows(out).len() >= rows_wanted) {
+    while !(out.join("results.csv").is_file() && finished_points(out) >= rows_wanted) {
         assert!(
             std::time::Instant::now() < deadline,
-            "fewer than {rows_wanted} rows after 120 s"
+            "fewer than {rows_wanted} finished points after 120 s"
         );
-        std::thread::sleep(std::time::Duration::from_millis(10));
+        std::thread::sleep(std::time::Duration::from_millis(2));
     }
     child
 }

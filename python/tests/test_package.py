@@ -144,16 +144,18 @@ def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
 
 
 def ray_sweep_until(spec: Path, out: Path, rows: int) -> subprocess.Popen:
-    """A `millsim sweep --engine ray --jobs 2` of `spec` into `out`, once its table holds
-    at least `rows` rows."""
+    """A `millsim sweep --engine ray --jobs 2` of `spec` into `out`, once at least `rows`
+    points have their `result.json` (the table, rewritten at most once a second, exists from
+    the first: waiting for its rows let points that reuse one planned path all finish
+    before the first rewrite)."""
     sweep = subprocess.Popen(
         [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     table = out / "results.csv"
     deadline = time.monotonic() + 120
-    while not (table.is_file() and len(table.read_text().splitlines()) > rows):
+    while not (table.is_file() and len(list(out.glob("points/*/result.json"))) >= rows):
         assert time.monotonic() < deadline and sweep.poll() is None, "no rows from Ray"
-        time.sleep(0.02)
+        time.sleep(0.005)
     return sweep
 
 

@@ -65,6 +65,17 @@ pub fn run(args: Args) -> Result<(), Error> {
         report.failed,
         report.wall_s
     );
+    let t = report.timing;
+    if t.task_s > 0.0 {
+        // What a worker's time went to: the closed loop (physics and control) against the
+        // rest of each task (the scenario, the path or its reuse, the plant, the outputs).
+        println!(
+            "workers: {:.0}% of their task time in the closed loop ({:.2} s of {:.2} s)",
+            100.0 * t.loop_s / t.task_s,
+            t.loop_s,
+            t.task_s
+        );
+    }
     println!("wrote {}", report.csv.display());
     if let Some(parquet) = &report.parquet {
         println!("wrote {}", parquet.display());

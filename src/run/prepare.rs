@@ -9,6 +9,7 @@ use crate::emit::{self, EmitOptions};
 use crate::lockstep::RunSetup;
 use crate::model::process::{process_from_table, CuttingCoefficients, MillingProcess};
 use crate::model::robot_file::{self, RobotFile};
+use crate::model::RobotModel;
 use crate::output::OutputDirs;
 use crate::path::placement::Placement;
 use crate::path::{plan, PathSpec, PlannedPath};
@@ -17,9 +18,57 @@ use crate::scenario::Scenario;
 use crate::sensing::JointSensing;
 use crate::Error;
 use std::path::PathBuf;
+use std::sync::{Mutex, PoisonError};
 
 /// IK nodes per second of the joint reference table (quintic Hermite in between).
 pub const PATH_NODES_PER_SECOND: f64 = 200.0;
+
+/// The last path planned and what it was planned from: a sweep worker's points that change
+/// only controller, sensing, process or plant keys reuse it (planning, the inverse
+/// kinematics and its checks, was half of a worker's time in a sweep of 1 s runs). Any
+/// difference in the robot or the path's spec plans again (a NaN never equals itself, so it
+/// plans again too); a failed plan is not kept.
+#[derive(Default)]
+struct PlanMemo {
+    last: Option<(RobotModel, PathSpec, PlannedPath)>,
+    /// Paths planned, not reused.
+    computed: u64,
+}
+
+impl PlanMemo {
+    fn plan(&mut self, robot: &RobotModel, spec: &PathSpec) -> Result<PlannedPath, Error> {
+        if let Some((kept_robot, kept_spec, path)) = self.last.as_ref() {
+            if kept_robot == robot && kept_spec == spec {
+                return Ok(path.clone());
+            }
+        }
+        let path = plan(robot, spec, PATH_NODES_PER_SECOND)?;
+        self.computed += 1;
+        self.last = Some((robot.clone(), spec.clone(), path.clone()));
+        Ok(path)
+    }
+}
+
+/// The process's memo (one per sweep worker).
+static PLANS: Mutex<PlanMemo> = Mutex::new(PlanMemo {
+    last: None,
+    computed: 0,
+});
+
+fn plan_reusing_the_last(robot: &RobotModel, spec: &PathSpec) -> Result<PlannedPath, Error> {
+    PLANS
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .plan(robot, spec)
+}
+
+/// Paths this process planned (not reused) so far.
+pub fn plans_computed() -> u64 {
+    PLANS
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .computed
+}
 
 /// Everything a run needs, loaded once.
 pub struct Prepared {
@@ -211,7 +260,7 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
             spec
         }
     };
-    let path = plan(&file.robot, &spec, PATH_NODES_PER_SECOND)?;
+    let path = plan_reusing_the_last(&file.robot, &spec)?;
 
     // Before anything is written there: another run writing into `out` is refused here.
     // The directory becomes this job's: the previous job's files there go.
@@ -395,5 +444,36 @@ fn move_table_workcell(table: &mut toml::Table, top_face_center_mm: &[f64]) {
                 t.insert("top_face_center_mm".into(), toml::Value::Array(moved));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plan_is_reused_for_the_same_robot_and_spec_only() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/table1_robot.toml");
+        let file = robot_file::load(&path).unwrap();
+        let mut spec = PathSpec::from_file(&file, "table1").unwrap();
+        let mut memo = PlanMemo::default();
+        let first = memo.plan(&file.robot, &spec).unwrap();
+        let again = memo.plan(&file.robot, &spec).unwrap();
+        assert_eq!(memo.computed, 1);
+        // The reused path is the planned one: the same reference at every time.
+        for t in [0.0, 0.37, 1.0] {
+            assert_eq!(first.reference(t).1, again.reference(t).1);
+        }
+        // A changed spec plans again, and so does a changed robot.
+        spec.feed_velocity *= 0.9;
+        memo.plan(&file.robot, &spec).unwrap();
+        assert_eq!(memo.computed, 2);
+        let mut heavier = file.robot.clone();
+        heavier.bodies[1].inertia.mass *= 1.01;
+        memo.plan(&heavier, &spec).unwrap();
+        assert_eq!(memo.computed, 3);
+        memo.plan(&heavier, &spec).unwrap();
+        assert_eq!(memo.computed, 3);
     }
 }

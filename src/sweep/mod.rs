@@ -25,7 +25,7 @@ mod task;
 pub use engine::Engine;
 pub use spec::{PlotSpec, SweepSpec};
 pub use table::{read_metrics, Cell, Table, JOINT_METRICS, SCALAR_METRICS};
-pub use task::{run_task, serve, Task, TaskResult, RESULT_PREFIX};
+pub use task::{run_task, serve, Task, TaskResult, TaskTiming, RESULT_PREFIX};
 
 use crate::metrics::RunMetrics;
 use crate::output::OutputDirs;
@@ -97,6 +97,8 @@ pub struct SweepReport {
     pub plot: Option<PathBuf>,
     pub interrupted: bool,
     pub wall_s: f64,
+    /// The runs computed now, summed: their time in the workers and in the closed loop.
+    pub timing: TaskTiming,
 }
 
 /// One row of the sweep, finished or not.
@@ -166,6 +168,7 @@ fn entries(spec: &SweepSpec, out: &Path, log: bool) -> Result<Vec<Entry>, Error>
                                 id: id.clone(),
                                 outcome: "refused".into(),
                                 message: e.to_string(),
+                                timing: None,
                             }),
                             id,
                             controller: controller.clone(),
@@ -359,6 +362,7 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
     let to_run = pending.len();
     let bar = progress_bar(request.progress, to_run, skipped, entries.len());
     let mut computed = 0;
+    let mut timing = TaskTiming::default();
     let mut interrupted = false;
     if to_run > 0 {
         let engine = match &request.engine {
@@ -417,6 +421,7 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                                     "it was not replaced"
                                 }
                             ),
+                            timing: None,
                         })
                         .collect(),
                     engine::Loss::Engine { tasks, why } => {
@@ -439,7 +444,15 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
                 let Some(k) = by_id(&entries, &result.id) else {
                     continue;
                 };
-                let text = serde_json::to_string_pretty(&result)
+                if let Some(t) = result.timing {
+                    timing.task_s += t.task_s;
+                    timing.loop_s += t.loop_s;
+                }
+                let kept = TaskResult {
+                    timing: None,
+                    ..result.clone()
+                };
+                let text = serde_json::to_string_pretty(&kept)
                     .map_err(|e| Error::Usage(format!("cannot encode a result: {e}")))?;
                 let path = result_path(&out, &result.id);
                 // A worker that died before its run began left no directory for the point.
@@ -494,6 +507,7 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
         plot,
         interrupted,
         wall_s: started.elapsed().as_secs_f64(),
+        timing,
     })
 }
 

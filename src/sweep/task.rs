@@ -37,11 +37,24 @@ pub struct TaskResult {
     pub outcome: String,
     /// Why, for any outcome but "completed".
     pub message: String,
+    /// Where the worker's time went (never written to `result.json`: a point's files do not
+    /// depend on the wall clock).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timing: Option<TaskTiming>,
+}
+
+/// Wall-clock seconds of a task in its worker: the whole task (loading, planning or reusing
+/// the path, the plant, the outputs) and the closed loop's share of it.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct TaskTiming {
+    pub task_s: f64,
+    pub loop_s: f64,
 }
 
 /// Runs a task. `handle_signals`: Ctrl-C stops the run (a worker process); an embedding
 /// host (Python) keeps its own handling.
 pub fn run_task(task: &Task, handle_signals: bool) -> TaskResult {
+    let started = std::time::Instant::now();
     let mut scenario = task.scenario.clone();
     scenario.base_dir = task.base_dir.clone();
     let request = RunRequest {
@@ -57,7 +70,11 @@ pub fn run_task(task: &Task, handle_signals: bool) -> TaskResult {
         handle_signals,
         ..RunRequest::default()
     };
-    let (outcome, message) = match execute(&request) {
+    let result = execute(&request);
+    let loop_s = result
+        .as_ref()
+        .map_or(0.0, |r| r.runs.iter().map(|f| f.loop_wall_s).sum());
+    let (outcome, message) = match result {
         Ok(report) if report.interrupted => ("interrupted", "stopped by a signal".to_string()),
         Ok(report) => match report.diverged.values().next() {
             Some(message) => ("diverged", message.clone()),
@@ -69,6 +86,10 @@ pub fn run_task(task: &Task, handle_signals: bool) -> TaskResult {
         id: task.id.clone(),
         outcome: outcome.into(),
         message,
+        timing: Some(TaskTiming {
+            task_s: started.elapsed().as_secs_f64(),
+            loop_s,
+        }),
     }
 }
 
@@ -87,6 +108,7 @@ pub fn serve(input: impl BufRead, mut output: impl Write) -> Result<(), crate::E
                 id: String::new(),
                 outcome: "error".into(),
                 message: format!("sweep worker: not a task: {e}"),
+                timing: None,
             },
         };
         let text = serde_json::to_string(&result)
