@@ -38,6 +38,7 @@ mod plugin_controller;
 mod readme;
 mod regenerative;
 mod sensing_runs;
+mod source_size;
 mod sweep;
 mod trajectory_twin;
 mod urdf_merge;

@@ -8,17 +8,19 @@
 //! so every run cross-checks the two imports: the joints must come out the same, in the same
 //! order, and the closed loop's error would show any difference in the dynamics.
 
+use super::memo::{reuse_or_try, LastResult};
 use crate::model::process::tool_from_table;
 use crate::model::robot_file::RobotFile;
 use crate::model::urdf_arm::{self, ToolMount, UrdfArm, DEFAULT_TOOL_RPY};
-use crate::model::ModelError;
+use crate::model::{ModelError, RobotModel};
 use crate::path::placement::{place_workpiece, Placement};
-use crate::path::PathSpec;
+use crate::path::{Branch, Joints, PathSpec, ToolHeading};
 use crate::plant::{SceneBox, UrdfPlantMount};
 use crate::scenario::Scenario;
 use crate::Error;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 /// Where the MuJoCo plant of a run comes from.
 #[derive(Clone, Debug)]
@@ -49,6 +51,14 @@ pub struct ScenarioArm {
     /// The path's seed and branch, found for this arm at the chosen placement.
     pub seeded: PathSpec,
 }
+
+/// The last workpiece placement searched in this process, and the last seed found at a
+/// given placement, with the arm and the path spec they came from ([`super::memo`]): a
+/// sweep's points on one `[robot]` arm search once per worker.
+type ArmAndSpec = (RobotModel, PathSpec);
+type Seed = (Joints, Branch, ToolHeading);
+static PLACEMENTS: Mutex<LastResult<ArmAndSpec, Placement>> = Mutex::new(LastResult::new());
+static SEEDS: Mutex<LastResult<ArmAndSpec, Option<Seed>>> = Mutex::new(LastResult::new());
 
 fn is_xacro(path: &Path) -> bool {
     path.to_string_lossy().ends_with(".xacro")
@@ -123,7 +133,10 @@ pub fn load_scenario_arm(
             (Vector3::new(c[0], c[1], c[2]) * 1e-3, None)
         }
         None => {
-            let found = place_workpiece(&arm.model, &spec).map_err(Error::from)?;
+            let found = reuse_or_try(&PLACEMENTS, (arm.model.clone(), spec.clone()), |(m, s)| {
+                place_workpiece(m, s)
+            })
+            .map_err(Error::from)?;
             (found.top_face_center, Some(found))
         }
     };
@@ -135,7 +148,10 @@ pub fn load_scenario_arm(
             seeded.heading = found.heading;
         }
         None => {
-            let (seed, branch, heading) = crate::path::placement::seed_at(&arm.model, &seeded)
+            let (seed, branch, heading) =
+                reuse_or_try(&SEEDS, (arm.model.clone(), seeded.clone()), |(m, s)| {
+                    crate::path::placement::seed_at(m, s)
+                })
                 .map_err(Error::from)?
                 .ok_or_else(|| {
                     let c = centre * 1e3;

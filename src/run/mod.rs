@@ -16,6 +16,7 @@
 mod arm;
 mod controller;
 mod files;
+mod memo;
 mod prepare;
 mod request;
 mod series;
@@ -29,7 +30,7 @@ pub use controller::{
 pub use files::{
     check_log_reproduces, draw_fig7, metrics_text, write_metrics, MetricsFile, PLOT_POINTS,
 };
-pub use prepare::{plans_computed, prepare_scenario, Prepared, RunParts, PATH_NODES_PER_SECOND};
+pub use prepare::{prepare_scenario, Prepared, RunParts, PATH_NODES_PER_SECOND};
 pub use request::{
     default_log, default_out, execute, resolve_scenario, CustomController, Logs, OnDivergence,
     RunReport, RunRequest, ScenarioSource, TimingOverrides,

@@ -1,6 +1,7 @@
 //! Loading a scenario's robot, path and models once, before any controller runs.
 
 use super::arm::{load_scenario_arm, plant_mount, PlantSource, ScenarioArm};
+use super::memo::{reuse_or_try, LastResult};
 use crate::control::{
     build_controller, Controller, ControllerContext, ControllerFactory, ControllerSpec,
 };
@@ -18,56 +19,20 @@ use crate::scenario::Scenario;
 use crate::sensing::JointSensing;
 use crate::Error;
 use std::path::PathBuf;
-use std::sync::{Mutex, PoisonError};
+use std::sync::Mutex;
 
 /// IK nodes per second of the joint reference table (quintic Hermite in between).
 pub const PATH_NODES_PER_SECOND: f64 = 200.0;
 
-/// The last path planned and what it was planned from: a sweep worker's points that change
-/// only controller, sensing, process or plant keys reuse it (planning, the inverse
-/// kinematics and its checks, was half of a worker's time in a sweep of 1 s runs). Any
-/// difference in the robot or the path's spec plans again (a NaN never equals itself, so it
-/// plans again too); a failed plan is not kept.
-#[derive(Default)]
-struct PlanMemo {
-    last: Option<(RobotModel, PathSpec, PlannedPath)>,
-    /// Paths planned, not reused.
-    computed: u64,
-}
-
-impl PlanMemo {
-    fn plan(&mut self, robot: &RobotModel, spec: &PathSpec) -> Result<PlannedPath, Error> {
-        if let Some((kept_robot, kept_spec, path)) = self.last.as_ref() {
-            if kept_robot == robot && kept_spec == spec {
-                return Ok(path.clone());
-            }
-        }
-        let path = plan(robot, spec, PATH_NODES_PER_SECOND)?;
-        self.computed += 1;
-        self.last = Some((robot.clone(), spec.clone(), path.clone()));
-        Ok(path)
-    }
-}
-
-/// The process's memo (one per sweep worker).
-static PLANS: Mutex<PlanMemo> = Mutex::new(PlanMemo {
-    last: None,
-    computed: 0,
-});
+/// The last path planned in this process, with the robot and spec it came from
+/// ([`super::memo`]).
+static PLANS: Mutex<LastResult<(RobotModel, PathSpec), PlannedPath>> =
+    Mutex::new(LastResult::new());
 
 fn plan_reusing_the_last(robot: &RobotModel, spec: &PathSpec) -> Result<PlannedPath, Error> {
-    PLANS
-        .lock()
-        .unwrap_or_else(PoisonError::into_inner)
-        .plan(robot, spec)
-}
-
-/// Paths this process planned (not reused) so far.
-pub fn plans_computed() -> u64 {
-    PLANS
-        .lock()
-        .unwrap_or_else(PoisonError::into_inner)
-        .computed
+    reuse_or_try(&PLANS, (robot.clone(), spec.clone()), |(robot, spec)| {
+        plan(robot, spec, PATH_NODES_PER_SECOND).map_err(Error::from)
+    })
 }
 
 /// Everything a run needs, loaded once.
@@ -457,23 +422,31 @@ mod tests {
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/table1_robot.toml");
         let file = robot_file::load(&path).unwrap();
         let mut spec = PathSpec::from_file(&file, "table1").unwrap();
-        let mut memo = PlanMemo::default();
-        let first = memo.plan(&file.robot, &spec).unwrap();
-        let again = memo.plan(&file.robot, &spec).unwrap();
-        assert_eq!(memo.computed, 1);
+        let mut memo = LastResult::new();
+        let plan_with = |memo: &mut LastResult<(RobotModel, PathSpec), PlannedPath>,
+                         robot: &RobotModel,
+                         spec: &PathSpec| {
+            memo.get_or_try((robot.clone(), spec.clone()), |(r, s)| {
+                plan(r, s, PATH_NODES_PER_SECOND)
+            })
+            .unwrap()
+        };
+        let first = plan_with(&mut memo, &file.robot, &spec);
+        let again = plan_with(&mut memo, &file.robot, &spec);
+        assert_eq!(memo.computed(), 1);
         // The reused path is the planned one: the same reference at every time.
         for t in [0.0, 0.37, 1.0] {
             assert_eq!(first.reference(t).1, again.reference(t).1);
         }
         // A changed spec plans again, and so does a changed robot.
         spec.feed_velocity *= 0.9;
-        memo.plan(&file.robot, &spec).unwrap();
-        assert_eq!(memo.computed, 2);
+        plan_with(&mut memo, &file.robot, &spec);
+        assert_eq!(memo.computed(), 2);
         let mut heavier = file.robot.clone();
         heavier.bodies[1].inertia.mass *= 1.01;
-        memo.plan(&heavier, &spec).unwrap();
-        assert_eq!(memo.computed, 3);
-        memo.plan(&heavier, &spec).unwrap();
-        assert_eq!(memo.computed, 3);
+        plan_with(&mut memo, &heavier, &spec);
+        assert_eq!(memo.computed(), 3);
+        plan_with(&mut memo, &heavier, &spec);
+        assert_eq!(memo.computed(), 3);
     }
 }
