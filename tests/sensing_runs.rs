@@ -141,6 +141,23 @@ fn noise_is_seeded_and_a_delay_reads_the_past() {
             "step {k}"
         );
     }
+    // IDPD-HC pairs the delayed measurement with the U applied at the step it describes
+    // (`LastStep`): its reconstruction then matches that step's true load as closely as
+    // undelayed (measured 1.6e-5 at 2 steps, 1.5e-5 at none: the differenced q'' of the
+    // unquantized encoder). Paired with the U of the step just taken instead, the same run
+    // diverged at step 99 (tried once, by changing that one line).
+    let worst = delayed
+        .control
+        .iter()
+        .filter_map(|c| c.reconstruction_rel_error)
+        .fold(0.0f64, f64::max);
+    let checked = delayed
+        .control
+        .iter()
+        .filter(|c| c.reconstruction_rel_error.is_some())
+        .count();
+    assert!(checked > delayed.steps() / 2, "{checked} steps checked");
+    assert!(worst < 1e-4, "worst reconstruction error {worst:e}");
 }
 
 /// IDPD-RLS with ideal sensing, the plant cutting with case 1 and the controller starting

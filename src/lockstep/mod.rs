@@ -433,18 +433,12 @@ impl LoopState {
     ) {
         let n = self.n;
         if self.delay > 0 {
-            let mut entry = if self.delayed.len() > self.delay {
-                self.delayed.pop_front()
-            } else {
-                None
-            }
-            .unwrap_or_else(|| Applied {
-                time,
-                feed_in_tool,
-                cutting,
-                torque: vec![0.0; n],
-                true_load: vec![0.0; n],
-            });
+            // The oldest entry's buffers are reused once the ring is full.
+            let full = self.delayed.len() > self.delay;
+            let mut entry = full
+                .then(|| self.delayed.pop_front())
+                .flatten()
+                .unwrap_or_else(|| Applied::zeros(n));
             entry.time = time;
             entry.feed_in_tool = feed_in_tool;
             entry.cutting = cutting;
@@ -460,31 +454,24 @@ impl LoopState {
             Some(d) => (d.time, d.feed_in_tool, d.cutting, &d.torque, &d.true_load),
             None => (time, feed_in_tool, cutting, &self.torque, &self.true_load),
         };
-        match self.last_step.as_mut() {
-            Some(last) => {
-                last.time = time;
-                last.feed_in_tool = feed_in_tool;
-                last.cutting = cutting;
-                last.q.copy_from_slice(&measured.q);
-                last.qd.copy_from_slice(&measured.qd);
-                last.torque.copy_from_slice(torque);
-            }
-            None => {
-                self.last_step = Some(LastStep {
-                    time,
-                    feed_in_tool,
-                    cutting,
-                    q: measured.q.clone(),
-                    qd: measured.qd.clone(),
-                    qdd: vec![0.0; n],
-                    torque: torque.clone(),
-                })
-            }
-        }
-        match self.previous_true_load.as_mut() {
-            Some(previous) => previous.copy_from_slice(true_load),
-            None => self.previous_true_load = Some(true_load.clone()),
-        }
+        let last = self.last_step.get_or_insert_with(|| LastStep {
+            time,
+            feed_in_tool,
+            cutting,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            qdd: vec![0.0; n],
+            torque: vec![0.0; n],
+        });
+        last.time = time;
+        last.feed_in_tool = feed_in_tool;
+        last.cutting = cutting;
+        last.q.copy_from_slice(&measured.q);
+        last.qd.copy_from_slice(&measured.qd);
+        last.torque.copy_from_slice(torque);
+        self.previous_true_load
+            .get_or_insert_with(|| vec![0.0; n])
+            .copy_from_slice(true_load);
     }
 }
 
@@ -495,6 +482,18 @@ struct Applied {
     cutting: bool,
     torque: Vec<f64>,
     true_load: Vec<f64>,
+}
+
+impl Applied {
+    fn zeros(n: usize) -> Self {
+        Self {
+            time: 0.0,
+            feed_in_tool: UnitQuaternion::identity(),
+            cutting: false,
+            torque: vec![0.0; n],
+            true_load: vec![0.0; n],
+        }
+    }
 }
 
 /// `|a - b|_inf / max(|b|_inf, RECONSTRUCTION_SCALE_FLOOR)`.

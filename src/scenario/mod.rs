@@ -200,15 +200,6 @@ impl Gains {
     }
 }
 
-/// The sections of a checked scenario that build runtime parts, resolved: every default
-/// filled in, every value checked, so that their constructors cannot fail.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScenarioSpecs {
-    pub sensing: SensingSpec,
-    pub plant: PlantSpec,
-    pub gains: Gains,
-}
-
 /// Longest run accepted, in plant steps (a guard against a typo like `duration_s = 5e6`).
 pub const MAX_STEPS: f64 = 1e8;
 
@@ -234,15 +225,10 @@ impl Scenario {
         Ok(scenario)
     }
 
-    /// Checks every field; `origin` names where the values came from (file or flags).
+    /// Checks every field; `origin` names where the values came from (file or flags). The
+    /// sections that build runtime parts are checked by resolving them as their users do
+    /// (`sensing::resolve`, `PlantSection::resolve`), so that what passes here builds.
     pub fn validate(&self, origin: &str) -> Result<(), ModelError> {
-        self.resolve(origin).map(drop)
-    }
-
-    /// Checks every field and resolves the sections that build runtime parts (the joint
-    /// sensors, the plant's mismatch) into checked specs; `origin` names where the values
-    /// came from (file or flags).
-    pub fn resolve(&self, origin: &str) -> Result<ScenarioSpecs, ModelError> {
         let bad = |key: &str, value: String, reason: &str| ModelError::BadValue {
             path: origin.to_string(),
             key: key.to_string(),
@@ -333,8 +319,8 @@ impl Scenario {
             ));
         }
         let n = self.start.initial_offset_rad.len();
-        let sensing = sensing::resolve(self.sensing.as_ref(), n, t.plant_dt_s, origin)?;
-        let plant = self.plant.resolve(n, t.plant_dt_s, origin)?;
+        sensing::resolve(self.sensing.as_ref(), n, t.plant_dt_s, origin)?;
+        self.plant.resolve(n, t.plant_dt_s, origin)?;
         if let Some(gain) = c.dob_gain_per_s {
             if !(gain.is_finite() && gain > 0.0 && gain * t.plant_dt_s < 1.0) {
                 return Err(bad(
@@ -375,11 +361,7 @@ impl Scenario {
                 ));
             }
         }
-        Ok(ScenarioSpecs {
-            sensing,
-            plant,
-            gains: self.gains(),
-        })
+        Ok(())
     }
 
     /// `[robot]`, `[workpiece]` and `plant.torque_limits`.
