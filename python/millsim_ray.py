@@ -16,14 +16,31 @@ import collections
 import json
 import os
 import signal
+import socket
 import sys
 import threading
 
 RESULT_PREFIX = "MILLSIM-RESULT "
 # How long ray.init may take to join or start a cluster before the driver gives up.
 CONNECT_TIMEOUT_S = 60.0
+# How long a connection to the address may take to be accepted before it counts as refused.
+PROBE_TIMEOUT_S = 5.0
 # Calls held by each actor: the one running and the next.
 DEPTH = 2
+
+
+def nothing_listens(address: str) -> str | None:
+    """Why a `HOST:PORT` address cannot be a cluster's (nothing accepts a connection there),
+    or None. Ray retries such an address for minutes in silence; a refused connection is
+    known at once. Other forms (`auto`, `ray://...`) are left to Ray."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit() or "/" in address:
+        return None
+    try:
+        with socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT_S):
+            return None
+    except OSError as error:
+        return f"nothing answers at {address} ({error.strerror or error})"
 
 
 def main() -> int:
@@ -53,6 +70,11 @@ def main() -> int:
             os._exit(1)
 
     threading.Thread(target=give_up, daemon=True).start()
+    unreachable = nothing_listens(args.address) if args.address else None
+    if unreachable:
+        print(f"millsim_ray: cannot {where}: {unreachable} (is the address right? "
+              "`.venv/bin/ray status` on the head node prints it)", file=sys.stderr, flush=True)
+        return 1
     try:
         if args.address:
             ray.init(address=args.address, log_to_driver=False)

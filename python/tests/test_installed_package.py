@@ -21,6 +21,10 @@ import pytest
 
 import millsim
 
+# One worker runs this module (pytest-xdist): its venv with the installed wheel (a module
+# fixture, 28 s) is made once, not once per worker.
+pytestmark = pytest.mark.xdist_group("installed")
+
 REPO = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 WHEELS = TARGET / "wheels"

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 REPO = Path(__file__).resolve().parents[2]
@@ -28,6 +29,8 @@ BINARY = TARGET / "release" / "millsim"
 SUBPROTOCOL = "foxglove.sdk.v1"
 # The server announces its address on stderr before the run starts.
 ANNOUNCED = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
+# The longest a client watches a run (they end within a few seconds).
+WATCH_LIMIT_S = 30.0
 
 
 def start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, int]:
@@ -58,9 +61,11 @@ def decoder(channel: dict):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
 
 
-def watch(port: int, seconds: float) -> tuple[dict[str, dict], dict[str, list]]:
-    """Subscribes to every channel for `seconds`; the channels by topic and the decoded
-    messages by topic, each with its log time."""
+def watch(port: int, seconds: float = WATCH_LIMIT_S) -> tuple[dict[str, dict], dict[str, list]]:
+    """Subscribes to every channel until the server closes (the run ended) or for `seconds`;
+    the channels by topic and the decoded messages by topic, each with its log time.
+    Watching to the end, not for a fixed time: on a loaded machine (the tests run on every
+    core) the client may subscribe a second late, and still sees the rest of the run."""
     channels: dict[int, dict] = {}
     received: dict[str, list] = {}
     with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]) as ws:
@@ -77,7 +82,7 @@ def watch(port: int, seconds: float) -> tuple[dict[str, dict], dict[str, list]]:
         while time.monotonic() < end:
             try:
                 frame = ws.recv(timeout=max(end - time.monotonic(), 0.01))
-            except TimeoutError:
+            except (TimeoutError, ConnectionClosed):
                 break
             if not isinstance(frame, bytes):
                 continue
@@ -97,13 +102,14 @@ def port_is_closed(port: int) -> bool:
 def test_a_run_is_served_live_and_its_port_closes(tmp_path):
     started = time.monotonic()
     process, port = start(tmp_path, "run", "--controller", "idpd-hc", "--duration", "2.5")
-    channels, received = watch(port, 1.8)
+    channels, received = watch(port)
     process.wait(timeout=60)
     wall = time.monotonic() - started
     assert process.returncode == 0, process.stderr.read()
     assert {t: c["schemaName"] for t, c in channels.items()} == {
         "/step": "millsim.Step", "/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate"}
-    # 50 Hz of simulated time, paced to the wall clock: about 90 in 1.8 s (at least half).
+    # 50 Hz of simulated time, paced to the wall clock: 125 in the run's 2.5 s, of which the
+    # client sees those after it subscribed (at least 0.9 s of them).
     steps = received["/step"]
     assert len(steps) > 45, len(steps)
     times = [m.time for _, m in steps]
@@ -130,12 +136,13 @@ def test_compare_serves_one_channel_set_per_controller(tmp_path):
     # loaded CI machine took 0.46 s of a 0.6 s run) and still sees more than ten messages.
     process, port = start(tmp_path, "compare", "--controllers", "idpd,idpd-hc", "--duration",
                           "1.5", "--no-log")
-    channels, received = watch(port, 1.4)
+    channels, received = watch(port)
     process.wait(timeout=60)
     assert process.returncode == 0, process.stderr.read()
     assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]}
-    # The first controller runs while the client watches.
+    # The first controller runs while the client watches, the second after it; both are seen.
     assert len(received.get("/idpd/step", [])) > 10
+    assert len(received.get("/idpd-hc/step", [])) > 50
     assert port_is_closed(port)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import millsim
+from conftest import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
@@ -124,16 +125,16 @@ def grid_spec(tmp_path: Path, periods: str,
     return spec
 
 
-def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
+@pytest.mark.xdist_group("ray")
+def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path, ray_address):
     """A controller written in Python among them: its module imports from the sweep's
     directory in every worker, Ray's included."""
-    pytest.importorskip("ray")
     python_idpd = "python:examples.python_controller:Idpd"
     spec = grid_spec(tmp_path, "1, 5", f'"idpd", "idpd-hc", "{python_idpd}"')
     tables = {}
-    for engine in ("local", "ray"):
+    for engine, join in (("local", []), ("ray", ["--address", ray_address])):
         out = tmp_path / engine
-        done = cli("sweep", str(spec), "--engine", engine, "--jobs", "2", "--out", str(out),
+        done = cli("sweep", str(spec), "--engine", engine, "--jobs", "2", *join, "--out", str(out),
                    cwd=REPO)
         assert done.returncode == 0, done.stdout + done.stderr
         tables[engine] = (out / "results.csv").read_text()
@@ -143,13 +144,15 @@ def test_a_grid_sweep_gives_the_same_rows_on_ray_as_on_the_local_pool(tmp_path):
     assert sum(python_idpd in line for line in lines) == 2, lines
 
 
-def ray_sweep_until(spec: Path, out: Path, rows: int) -> subprocess.Popen:
-    """A `millsim sweep --engine ray --jobs 2` of `spec` into `out`, once at least `rows`
+def ray_sweep_until(spec: Path, out: Path, rows: int, address: str) -> subprocess.Popen:
+    """A `millsim sweep --engine ray --address ADDRESS` of `spec` into `out` (a cluster of
+    two CPUs: two actors, as `--jobs 2` on a local Ray), once at least `rows`
     points have their `result.json` (the table, rewritten at most once a second, exists from
     the first: waiting for its rows let points that reuse one planned path all finish
     before the first rewrite)."""
     sweep = subprocess.Popen(
-        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--jobs", "2", "--out", str(out)],
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--address", address,
+         "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     table = out / "results.csv"
     deadline = time.monotonic() + 120
@@ -159,18 +162,25 @@ def ray_sweep_until(spec: Path, out: Path, rows: int) -> subprocess.Popen:
     return sweep
 
 
+@pytest.mark.xdist_group("ray")
 def test_a_ray_sweep_that_cannot_join_its_cluster_says_so_in_one_line(tmp_path):
+    """An address where nothing listens (a port just bound and released): refused at once,
+    where Ray alone would retry it for minutes."""
     pytest.importorskip("ray")
     spec = grid_spec(tmp_path, "1, 5")
+    address = f"127.0.0.1:{free_port()}"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    started = time.monotonic()
     done = subprocess.run(
-        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--address", "auto",
+        [str(BINARY), "sweep", str(spec), "--engine", "ray", "--address", address,
          "--out", str(tmp_path / "out")],
         capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 1, done.stdout + done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
-    assert "cannot join the Ray cluster at 'auto'" in lines[0]
+    assert f"cannot join the Ray cluster at '{address}': nothing answers at {address}" in lines[0]
+    # Well inside millsim_ray's 60 s connect timeout, the other way a join gives up.
+    assert time.monotonic() - started < 30, lines[0]
     assert "4 runs unfinished" in lines[0]
     # Nothing was recorded: the same sweep on the local pool computes every point.
     local = cli("sweep", str(spec), "--out", str(tmp_path / "out"))
@@ -178,15 +188,15 @@ def test_a_ray_sweep_that_cannot_join_its_cluster_says_so_in_one_line(tmp_path):
     assert "4 computed now, 0 finished before" in local.stdout
 
 
-def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path):
-    pytest.importorskip("ray")
+@pytest.mark.xdist_group("ray")
+def test_ctrl_c_on_a_ray_sweep_keeps_a_consistent_table(tmp_path, ray_address):
     # 16 points, 32 runs: enough that the interrupt after 3 rows lands mid-sweep (the rest
     # takes seconds on two workers), few enough that the two local sweeps below are short.
     points = 16
     runs = 2 * points
     spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, points + 1)))
     out = tmp_path / "out"
-    sweep = ray_sweep_until(spec, out, rows=3)
+    sweep = ray_sweep_until(spec, out, rows=3, address=ray_address)
     table = out / "results.csv"
     sweep.send_signal(signal.SIGINT)
     stdout, stderr = sweep.communicate(timeout=120)
@@ -220,14 +230,14 @@ def test_the_example_script_runs(tmp_path):
     assert len({line.split()[2] for line in table}) == 1, done.stdout
 
 
-def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path):
-    pytest.importorskip("ray")
+@pytest.mark.xdist_group("ray")
+def test_a_killed_ray_actor_is_a_crashed_row_and_the_sweep_goes_on(tmp_path, ray_address):
     # 12 points, 24 runs: the kill after 3 rows leaves about 20 queued behind the actor.
     points = 12
     runs = 2 * points
     spec = grid_spec(tmp_path, ", ".join(str(k) for k in range(1, points + 1)))
     out = tmp_path / "out"
-    sweep = ray_sweep_until(spec, out, rows=3)
+    sweep = ray_sweep_until(spec, out, rows=3, address=ray_address)
     table = out / "results.csv"
     actors = subprocess.run(["pgrep", "-f", "ray::Runner"], capture_output=True, text=True)
     pids = [int(p) for p in actors.stdout.split()]

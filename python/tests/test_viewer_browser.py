@@ -51,6 +51,11 @@ BINARY = TARGET / "release" / "millsim"
 sys.path.insert(0, str(REPO / "python" / "viewer"))
 import serve  # noqa: E402  (python/viewer/serve.py, not a package)
 
+# One worker runs this module (pytest-xdist): its fixtures (the logs, the server, the browser)
+# are made once, and two Chromiums loading Studio at once on two cores took 87 s and 73 s
+# where one after the other took 65 s and 23 s.
+pytestmark = pytest.mark.xdist_group("browser")
+
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 BUNDLE = serve.NODE_MODULES / "@foxglove" / "studio-base" / "assets" / "index.js"
