@@ -2,7 +2,6 @@
 
 fn main() {
     compile_mujoco_guard();
-    compile_log_schema();
     record_git_commit();
     link_libpython();
 }
@@ -51,33 +50,6 @@ fn compile_mujoco_guard() {
         .extra_warnings(true)
         .warnings_into_errors(true)
         .compile("millsim_mj_guard");
-}
-
-/// The protobuf schema of the MCAP run logs (`proto/millsim/log.proto`, see `src/log/`):
-/// compiled with protox (a Rust protobuf compiler, so no `protoc` is needed) into the
-/// `FileDescriptorSet` every log file embeds, and into Rust types by prost-build.
-fn compile_log_schema() {
-    use prost::Message;
-    const PROTO_DIR: &str = "proto";
-    const FILE: &str = "millsim/log.proto";
-    println!("cargo:rerun-if-changed={PROTO_DIR}");
-    let out_dir =
-        std::path::PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
-    let descriptors =
-        protox::compile([FILE], [PROTO_DIR]).unwrap_or_else(|e| panic!("{PROTO_DIR}/{FILE}: {e}"));
-    // The embedded copy goes without comments (source info): the .proto file is the
-    // documentation; the descriptors are what a decoder needs.
-    let mut embedded = descriptors.clone();
-    for file in &mut embedded.file {
-        file.source_code_info = None;
-    }
-    let descriptor_path = out_dir.join("millsim_log_descriptors.bin");
-    std::fs::write(&descriptor_path, embedded.encode_to_vec())
-        .unwrap_or_else(|e| panic!("cannot write {}: {e}", descriptor_path.display()));
-    prost_build::Config::new()
-        .out_dir(&out_dir)
-        .compile_fds(descriptors)
-        .unwrap_or_else(|e| panic!("prost-build on {PROTO_DIR}/{FILE}: {e}"));
 }
 
 /// `MILLSIM_GIT_COMMIT`: the commit the binary is built from (`git rev-parse HEAD`), or

@@ -4,8 +4,6 @@
 //! under the family name "sans-serif", so no system font is needed.
 
 use super::ReportError;
-use image::codecs::png::PngEncoder;
-use image::{ColorType, ImageEncoder};
 use plotters::coord::Shift;
 use plotters::prelude::{
     BitMapBackend, DrawingArea, DrawingAreaErrorKind, DrawingBackend, IntoDrawingArea, IntoFont,
@@ -14,6 +12,23 @@ use plotters::prelude::{
 use plotters::style::{register_font, FontStyle};
 use std::path::Path;
 use std::sync::Once;
+
+/// An RGB8 image as PNG bytes, by the encoder and settings plotters saved PNG files with
+/// (image 0.24's `PngEncoder::new`: fast compression, adaptive filtering starting from Sub),
+/// so that the files are the bytes they were.
+fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, png::EncodingError> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::FilterType::Sub);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
+    Ok(bytes)
+}
 
 /// What a figure's drawing returns on any backend.
 pub type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
@@ -91,12 +106,8 @@ pub fn render(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(),
                 figure.draw(&root).map_err(|e| draw_error(e.to_string()))?;
                 root.present().map_err(|e| draw_error(e.to_string()))?;
             }
-            // The encoder and settings plotters uses when it saves a PNG file itself.
-            let mut png = Vec::new();
-            PngEncoder::new(&mut png)
-                .write_image(&rgb, width, height, ColorType::Rgb8)
-                .map_err(|e| draw_error(format!("cannot encode the PNG: {e}")))?;
-            png
+            encode_png(&rgb, width, height)
+                .map_err(|e| draw_error(format!("cannot encode the PNG: {e}")))?
         }
         PlotFormat::Svg => {
             let mut svg = String::new();

@@ -21,6 +21,7 @@ mod parquet;
 mod spec;
 mod table;
 mod task;
+mod thrift;
 
 pub use engine::Engine;
 pub use spec::{PlotSpec, SweepSpec};
