@@ -36,6 +36,7 @@ def nothing_listens(address: str) -> str | None:
     host, _, port = address.rpartition(":")
     if not host or not port.isdigit() or "/" in address:
         return None
+    host = host.removeprefix("[").removesuffix("]")  # an IPv6 literal, `[::1]:6379`
     try:
         with socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT_S):
             return None

@@ -9,8 +9,9 @@ Ray of the run.
 
 The head is `ray start --head --block`: it holds its processes in the foreground and stops
 them on SIGTERM, so no other cluster of the machine is touched (`ray stop` would stop them
-all). Its token (RAY_AUTH_TOKEN) is in the environment of the session's processes. Its workers get OPENBLAS_NUM_THREADS=1, what the millsim parent gives a local Ray's
-(docs/sweep.md: a running cluster's workers have the environment of its `ray start`).
+all). Its token (RAY_AUTH_TOKEN) is in the environment of the session's processes. Its
+workers get OPENBLAS_NUM_THREADS=1, what the millsim parent gives a local Ray's (docs/sweep.md:
+a running cluster's workers have the environment of its `ray start`).
 """
 
 from __future__ import annotations
@@ -67,22 +68,26 @@ def ray_address():
          f"--temp-dir={temp_dir}"],
         stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
-    deadline = time.monotonic() + RAY_START_TIMEOUT_S
-    while not listening(port):
-        if head.poll() is not None or time.monotonic() > deadline:
-            head.kill()
-            log.close()
-            pytest.fail(f"the session's Ray head did not start: {(Path(temp_dir) / 'head.log').read_text()}")
-        time.sleep(0.1)
     try:
+        deadline = time.monotonic() + RAY_START_TIMEOUT_S
+        while not listening(port):
+            if head.poll() is not None or time.monotonic() > deadline:
+                pytest.fail("the session's Ray head did not start: "
+                            f"{(Path(temp_dir) / 'head.log').read_text()}")
+            time.sleep(0.1)
         yield f"127.0.0.1:{port}"
     finally:
         head.send_signal(signal.SIGTERM)
         try:
             head.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
+            head.kill()
             head.wait()
+        # Whatever of the head's session outlived it (its own session: nothing else is in it).
+        try:
+            os.killpg(head.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         log.close()
         shutil.rmtree(temp_dir, ignore_errors=True)
         for name, value in saved.items():
