@@ -23,6 +23,8 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from conftest import listening
+
 REPO = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 BINARY = TARGET / "release" / "millsim"
@@ -94,11 +96,6 @@ def watch(port: int, seconds: float = WATCH_LIMIT_S) -> tuple[dict[str, dict], d
     return {c["topic"]: c for c in channels.values()}, received
 
 
-def port_is_closed(port: int) -> bool:
-    with socket.socket() as s:
-        return s.connect_ex(("127.0.0.1", port)) != 0
-
-
 def test_a_run_is_served_live_and_its_port_closes(tmp_path):
     started = time.monotonic()
     process, port = start(tmp_path, "run", "--controller", "idpd-hc", "--duration", "2.5")
@@ -128,7 +125,7 @@ def test_a_run_is_served_live_and_its_port_closes(tmp_path):
     assert wall >= 2.5
     # The log is written as without --live.
     assert (tmp_path / "out" / "idpd-hc.mcap").stat().st_size > 0
-    assert port_is_closed(port)
+    assert not listening(port)
 
 
 def test_compare_serves_one_channel_set_per_controller(tmp_path):
@@ -143,7 +140,7 @@ def test_compare_serves_one_channel_set_per_controller(tmp_path):
     # The first controller runs while the client watches, the second after it; both are seen.
     assert len(received.get("/idpd/step", [])) > 10
     assert len(received.get("/idpd-hc/step", [])) > 50
-    assert port_is_closed(port)
+    assert not listening(port)
 
 
 def test_a_port_in_use_is_one_line_and_nothing_is_written(tmp_path):
