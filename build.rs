@@ -1,9 +1,38 @@
 //! Build steps of the millsim crate. Each is one function called from `main`.
 
+use std::path::{Path, PathBuf};
+
 fn main() {
-    compile_mujoco_guard();
+    let sources = source_dir();
+    compile_mujoco_guard(&sources);
     record_git_commit();
     link_libpython();
+}
+
+/// The repository's root, where `src/` is: the package's own directory for the millsim
+/// package, two levels up for tests/unit, which compiles the same sources for their unit
+/// tests. Given to the crate as `MILLSIM_SOURCE_DIR` (what its tests read files of the
+/// repository by; `CARGO_MANIFEST_DIR` names the package compiling it).
+fn source_dir() -> PathBuf {
+    let manifest_dir = PathBuf::from(
+        std::env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"),
+    );
+    let root = manifest_dir
+        .ancestors()
+        .find(|dir| dir.join("src/lib.rs").is_file() && dir.join("build.rs").is_file())
+        .unwrap_or_else(|| {
+            panic!(
+                "no directory above {} holds src/lib.rs and build.rs",
+                manifest_dir.display()
+            )
+        })
+        .to_path_buf();
+    println!("cargo:rustc-env=MILLSIM_SOURCE_DIR={}", root.display());
+    // The package's optimisation level (0 for tests/unit): the benchmarks among the unit
+    // tests refuse to print figures of an unoptimised build.
+    let opt_level = std::env::var("OPT_LEVEL").unwrap_or_else(|_| "unknown".to_string());
+    println!("cargo:rustc-env=MILLSIM_OPT_LEVEL={opt_level}");
+    root
 }
 
 /// The binary (and this package's tests and examples) embed CPython, so they link libpython;
@@ -40,11 +69,11 @@ fn link_libpython() {
 /// `src/plant/direct.rs`): the recovery point for `mju_error` must be set in C, because a
 /// `longjmp` may not cross Rust frames. It does not link against MuJoCo (it is handed the
 /// entry points found at run time), so it builds without the Python venv.
-fn compile_mujoco_guard() {
-    const SOURCE: &str = "src/plant/mj_guard.c";
-    println!("cargo:rerun-if-changed={SOURCE}");
+fn compile_mujoco_guard(sources: &Path) {
+    let source = sources.join("src/plant/mj_guard.c");
+    println!("cargo:rerun-if-changed={}", source.display());
     cc::Build::new()
-        .file(SOURCE)
+        .file(&source)
         .std("c11")
         .warnings(true)
         .extra_warnings(true)

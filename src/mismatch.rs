@@ -70,7 +70,7 @@ mod tests {
     }
 
     fn nominal() -> RobotModel {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         crate::model::robot_file::load(std::path::Path::new(path))
             .unwrap()
             .robot

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The checkout this crate was compiled from.
-const CHECKOUT: &str = env!("CARGO_MANIFEST_DIR");
+const CHECKOUT: &str = env!("MILLSIM_SOURCE_DIR");
 
 /// The installed package's layout, when declared.
 #[derive(Debug, Clone)]
@@ -111,7 +111,7 @@ pub fn millsim_command() -> Result<(PathBuf, Vec<OsString>), std::io::Error> {
 
 /// The venv a source build's binary runs its embedded interpreter as, when `MILLSIM_VENV`
 /// is not set.
-pub const DEFAULT_VENV: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv");
+pub const DEFAULT_VENV: &str = concat!(env!("MILLSIM_SOURCE_DIR"), "/.venv");
 
 /// The venv path: `MILLSIM_VENV` if set (and not empty; relative to the current
 /// directory), else `<checkout>/.venv`.

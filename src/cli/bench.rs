@@ -93,7 +93,7 @@ enum Row {
 
 /// The arm of row (f): the 6R demo of tests/fixtures, expanded by xacro.
 const URDF_ARM_XACRO: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
+    env!("MILLSIM_SOURCE_DIR"),
     "/tests/fixtures/xacro/demo_arm_description/urdf/demo_arm.urdf.xacro"
 );
 

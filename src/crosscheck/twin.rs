@@ -755,7 +755,7 @@ mod tests {
     use nalgebra::Vector3;
 
     fn fixture(name: &str) -> RobotModel {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        let path = std::path::Path::new(env!("MILLSIM_SOURCE_DIR"))
             .join("tests/fixtures")
             .join(name);
         urdf_import::load(&path, None)

@@ -170,7 +170,7 @@ mod tests {
     use std::f64::consts::PI;
 
     fn table1() -> MillingProcess {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         load_process(std::path::Path::new(path)).unwrap()
     }
 

@@ -134,7 +134,7 @@ mod tests {
 
     #[test]
     fn the_regressor_sums_to_the_load() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         let process = load_process(std::path::Path::new(path)).unwrap();
         let model = CuttingModel::new(&process, 1).unwrap();
         let unit = *CuttingModel::new(&process, 2).unwrap().coefficients();
@@ -160,7 +160,7 @@ mod tests {
 
     #[test]
     fn wrench_rotates_with_the_tool_and_cases_differ() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         let process = load_process(std::path::Path::new(path)).unwrap();
         let plant = CuttingModel::new(&process, 1).unwrap();
         let estimate = CuttingModel::new(&process, 2).unwrap();

@@ -91,7 +91,7 @@ mod tests {
     use crate::model::process::load_process;
 
     fn table1() -> MillingProcess {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         load_process(std::path::Path::new(path)).unwrap()
     }
 

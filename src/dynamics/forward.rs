@@ -219,7 +219,7 @@ mod tests {
     const TOL: f64 = 1e-12;
 
     fn table1() -> RobotModel {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+        let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
         robot_file::load(std::path::Path::new(path))
             .unwrap_or_else(|e| panic!("{e}"))
             .robot
@@ -228,7 +228,7 @@ mod tests {
     /// Revolute, continuous and prismatic joints with unaligned axes, a massless fixed tool link.
     fn three_joint_arm() -> RobotModel {
         let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
+            env!("MILLSIM_SOURCE_DIR"),
             "/tests/fixtures/three_joint_arm.urdf"
         );
         urdf_import::load(std::path::Path::new(path), None)
@@ -350,7 +350,7 @@ mod tests {
     #[test]
     fn a_massless_moving_link_is_named() {
         let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
+            env!("MILLSIM_SOURCE_DIR"),
             "/tests/fixtures/massless_link.urdf"
         );
         let model = urdf_import::load(std::path::Path::new(path), None)

@@ -700,7 +700,7 @@ mod tests {
         // (a frame), every link also a frame, a frame whose `<name>_joint` a joint holds,
         // and a link already named as the first choice of a rename.
         let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
+            env!("MILLSIM_SOURCE_DIR"),
             "/tests/fixtures/world_link.urdf"
         );
         let mut model = crate::model::urdf_import::load(Path::new(path), None)

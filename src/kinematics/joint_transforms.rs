@@ -106,7 +106,7 @@ mod tests {
 
     #[test]
     fn relative_poses_compose_to_the_forward_kinematics() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = Path::new(env!("MILLSIM_SOURCE_DIR"));
         let model = robot_file::load(&root.join("models/table1_robot.toml"))
             .unwrap()
             .robot;

@@ -100,7 +100,7 @@ fn a_full_disk_cuts_the_log_back_to_its_complete_chunks_and_ends_it() {
 }
 
 fn settings(path: PathBuf) -> LogSettings {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(env!("MILLSIM_SOURCE_DIR"));
     let file = robot_file::load(&root.join("models/table1_robot.toml")).unwrap();
     LogSettings {
         path,
@@ -200,6 +200,15 @@ fn samples_from_log(path: &Path) -> Vec<StepSample> {
 #[test]
 #[ignore]
 fn writer_options() {
+    // Figures of an unoptimised build would be wrong by a factor, not noisy.
+    assert_eq!(
+        env!("MILLSIM_OPT_LEVEL"),
+        "3",
+        "writer_options measures the writer's CPU, and the unit tests are compiled at \
+         opt-level 0 (tests/unit/Cargo.toml); run it at opt-level 3: cargo test --release \
+         -p millsim-unit --config 'profile.release.package.millsim-unit.opt-level=3' \
+         writer_options -- --ignored --nocapture"
+    );
     let dir = std::env::temp_dir().join(format!("millsim-writer-{}", std::process::id()));
     let samples: Vec<StepSample> = match std::env::var_os("MILLSIM_BENCH_LOG") {
         Some(path) => samples_from_log(Path::new(&path)),

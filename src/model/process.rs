@@ -488,7 +488,7 @@ pub fn parse_process(text: &str, path: &str) -> Result<MillingProcess, ModelErro
 mod tests {
     use super::*;
 
-    const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
+    const MODEL: &str = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
 
     fn model_text() -> String {
         std::fs::read_to_string(MODEL).expect("model file")

@@ -343,7 +343,7 @@ mod tests {
     use super::*;
 
     fn table1_plant() -> MujocoPlant {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        let path = std::path::Path::new(env!("MILLSIM_SOURCE_DIR"))
             .join("models/table1_milling_robot.xml");
         MujocoPlant::load_mjcf(&path).unwrap_or_else(|e| panic!("{e}"))
     }

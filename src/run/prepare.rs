@@ -416,10 +416,14 @@ fn move_table_workcell(table: &mut toml::Table, top_face_center_mm: &[f64]) {
 mod tests {
     use super::*;
 
+    /// What the memo is tested on: a coarser path than a run's (its IK is most of a plan's
+    /// time, and these tests run unoptimised, tests/unit/Cargo.toml), the same planning.
+    const TEST_NODES_PER_SECOND: f64 = PATH_NODES_PER_SECOND / 10.0;
+
     #[test]
     fn a_plan_is_reused_for_the_same_robot_and_spec_only() {
         let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/table1_robot.toml");
+            std::path::Path::new(env!("MILLSIM_SOURCE_DIR")).join("models/table1_robot.toml");
         let file = robot_file::load(&path).unwrap();
         let mut spec = PathSpec::from_file(&file, "table1").unwrap();
         let mut memo = LastResult::new();
@@ -427,7 +431,7 @@ mod tests {
                          robot: &RobotModel,
                          spec: &PathSpec| {
             memo.get_or_try((robot.clone(), spec.clone()), |(r, s)| {
-                plan(r, s, PATH_NODES_PER_SECOND)
+                plan(r, s, TEST_NODES_PER_SECOND)
             })
             .unwrap()
         };
