@@ -53,7 +53,7 @@
 //! use millsim::cutting::{average_load, cutting_load, AverageInputs, Cutter, SpindleTiming};
 //! use millsim::model::process::load_process;
 //!
-//! let path = concat!(env!("MILLSIM_SOURCE_DIR"), "/models/table1_robot.toml");
+//! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/table1_robot.toml");
 //! let process = load_process(std::path::Path::new(path)).unwrap();
 //! let cutter = Cutter::from_process(&process).unwrap();
 //! let spindle = SpindleTiming::from_process(&process);
