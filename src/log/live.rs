@@ -14,6 +14,7 @@
 //! The server lives from before the first run to after the last; stopping it waits for
 //! its connections to close, so no port stays open after the command.
 
+use super::live_server::{Channel, ChannelSpec, FoxgloveServer};
 use super::options::LogFields;
 use super::scene::{stamp, Display};
 use super::schema::{self, log_time_ns, proto};
@@ -21,14 +22,9 @@ use super::step_message::{empty_step, fill_step, Block, StepSample};
 use crate::emit::Scene;
 use crate::lockstep::{StepRecord, StepSink};
 use crate::model::RobotModel;
-use foxglove::websocket::Capability;
-use foxglove::{
-    ChannelBuilder, Context, Encode, PartialMetadata, RawChannel, Schema, WebSocketServer,
-    WebSocketServerHandle,
-};
+use foxglove::Encode;
 use nalgebra::Vector3;
 use prost::Message;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Messages per topic per second of simulated time (the log's `/tf` rate).
@@ -74,9 +70,7 @@ impl LiveOptions {
 /// The running server and every controller's channels, advertised from the start so that
 /// a viewer can subscribe to all of them at once.
 pub struct LiveServer {
-    /// The channels' context: the server and the channels hold it weakly only.
-    _context: Arc<Context>,
-    handle: Option<WebSocketServerHandle>,
+    server: FoxgloveServer,
     options: LiveOptions,
     /// (controller, its channels), in the order of the runs.
     channels: Vec<(String, Channels)>,
@@ -85,71 +79,82 @@ pub struct LiveServer {
 /// One controller's topics.
 #[derive(Clone)]
 struct Channels {
-    step: Arc<RawChannel>,
-    transforms: Arc<RawChannel>,
-    scene: Arc<RawChannel>,
+    step: Channel,
+    transforms: Channel,
+    scene: Channel,
 }
 
-impl Channels {
-    /// `PREFIX/step`, `PREFIX/tf`, `PREFIX/scene` with their protobuf schemas.
-    fn create(context: &Arc<Context>, prefix: &str) -> Result<Self, crate::Error> {
-        let channel = |topic: &str, schema: Schema| -> Result<Arc<RawChannel>, crate::Error> {
-            ChannelBuilder::new(format!("{prefix}{topic}"))
-                .context(context)
-                .message_encoding(schema::ENCODING)
-                .schema(schema)
-                .build_raw()
-                .map_err(|e| crate::Error::Input(format!("live view: channel {topic}: {e}")))
-        };
-        let no_schema = |topic: &str| {
-            crate::Error::Input(format!(
-                "live view: the foxglove crate gives no schema for {topic}"
-            ))
-        };
-        let transforms_schema = foxglove::schemas::FrameTransforms::get_schema()
-            .ok_or_else(|| no_schema(schema::TRANSFORMS))?;
-        let scene_schema =
-            foxglove::schemas::SceneUpdate::get_schema().ok_or_else(|| no_schema(schema::SCENE))?;
-        Ok(Self {
-            step: channel(
-                schema::STEP,
-                Schema::new(schema::STEP_SCHEMA, schema::ENCODING, schema::DESCRIPTORS),
-            )?,
-            transforms: channel(schema::TRANSFORMS, transforms_schema)?,
-            scene: channel(schema::SCENE, scene_schema)?,
-        })
-    }
+/// `PREFIX/step`, `PREFIX/tf`, `PREFIX/scene` with their protobuf schemas.
+fn channel_specs(prefix: &str) -> Result<[ChannelSpec; 3], crate::Error> {
+    let no_schema = |topic: &str| {
+        crate::Error::Input(format!(
+            "live view: the foxglove crate gives no schema for {topic}"
+        ))
+    };
+    let transforms = foxglove::schemas::FrameTransforms::get_schema()
+        .ok_or_else(|| no_schema(schema::TRANSFORMS))?;
+    let scene =
+        foxglove::schemas::SceneUpdate::get_schema().ok_or_else(|| no_schema(schema::SCENE))?;
+    let spec = |topic: &str, name: &str, encoding: &str, data: &[u8]| ChannelSpec {
+        topic: format!("{prefix}{topic}"),
+        message_encoding: schema::ENCODING.to_string(),
+        schema_name: name.to_string(),
+        schema_encoding: encoding.to_string(),
+        schema: data.to_vec(),
+    };
+    Ok([
+        spec(
+            schema::STEP,
+            schema::STEP_SCHEMA,
+            schema::ENCODING,
+            schema::DESCRIPTORS,
+        ),
+        spec(
+            schema::TRANSFORMS,
+            &transforms.name,
+            &transforms.encoding,
+            &transforms.data,
+        ),
+        spec(schema::SCENE, &scene.name, &scene.encoding, &scene.data),
+    ])
 }
 
 impl LiveServer {
     /// Binds and starts the server, with the channels of `controllers` (prefixed with
     /// their names when there are several); a port in use is a one-line error naming it.
     pub fn start(options: &LiveOptions, controllers: &[String]) -> Result<Self, crate::Error> {
-        let context = Context::new();
-        let handle = WebSocketServer::new()
-            .name("millsim")
-            .context(&context)
-            .capabilities([Capability::Time])
-            .bind(options.host.clone(), options.port)
-            .start_blocking()
-            .map_err(|e| {
+        let prefix = |controller: &str| {
+            if controllers.len() > 1 {
+                format!("/{controller}")
+            } else {
+                String::new()
+            }
+        };
+        let mut specs = Vec::new();
+        for controller in controllers {
+            specs.extend(channel_specs(&prefix(controller))?);
+        }
+        let (server, handles) =
+            FoxgloveServer::start(&options.host, options.port, "millsim", &specs).map_err(|e| {
                 crate::Error::Input(format!(
                     "--live {}:{}: cannot serve there: {e}; give another port (--live {}:0 picks a free one)",
                     options.host, options.port, options.host
                 ))
             })?;
-        let mut channels = Vec::new();
-        for controller in controllers {
-            let prefix = if controllers.len() > 1 {
-                format!("/{controller}")
-            } else {
-                String::new()
-            };
-            channels.push((controller.clone(), Channels::create(&context, &prefix)?));
-        }
+        let channels = controllers
+            .iter()
+            .zip(handles.chunks_exact(3))
+            .map(|(controller, set)| {
+                let channels = Channels {
+                    step: set[0].clone(),
+                    transforms: set[1].clone(),
+                    scene: set[2].clone(),
+                };
+                (controller.clone(), channels)
+            })
+            .collect();
         Ok(Self {
-            _context: context,
-            handle: Some(handle),
+            server,
             options: options.clone(),
             channels,
         })
@@ -157,7 +162,7 @@ impl LiveServer {
 
     /// The port it listens on (the one given, or the one picked for port 0).
     pub fn port(&self) -> u16 {
-        self.handle.as_ref().map_or(0, WebSocketServerHandle::port)
+        self.server.port()
     }
 
     /// `ws://HOST:PORT`, what a viewer opens.
@@ -208,19 +213,11 @@ impl LiveServer {
     }
 }
 
-impl Drop for LiveServer {
-    fn drop(&mut self) {
-        if let Some(handle) = self.handle.take() {
-            handle.stop().wait_blocking();
-        }
-    }
-}
-
 /// One controller's channels; a [`StepSink`] of the lockstep loop.
 pub struct LiveSink {
-    step: Arc<RawChannel>,
-    transforms: Arc<RawChannel>,
-    scene: Arc<RawChannel>,
+    step: Channel,
+    transforms: Channel,
+    scene: Channel,
     scene_message: foxglove::schemas::SceneUpdate,
     /// Wall time the scene was last sent.
     scene_sent: Option<Instant>,
@@ -234,16 +231,11 @@ pub struct LiveSink {
 }
 
 impl LiveSink {
-    fn send(channel: &RawChannel, buf: &mut Vec<u8>, message: &impl Message, log_time: u64) {
+    fn send(channel: &Channel, buf: &mut Vec<u8>, message: &impl Message, log_time: u64) {
         buf.clear();
         // Cannot fail: a Vec grows as needed.
         let _ = message.encode(buf);
-        channel.log_with_meta(
-            buf,
-            PartialMetadata {
-                log_time: Some(log_time),
-            },
-        );
+        channel.log(buf, log_time);
     }
 }
 

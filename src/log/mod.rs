@@ -30,12 +30,14 @@
 pub mod diff;
 pub mod digest;
 pub mod live;
+mod live_server;
 pub mod options;
 pub mod read;
 mod scene;
 pub mod schema;
 mod step_message;
 pub mod stream;
+mod websocket;
 pub mod writer;
 
 pub use digest::{digest_log, LogDigest};
