@@ -22,7 +22,6 @@ use super::step_message::{empty_step, fill_step, Block, StepSample};
 use crate::emit::Scene;
 use crate::lockstep::{StepRecord, StepSink};
 use crate::model::RobotModel;
-use foxglove::Encode;
 use nalgebra::Vector3;
 use prost::Message;
 use std::time::{Duration, Instant};
@@ -85,38 +84,27 @@ struct Channels {
 }
 
 /// `PREFIX/step`, `PREFIX/tf`, `PREFIX/scene` with their protobuf schemas.
-fn channel_specs(prefix: &str) -> Result<[ChannelSpec; 3], crate::Error> {
-    let no_schema = |topic: &str| {
-        crate::Error::Input(format!(
-            "live view: the foxglove crate gives no schema for {topic}"
-        ))
-    };
-    let transforms = foxglove::schemas::FrameTransforms::get_schema()
-        .ok_or_else(|| no_schema(schema::TRANSFORMS))?;
-    let scene =
-        foxglove::schemas::SceneUpdate::get_schema().ok_or_else(|| no_schema(schema::SCENE))?;
-    let spec = |topic: &str, name: &str, encoding: &str, data: &[u8]| ChannelSpec {
+fn channel_specs(prefix: &str) -> [ChannelSpec; 3] {
+    let spec = |topic: &str, name: &str, data: &[u8]| ChannelSpec {
         topic: format!("{prefix}{topic}"),
         message_encoding: schema::ENCODING.to_string(),
         schema_name: name.to_string(),
-        schema_encoding: encoding.to_string(),
+        schema_encoding: schema::ENCODING.to_string(),
         schema: data.to_vec(),
     };
-    Ok([
-        spec(
-            schema::STEP,
-            schema::STEP_SCHEMA,
-            schema::ENCODING,
-            schema::DESCRIPTORS,
-        ),
+    [
+        spec(schema::STEP, schema::STEP_SCHEMA, schema::DESCRIPTORS),
         spec(
             schema::TRANSFORMS,
-            &transforms.name,
-            &transforms.encoding,
-            &transforms.data,
+            schema::TRANSFORMS_SCHEMA,
+            schema::TRANSFORMS_DESCRIPTORS,
         ),
-        spec(schema::SCENE, &scene.name, &scene.encoding, &scene.data),
-    ])
+        spec(
+            schema::SCENE,
+            schema::SCENE_SCHEMA,
+            schema::SCENE_DESCRIPTORS,
+        ),
+    ]
 }
 
 impl LiveServer {
@@ -132,7 +120,7 @@ impl LiveServer {
         };
         let mut specs = Vec::new();
         for controller in controllers {
-            specs.extend(channel_specs(&prefix(controller))?);
+            specs.extend(channel_specs(&prefix(controller)));
         }
         let (server, handles) =
             FoxgloveServer::start(&options.host, options.port, "millsim", &specs).map_err(|e| {
@@ -218,7 +206,7 @@ pub struct LiveSink {
     step: Channel,
     transforms: Channel,
     scene: Channel,
-    scene_message: foxglove::schemas::SceneUpdate,
+    scene_message: schema::fox::SceneUpdate,
     /// Wall time the scene was last sent.
     scene_sent: Option<Instant>,
     display: Display,

@@ -5,15 +5,16 @@
 //! tool tip, the workpiece and platform boxes, and the desired tool path. Every entity is
 //! locked to its frame, so the scene moves with `/tf`.
 
+use super::schema::fox::{
+    line_primitive, Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
+    LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
+    Vector3 as FoxVector3,
+};
+use super::schema::foxglove_proto::google::protobuf::Timestamp;
 use super::schema::{DESIRED_TOOL_FRAME, ROOT_FRAME};
 use crate::emit::{emitted_frame_name, Scene};
 use crate::kinematics::{forward_kinematics, frame_pose, Kinematics};
 use crate::model::RobotModel;
-use foxglove::schemas::{
-    line_primitive, Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
-    LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
-    Vector3 as FoxVector3,
-};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 const LINK_RGBA: [f64; 4] = [0.93, 0.55, 0.16, 1.0];
@@ -99,11 +100,12 @@ pub(super) fn stamp(scene: &mut SceneUpdate, log_time_ns: u64) {
     }
 }
 
+/// google.protobuf.Timestamp of a log time (ns): seconds and the nanoseconds after them.
 pub(super) fn timestamp(log_time_ns: u64) -> Timestamp {
-    Timestamp::new(
-        (log_time_ns / 1_000_000_000) as u32,
-        (log_time_ns % 1_000_000_000) as u32,
-    )
+    Timestamp {
+        seconds: (log_time_ns / 1_000_000_000) as i64,
+        nanos: (log_time_ns % 1_000_000_000) as i32,
+    }
 }
 
 fn fox_vector(v: &Vector3<f64>) -> FoxVector3 {

@@ -39,7 +39,6 @@ use super::step_message::{empty_step, fill_step, Block, StepSample};
 use super::LogError;
 use crate::lockstep::{StepRecord, StepSink};
 use crate::output;
-use foxglove::Encode;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use prost::Message;
@@ -244,7 +243,7 @@ struct Encoder {
     step_message: proto::Step,
     /// What `/tf` and `/scene` are drawn from.
     display: Display,
-    scene: Option<foxglove::schemas::SceneUpdate>,
+    scene: Option<schema::fox::SceneUpdate>,
     display_every: u64,
     /// The first step at or after which the next `/tf` goes out: with `--log-every` the
     /// logged steps need not fall on multiples of `display_every`.
@@ -484,33 +483,21 @@ impl Encoder {
         let ours = |name| (name, schema::ENCODING, schema::DESCRIPTORS);
         let step = channel(&mut writer, ours(schema::STEP_SCHEMA), schema::STEP)?;
         let status = channel(&mut writer, ours(schema::STATUS_SCHEMA), schema::STATUS)?;
-        let foxglove_schema = |schema: Option<foxglove::Schema>, topic: &str| {
-            schema.ok_or_else(|| LogError::Content {
-                path: path.clone(),
-                what: format!("the foxglove crate gives no schema for {topic}"),
-            })
-        };
-        let transforms_schema = foxglove_schema(
-            foxglove::schemas::FrameTransforms::get_schema(),
-            schema::TRANSFORMS,
-        )?;
-        let scene_schema =
-            foxglove_schema(foxglove::schemas::SceneUpdate::get_schema(), schema::SCENE)?;
         let transforms = channel(
             &mut writer,
             (
-                &transforms_schema.name,
-                &transforms_schema.encoding,
-                &transforms_schema.data,
+                schema::TRANSFORMS_SCHEMA,
+                schema::ENCODING,
+                schema::TRANSFORMS_DESCRIPTORS,
             ),
             schema::TRANSFORMS,
         )?;
         let scene = channel(
             &mut writer,
             (
-                &scene_schema.name,
-                &scene_schema.encoding,
-                &scene_schema.data,
+                schema::SCENE_SCHEMA,
+                schema::ENCODING,
+                schema::SCENE_DESCRIPTORS,
             ),
             schema::SCENE,
         )?;
