@@ -204,9 +204,8 @@ fn writer_options() {
     assert_eq!(
         env!("MILLSIM_OPT_LEVEL"),
         "3",
-        "writer_options measures the writer's CPU, and the unit tests are compiled at \
-         opt-level 0 (tests/unit/Cargo.toml); run it at opt-level 3: cargo test --release \
-         -p millsim-unit --config 'profile.release.package.millsim-unit.opt-level=3' \
+        "writer_options measures the writer's CPU, and tests/unit compiles the unit tests \
+         at opt-level 0; run it where they are compiled at 3: cargo test --release --lib \
          writer_options -- --ignored --nocapture"
     );
     let dir = std::env::temp_dir().join(format!("millsim-writer-{}", std::process::id()));
