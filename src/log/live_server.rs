@@ -17,7 +17,7 @@ use std::collections::HashMap;
 use std::io;
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -202,10 +202,8 @@ impl Channel {
                 payload,
             };
             // A full queue drops this message for this client; a closed one is a client
-            // that left (its reader removes it).
-            match client.outbox.try_send(message) {
-                Ok(()) | Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {}
-            }
+            // that left (its reader removes it). Neither is an error of the run.
+            let _ = client.outbox.try_send(message);
         }
     }
 }
