@@ -1,8 +1,9 @@
 """The live view: `millsim run --live` and `compare --live` serve the run over the Foxglove
 WebSocket protocol while it runs. A client (Python's `websockets`, subprotocol
 `foxglove.sdk.v1`) checks the advertised channels and decodes messages of each with the
-schemas the server advertises; after the run no port is left open; a port in use is a
-one-line error before anything is written.
+schemas the server advertises, and reads the server's clock (`Time` messages: the server
+declares the `time` capability, so Foxglove stamps every message with that clock); after the
+run no port is left open; a port in use is a one-line error before anything is written.
 
 The binary is `target/release/millsim` (built by `cargo test --release`)."""
 
@@ -16,6 +17,7 @@ import socket
 import struct
 import subprocess
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -63,17 +65,29 @@ def decoder(channel: dict):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
 
 
-def watch(port: int, seconds: float = WATCH_LIMIT_S) -> tuple[dict[str, dict], dict[str, list]]:
+@dataclass
+class Watched:
+    channels: dict[str, dict]  # by topic
+    received: dict[str, list]  # by topic: (log time, decoded message, the clock when it came)
+    clock: list[int]  # the server's Time messages, ns, in order
+    capabilities: list[str]
+
+
+def watch(port: int, seconds: float = WATCH_LIMIT_S) -> Watched:
     """Subscribes to every channel until the server closes (the run ended) or for `seconds`;
-    the channels by topic and the decoded messages by topic, each with its log time.
+    the channels, the decoded messages and the server's clock.
     Watching to the end, not for a fixed time: on a loaded machine (the tests run on every
     core) the client may subscribe a second late, and still sees the rest of the run."""
     channels: dict[int, dict] = {}
     received: dict[str, list] = {}
+    clock: list[int] = []
+    capabilities: list[str] = []
     with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]) as ws:
         assert ws.subprotocol == SUBPROTOCOL
         while not channels:
             message = json.loads(ws.recv(timeout=10))
+            if message["op"] == "serverInfo":
+                capabilities = message["capabilities"]
             if message["op"] == "advertise":
                 channels = {c["id"]: c for c in message["channels"]}
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
@@ -88,18 +102,23 @@ def watch(port: int, seconds: float = WATCH_LIMIT_S) -> tuple[dict[str, dict], d
                 break
             if not isinstance(frame, bytes):
                 continue
+            if frame[0] == 2:  # Time
+                assert len(frame) == 9
+                clock.append(struct.unpack_from("<Q", frame, 1)[0])
+                continue
             opcode, subscription, log_time = struct.unpack_from("<BIQ", frame)
             assert opcode == 1  # MessageData
             topic = by_subscription[subscription]["topic"]
             decoded = classes[topic].FromString(frame[13:])
-            received.setdefault(topic, []).append((log_time, decoded))
-    return {c["topic"]: c for c in channels.values()}, received
+            received.setdefault(topic, []).append((log_time, decoded, clock[-1] if clock else None))
+    return Watched({c["topic"]: c for c in channels.values()}, received, clock, capabilities)
 
 
 def test_a_run_is_served_live_and_its_port_closes(tmp_path):
     started = time.monotonic()
     process, port = start(tmp_path, "run", "--controller", "idpd-hc", "--duration", "2.5")
-    channels, received = watch(port)
+    watched = watch(port)
+    channels, received = watched.channels, watched.received
     process.wait(timeout=60)
     wall = time.monotonic() - started
     assert process.returncode == 0, process.stderr.read()
@@ -109,10 +128,17 @@ def test_a_run_is_served_live_and_its_port_closes(tmp_path):
     # client sees those after it subscribed (at least 0.9 s of them).
     steps = received["/step"]
     assert len(steps) > 45, len(steps)
-    times = [m.time for _, m in steps]
+    times = [m.time for _, m, _ in steps]
     assert times == sorted(times) and times[-1] > times[0]
-    log_time, first = steps[0]
+    log_time, first, _ = steps[0]
     assert log_time == round(first.time * 1e9)
+    # The clock is the simulated time, sent before each batch: every message comes at a
+    # clock equal to its log time (what Foxglove then takes as its receive time), and the
+    # clock advances with the run.
+    assert "time" in watched.capabilities
+    assert all(log == at for messages in received.values() for log, _, at in messages)
+    assert watched.clock == sorted(watched.clock) and len(set(watched.clock)) >= len(steps)
+    assert watched.clock[-1] - watched.clock[0] >= 0.9e9
     assert len(first.joints.position) == 6 and len(first.joints.error) == 6
     assert first.cutting.spindle_angle != 0.0 or first.step == 0
     transforms = received["/tf"][-1][1].transforms
@@ -133,13 +159,18 @@ def test_compare_serves_one_channel_set_per_controller(tmp_path):
     # loaded CI machine took 0.46 s of a 0.6 s run) and still sees more than ten messages.
     process, port = start(tmp_path, "compare", "--controllers", "idpd,idpd-hc", "--duration",
                           "1.5", "--no-log")
-    channels, received = watch(port)
+    watched = watch(port)
+    channels, received = watched.channels, watched.received
     process.wait(timeout=60)
     assert process.returncode == 0, process.stderr.read()
     assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]}
     # The first controller runs while the client watches, the second after it; both are seen.
     assert len(received.get("/idpd/step", [])) > 10
     assert len(received.get("/idpd-hc/step", [])) > 50
+    # Each run's clock starts again at 0: the clock goes back once, where the second begins.
+    backs = [k for k in range(1, len(watched.clock)) if watched.clock[k] < watched.clock[k - 1]]
+    assert len(backs) == 1, backs
+    assert all(log == at for messages in received.values() for log, _, at in messages)
     assert not listening(port)
 
 

@@ -17,6 +17,12 @@ screenshots' pixels:
 The robot check can fail: the same log rewritten without its `/scene` channel (the links,
 tool and boxes) is loaded the same way, and the same check finds no robot.
 
+The live view is opened the same way (`?ds=foxglove-websocket&ds.url=ws://...`) on a paced
+`millsim run --live`: the robot is drawn and moves, and the joint-error plot's series spread
+along its time axis as the run goes on. That needs the server's clock: before it sent one,
+Studio stamped every live message with time 0, the plots drew them in one column at x = 0
+and the robot stood still (seen in this browser; the test then fails on its plot wait).
+
 Skipped, saying why, when /usr/bin/chromium, /usr/bin/chromedriver or the npm install of the
 bundle (<repo>/.viewer, `python/setup.sh --test`) is missing. The binary is
 `target/release/millsim` (or under $CARGO_TARGET_DIR). Screenshots are kept in a temporary
@@ -30,10 +36,12 @@ from __future__ import annotations
 import base64
 import json
 import os
+import re
 import struct
 import subprocess
 import sys
 import time
+import urllib.parse
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,6 +124,16 @@ COLOUR_TOLERANCE = 40.0
 # 90% counted on the finished plot. While Studio preloads the log the series grow from the
 # left (9% and 32% were seen): 80% means the series reach at least 87% of the log's length.
 MIN_PLOT_COLUMNS = 0.80
+# The live run: paced to the wall clock, longer than any wait below (it is stopped after).
+LIVE_DURATION_S = 300
+# Live, the plot's time axis starts at 0 and the series at the moment Studio connected
+# (about 5-10 s into the run): they cover (t - t_connect) / t of the axis at time t, and
+# grow toward all of it. Half is reached at twice the connection time; without the
+# server's clock the series stayed in one column (under 1%).
+MIN_LIVE_PLOT_COLUMNS = 0.5
+# Wall (= simulated) time between the two live screenshots compared for motion, s: the
+# wrist moves about 5 mm a second on the spiral (8.7 mm in the 1.6 s above).
+LIVE_MOTION_S = 2.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -440,6 +458,78 @@ def test_studio_draws_the_robot_moving_and_the_plots(driver, server, log_dir, sh
         f"the robot did not move between {TIMES_S[0]} s and {TIMES_S[1]} s: {moved} pixels changed "
         f"(< {MIN_MOVED_PIXELS}; {first.png_path}, {last.png_path})"
     )
+    assert not errors, "errors in the browser console:\n" + "\n".join(errors)
+
+
+def live_url(server, port: int) -> str:
+    base = server.base_url
+    params = {"ds": "foxglove-websocket", "ds.url": f"ws://127.0.0.1:{port}",
+              "layoutUrl": f"{base}/models/{LAYOUT.name}"}
+    return f"{base}/index.html?{urllib.parse.urlencode(params)}"
+
+
+def start_live_run(out: Path) -> tuple[subprocess.Popen, int]:
+    """A paced `millsim run --live` on a free port: the process and the port it announced."""
+    process = subprocess.Popen(
+        [str(BINARY), "run", "--controller", "idpd-hc", "--duration", str(LIVE_DURATION_S), "--no-log",
+         "--live", "127.0.0.1:0", "--realtime", "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    assert process.stderr is not None
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = process.stderr.readline()
+        found = re.search(r"live view on ws://127\.0\.0\.1:(\d+)", line)
+        if found:
+            return process, int(found.group(1))
+        if not line and process.poll() is not None:
+            break
+    process.kill()
+    pytest.fail(f"millsim announced no live view: {process.stderr.read()}")
+
+
+def test_studio_plays_a_live_run(driver, server, tmp_path, shots_dir):
+    process, port = start_live_run(tmp_path / "live")
+    try:
+        console_errors(driver)
+        start = time.monotonic()
+        driver.get(live_url(server, port))
+        # Bounded wait until the robot is drawn and the plot's series cover half its axis.
+        while True:
+            png, pixels = capture(driver)
+            scene_box, plot_box = panel_box(driver, PANEL_3D), panel_box(driver, PANEL_PLOT)
+            if scene_box and plot_box:
+                robot = check_robot(crop(pixels, scene_box))
+                coverage = plot_column_coverage(crop(pixels, plot_box), PLOT_COLOURS)
+                if robot.drawn and coverage >= MIN_LIVE_PLOT_COLUMNS:
+                    break
+            else:
+                robot, coverage = None, 0.0
+            if time.monotonic() - start > DRAW_TIMEOUT_S:
+                path = shots_dir / "studio_live_timeout.png"
+                path.write_bytes(png)
+                pytest.fail(f"live: after {DRAW_TIMEOUT_S} s the 3D panel shows {robot} and the plot's "
+                            f"series span {coverage:.0%} of it (< {MIN_LIVE_PLOT_COLUMNS:.0%}; {path})")
+            time.sleep(POLL_S)
+        first_png, first = png, crop(pixels, scene_box)
+        (shots_dir / "studio_live_1.png").write_bytes(first_png)
+        print(f"  live: robot and plot drawn after {time.monotonic() - start:.1f} s, {robot}, "
+              f"plot columns {coverage:.0%}")
+        time.sleep(LIVE_MOTION_S)
+        last_png, pixels = capture(driver)
+        (shots_dir / "studio_live_2.png").write_bytes(last_png)
+        last = crop(pixels, panel_box(driver, PANEL_3D))
+        errors = console_errors(driver)
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+    robot = check_robot(last)
+    assert robot.drawn, f"live: the 3D panel shows no robot {LIVE_MOTION_S} s later: {robot} ({shots_dir})"
+    moved = changed_pixels(first, last) if first.shape == last.shape else first.size
+    print(f"  live: pixels of the 3D panel changed in {LIVE_MOTION_S} s: {moved}")
+    assert moved >= MIN_MOVED_PIXELS, (
+        f"live: the robot did not move in {LIVE_MOTION_S} s: {moved} pixels changed (< {MIN_MOVED_PIXELS}; "
+        f"{shots_dir}/studio_live_1.png, studio_live_2.png)")
     assert not errors, "errors in the browser console:\n" + "\n".join(errors)
 
 

@@ -7,14 +7,17 @@
 //! browser cannot take a message per plant step (10 000 a second in the paper's run): the
 //! MCAP log keeps every step. With several controllers (`compare`) each has its own set,
 //! `/<controller>/step`, `/<controller>/tf`, `/<controller>/scene`. Log times are the
-//! simulated time in ns, as in the log. `--realtime` paces the loop so that simulated time
+//! simulated time in ns, as in the log, and the server's clock (its `Time` messages) is the
+//! simulated time too, sent before each batch: a Foxglove viewer stamps what it receives
+//! with that clock, so its current time, its plots' receive-time axis and its transform
+//! lookups follow the run. (Declaring the clock and sending none left Foxglove at time 0.) `--realtime` paces the loop so that simulated time
 //! does not run ahead of the wall clock (a run that steps slower than real time is not
 //! slowed further).
 //!
 //! The server lives from before the first run to after the last; stopping it waits for
 //! its connections to close, so no port stays open after the command.
 
-use super::live_server::{Channel, ChannelSpec, FoxgloveServer};
+use super::live_server::{Channel, ChannelSpec, Clock, FoxgloveServer};
 use super::options::LogFields;
 use super::scene::{stamp, Display};
 use super::schema::{self, log_time_ns, proto};
@@ -179,6 +182,7 @@ impl LiveServer {
             })?;
         let display = Display::new(model.clone());
         Ok(LiveSink {
+            clock: self.server.clock(),
             step: channels.step,
             transforms: channels.transforms,
             scene: channels.scene,
@@ -203,6 +207,7 @@ impl LiveServer {
 
 /// One controller's channels; a [`StepSink`] of the lockstep loop.
 pub struct LiveSink {
+    clock: Clock,
     step: Channel,
     transforms: Channel,
     scene: Channel,
@@ -241,6 +246,7 @@ impl StepSink for LiveSink {
         self.sample.fill(record)?;
         let s = &self.sample;
         let log_time = log_time_ns(s.time);
+        self.clock.set(log_time);
         fill_step(&mut self.message, s, LogFields::Full);
         Self::send(&self.step, &mut self.buf, &self.message, log_time);
         let repeat = Duration::from_secs_f64(SCENE_REPEAT_S);

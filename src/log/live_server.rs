@@ -2,8 +2,12 @@
 //! Foxglove's own SDK serves, or `foxglove.websocket.v1`), as much of it as the live view needs: the channels are fixed
 //! when the server starts; a client is sent `serverInfo` and `advertise` on connecting,
 //! subscribes and unsubscribes, and is sent `MessageData` (binary opcode 1: subscription id,
-//! log time in ns, payload) of the channels it subscribed to. Nothing is sent to a channel
-//! no one subscribed to.
+//! log time in ns, payload) of the channels it subscribed to, and `Time` (binary opcode 2:
+//! the server's clock in ns). Nothing is sent to a channel no one subscribed to.
+//!
+//! The server declares the `time` capability, so a Foxglove viewer takes the clock of the
+//! `Time` messages as its current time and stamps every message it receives with it (its
+//! receive time); the live view sends the simulated time before each batch of messages.
 //!
 //! Threads: one accepts connections; each connection has a reader (the handshake, then
 //! the client's requests) and a writer (its queue of outgoing frames). Publishing never
@@ -53,6 +57,8 @@ struct Shared {
 
 /// One connection.
 struct Client {
+    /// Sent its `serverInfo` (what a `Time` message must follow).
+    greeted: AtomicBool,
     /// Channel id -> the client's subscription id.
     subscriptions: Mutex<HashMap<u32, u32>>,
     outbox: SyncSender<Outgoing>,
@@ -67,6 +73,8 @@ enum Outgoing {
         log_time: u64,
         payload: Arc<[u8]>,
     },
+    /// The server's clock, ns.
+    Time(u64),
     Pong(Vec<u8>),
     Close,
 }
@@ -76,6 +84,12 @@ pub(super) struct FoxgloveServer {
     shared: Arc<Shared>,
     port: u16,
     accepting: Option<JoinHandle<()>>,
+}
+
+/// The server's clock, to publish on (see [`Clock::set`]).
+#[derive(Clone)]
+pub(super) struct Clock {
+    shared: Arc<Shared>,
 }
 
 /// A channel to publish on (its id is its place in the list the server started with).
@@ -147,6 +161,12 @@ impl FoxgloveServer {
     pub(super) fn port(&self) -> u16 {
         self.port
     }
+
+    pub(super) fn clock(&self) -> Clock {
+        Clock {
+            shared: Arc::clone(&self.shared),
+        }
+    }
 }
 
 impl Drop for FoxgloveServer {
@@ -208,6 +228,20 @@ impl Channel {
     }
 }
 
+impl Clock {
+    /// Sends the server's time, `time` ns, to every client greeted: a Foxglove viewer
+    /// stamps the messages that follow with it. A time before the previous one is a seek
+    /// back (a new run of `compare`): the viewer drops what it holds.
+    pub(super) fn set(&self, time: u64) {
+        for client in lock(&self.shared.clients).iter() {
+            if client.greeted.load(Ordering::SeqCst) {
+                // Dropped on a full queue, as a message is (see `Channel::log`).
+                let _ = client.outbox.try_send(Outgoing::Time(time));
+            }
+        }
+    }
+}
+
 /// A poisoned lock (a panicked connection thread) still holds consistent data here: the
 /// maps and lists are changed by single calls.
 fn lock<T>(mutex: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -242,6 +276,7 @@ fn connect(stream: TcpStream, shared: &Arc<Shared>) -> io::Result<()> {
     stream.set_nodelay(true)?;
     let (outbox, queue) = sync_channel(CLIENT_QUEUE);
     let client = Arc::new(Client {
+        greeted: AtomicBool::new(false),
         subscriptions: Mutex::new(HashMap::new()),
         outbox,
         stream: stream.try_clone()?,
@@ -282,6 +317,7 @@ fn serve_client(
     for text in &shared.greeting {
         let _ = client.outbox.try_send(Outgoing::Text(text.clone()));
     }
+    client.greeted.store(true, Ordering::SeqCst);
     let writer = std::thread::Builder::new()
         .name("millsim-live-send".into())
         .spawn(move || write_loop(writer_stream, &queue));
@@ -363,6 +399,12 @@ fn write_loop(mut stream: TcpStream, queue: &Receiver<Outgoing>) {
                 frame.extend_from_slice(&subscription.to_le_bytes());
                 frame.extend_from_slice(&log_time.to_le_bytes());
                 frame.extend_from_slice(&payload);
+                write_frame(&mut stream, opcode::BINARY, &frame)
+            }
+            Outgoing::Time(time) => {
+                frame.clear();
+                frame.push(2); // Time
+                frame.extend_from_slice(&time.to_le_bytes());
                 write_frame(&mut stream, opcode::BINARY, &frame)
             }
             Outgoing::Pong(payload) => write_frame(&mut stream, opcode::PONG, &payload),
@@ -449,6 +491,7 @@ mod tests {
         let info = text(&mut reader, &mut stream);
         assert_eq!(info["op"], "serverInfo");
         assert_eq!(info["name"], "test");
+        assert_eq!(info["capabilities"], serde_json::json!(["time"]));
         let advertise = text(&mut reader, &mut stream);
         assert_eq!(advertise["op"], "advertise");
         let advertised = advertise["channels"].as_array().unwrap();
@@ -470,7 +513,12 @@ mod tests {
             std::thread::sleep(Duration::from_millis(5));
         }
         channels[0].log(b"not subscribed", 1);
+        server.clock().set(40);
         channels[1].log(b"hello", 42);
+        // The clock first (opcode 2, ns little-endian), then the message it stamps.
+        let mut time = vec![2u8];
+        time.extend_from_slice(&40u64.to_le_bytes());
+        assert_eq!(reader.next(&mut stream).unwrap(), Incoming::Binary(time));
         assert_eq!(data(&mut reader, &mut stream), (7, 42, b"hello".to_vec()));
 
         // A ping is answered.
