@@ -199,3 +199,14 @@ def test_a_malformed_address_is_a_usage_error():
     realtime_alone = subprocess.run([str(BINARY), "run", "--realtime"], capture_output=True,
                                     text=True)
     assert realtime_alone.returncode == 2 and "--live" in realtime_alone.stderr
+
+
+def test_a_bad_scenario_is_refused_before_a_live_view_is_announced(tmp_path):
+    done = subprocess.run(
+        [str(BINARY), "run", "--duration", "-1", "--live", "127.0.0.1:0", "--out", str(tmp_path / "out")],
+        capture_output=True, text=True,
+    )
+    assert done.returncode == 1, done.stderr
+    assert "live view on" not in done.stderr, done.stderr
+    assert done.stderr.count("\n") == 1 and "duration_s" in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()

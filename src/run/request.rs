@@ -285,18 +285,6 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
             "a log file names the log of one controller; with several, logs go to DIR/<controller>.mcap".into(),
         ));
     }
-    // Bound first, so that a port in use stops the request before it writes anything.
-    let live = match &request.live {
-        Some(options) => {
-            let server = LiveServer::start(options, &request.controllers)?;
-            eprintln!(
-                "millsim: live view on {} (Foxglove: Open connection, Foxglove WebSocket)",
-                server.url()
-            );
-            Some(server)
-        }
-        None => None,
-    };
     let scenario = resolve_scenario(request)?;
     let out = request
         .out
@@ -310,6 +298,20 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
     if let Some(plot) = &request.plot {
         check_output_file(plot, "--plot", &out)?;
     }
+    // Bound after the checks of what was asked (a bad scenario is refused without a live
+    // view announced first) and before anything is written, so that a port in use stops
+    // the request with nothing written.
+    let live = match &request.live {
+        Some(options) => {
+            let server = LiveServer::start(options, &request.controllers)?;
+            eprintln!(
+                "millsim: live view on {} (Foxglove: Open connection, Foxglove WebSocket)",
+                server.url()
+            );
+            Some(server)
+        }
+        None => None,
+    };
     let mut prepared = prepare_scenario(scenario, out)?;
     prepared.bridge = request.bridge;
     if request.progress && !prepared.replaced.is_empty() {
