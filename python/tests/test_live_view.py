@@ -163,10 +163,17 @@ def test_compare_serves_one_channel_set_per_controller(tmp_path):
     channels, received = watched.channels, watched.received
     process.wait(timeout=60)
     assert process.returncode == 0, process.stderr.read()
-    assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]}
+    assert set(channels) == {f"/{c}/{t}" for c in ["idpd", "idpd-hc"] for t in ["step", "tf", "scene"]} | {
+        "/step", "/tf", "/scene"}
     # The first controller runs while the client watches, the second after it; both are seen.
     assert len(received.get("/idpd/step", [])) > 10
     assert len(received.get("/idpd-hc/step", [])) > 50
+    # The plain topics carry the controller running now (what the layout of one run shows):
+    # each of its messages is the same as the running controller's own.
+    own = sorted((log, m.SerializeToString()) for c in ["idpd", "idpd-hc"] for log, m, _ in received[f"/{c}/step"])
+    plain = sorted((log, m.SerializeToString()) for log, m, _ in received["/step"])
+    assert plain == own
+    assert len(received["/scene"]) >= 2  # each run sends its scene on them at its start
     # Each run's clock starts again at 0: the clock goes back once, where the second begins.
     backs = [k for k in range(1, len(watched.clock)) if watched.clock[k] < watched.clock[k - 1]]
     assert len(backs) == 1, backs

@@ -6,7 +6,9 @@
 //! [`SCENE_REPEAT_S`] of wall time so that a viewer that connects late draws the robot. A
 //! browser cannot take a message per plant step (10 000 a second in the paper's run): the
 //! MCAP log keeps every step. With several controllers (`compare`) each has its own set,
-//! `/<controller>/step`, `/<controller>/tf`, `/<controller>/scene`. Log times are the
+//! `/<controller>/step`, `/<controller>/tf`, `/<controller>/scene`, and the plain set
+//! carries the controller running now (they run one after the other), so that the layout
+//! made for one run (`models/foxglove_layout.json`) shows `compare` too. Log times are the
 //! simulated time in ns, as in the log, and the server's clock (its `Time` messages) is the
 //! simulated time too, sent before each batch: a Foxglove viewer stamps what it receives
 //! with that clock, so its current time, its plots' receive-time axis and its transform
@@ -76,6 +78,9 @@ pub struct LiveServer {
     options: LiveOptions,
     /// (controller, its channels), in the order of the runs.
     channels: Vec<(String, Channels)>,
+    /// With several controllers: the plain `/step`, `/tf`, `/scene`, which carry the one
+    /// running now.
+    running: Option<Channels>,
 }
 
 /// One controller's topics.
@@ -121,7 +126,11 @@ impl LiveServer {
                 String::new()
             }
         };
+        let several = controllers.len() > 1;
         let mut specs = Vec::new();
+        if several {
+            specs.extend(channel_specs(""));
+        }
         for controller in controllers {
             specs.extend(channel_specs(&prefix(controller)));
         }
@@ -132,22 +141,27 @@ impl LiveServer {
                     options.host, options.port, options.host
                 ))
             })?;
+        let set_of = |set: &[Channel]| Channels {
+            step: set[0].clone(),
+            transforms: set[1].clone(),
+            scene: set[2].clone(),
+        };
+        let mut sets = handles.chunks_exact(3);
+        let running = if several {
+            sets.next().map(set_of)
+        } else {
+            None
+        };
         let channels = controllers
             .iter()
-            .zip(handles.chunks_exact(3))
-            .map(|(controller, set)| {
-                let channels = Channels {
-                    step: set[0].clone(),
-                    transforms: set[1].clone(),
-                    scene: set[2].clone(),
-                };
-                (controller.clone(), channels)
-            })
+            .zip(sets)
+            .map(|(controller, set)| (controller.clone(), set_of(set)))
             .collect();
         Ok(Self {
             server,
             options: options.clone(),
             channels,
+            running,
         })
     }
 
@@ -183,9 +197,9 @@ impl LiveServer {
         let display = Display::new(model.clone());
         Ok(LiveSink {
             clock: self.server.clock(),
-            step: channels.step,
-            transforms: channels.transforms,
-            scene: channels.scene,
+            sets: std::iter::once(channels)
+                .chain(self.running.clone())
+                .collect(),
             scene_message: display.scene(scene, tool_path),
             scene_sent: None,
             display,
@@ -208,9 +222,8 @@ impl LiveServer {
 /// One controller's channels; a [`StepSink`] of the lockstep loop.
 pub struct LiveSink {
     clock: Clock,
-    step: Channel,
-    transforms: Channel,
-    scene: Channel,
+    /// The controller's own channels, and with several controllers the plain set.
+    sets: Vec<Channels>,
     scene_message: schema::fox::SceneUpdate,
     /// Wall time the scene was last sent.
     scene_sent: Option<Instant>,
@@ -224,11 +237,20 @@ pub struct LiveSink {
 }
 
 impl LiveSink {
-    fn send(channel: &Channel, buf: &mut Vec<u8>, message: &impl Message, log_time: u64) {
+    /// Encodes `message` once and sends it on the `topic` of every set.
+    fn send(
+        sets: &[Channels],
+        topic: fn(&Channels) -> &Channel,
+        buf: &mut Vec<u8>,
+        message: &impl Message,
+        log_time: u64,
+    ) {
         buf.clear();
         // Cannot fail: a Vec grows as needed.
         let _ = message.encode(buf);
-        channel.log(buf, log_time);
+        for set in sets {
+            topic(set).log(buf, log_time);
+        }
     }
 }
 
@@ -248,17 +270,24 @@ impl StepSink for LiveSink {
         let log_time = log_time_ns(s.time);
         self.clock.set(log_time);
         fill_step(&mut self.message, s, LogFields::Full);
-        Self::send(&self.step, &mut self.buf, &self.message, log_time);
+        let sets = &self.sets;
+        Self::send(sets, |c| &c.step, &mut self.buf, &self.message, log_time);
         let repeat = Duration::from_secs_f64(SCENE_REPEAT_S);
         if self.scene_sent.is_none_or(|sent| sent.elapsed() >= repeat) {
             stamp(&mut self.scene_message, log_time);
-            Self::send(&self.scene, &mut self.buf, &self.scene_message, log_time);
+            Self::send(
+                sets,
+                |c| &c.scene,
+                &mut self.buf,
+                &self.scene_message,
+                log_time,
+            );
             self.scene_sent = Some(Instant::now());
         }
         let transforms = self
             .display
             .transforms(s.block(Block::Q), &s.tool_desired, log_time);
-        Self::send(&self.transforms, &mut self.buf, transforms, log_time);
+        Self::send(sets, |c| &c.transforms, &mut self.buf, transforms, log_time);
         Ok(())
     }
 }
