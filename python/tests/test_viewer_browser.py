@@ -41,7 +41,6 @@ import struct
 import subprocess
 import sys
 import time
-import urllib.parse
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +50,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from selenium import webdriver
+from selenium.common.exceptions import TimeoutException
 from selenium.webdriver.chrome.service import Service
 
 REPO = Path(__file__).resolve().parents[2]
@@ -281,6 +281,35 @@ def panel_box(driver, panel_id: str) -> tuple[int, int, int, int] | None:
     return tuple(int(round(v * dpr)) for v in box)
 
 
+@dataclass
+class Poll:
+    """One look at the page: the screenshot, its pixels and the two panels' boxes."""
+
+    png: bytes
+    pixels: np.ndarray
+    scene_box: tuple[int, int, int, int] | None
+    plot_box: tuple[int, int, int, int] | None
+
+
+# What chromedriver answered to a screenshot while a page was being replaced (a
+# TimeoutException "from aborted by navigation: Not attached to an active page"): in 3 of 6
+# whole pytest runs on two busy cores, in the polls after `driver.get` of the first and of the
+# third log page. Such a poll counts as not settled and the wait goes on; a page that never
+# settles still fails on the wait's bound.
+PAGE_REPLACED = ("aborted by navigation", "Not attached to an active page")
+
+
+def poll(driver) -> Poll | None:
+    """A screenshot and the panels' boxes, or None while the page is being replaced."""
+    try:
+        png, pixels = capture(driver)
+        return Poll(png, pixels, panel_box(driver, PANEL_3D), panel_box(driver, PANEL_PLOT))
+    except TimeoutException as error:
+        if any(text in str(error) for text in PAGE_REPLACED):
+            return None
+        raise
+
+
 def crop(pixels: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
     x0, y0, x1, y1 = box
     return pixels[max(y0, 0) : y1, max(x0, 0) : x1]
@@ -304,19 +333,22 @@ def open_and_settle(driver, url: str, png_path: Path) -> Shot:
     start = time.monotonic()
     driver.get(url)
     previous = None
+    last = None
     while True:
-        png, pixels = capture(driver)
-        scene_box, plot_box = panel_box(driver, PANEL_3D), panel_box(driver, PANEL_PLOT)
-        if scene_box and plot_box:
-            scene, plot = crop(pixels, scene_box), crop(pixels, plot_box)
+        look = poll(driver)
+        if look is not None:
+            last = look
+        if look is not None and look.scene_box and look.plot_box:
+            scene, plot = crop(look.pixels, look.scene_box), crop(look.pixels, look.plot_box)
             loaded = plot_column_coverage(plot, PLOT_COLOURS) >= MIN_PLOT_COLUMNS
             still = previous is not None and previous.shape == scene.shape and changed_pixels(previous, scene) == 0
             if loaded and still:
-                png_path.write_bytes(png)
+                png_path.write_bytes(look.png)
                 return Shot(png_path, scene, plot, time.monotonic() - start)
             previous = scene
         if time.monotonic() - start > DRAW_TIMEOUT_S:
-            png_path.write_bytes(png)
+            if last is not None:
+                png_path.write_bytes(last.png)
             pytest.fail(f"{url}: the panels were not drawn and still within {DRAW_TIMEOUT_S} s (last screenshot: {png_path})")
         time.sleep(POLL_S)
 
@@ -461,13 +493,6 @@ def test_studio_draws_the_robot_moving_and_the_plots(driver, server, log_dir, sh
     assert not errors, "errors in the browser console:\n" + "\n".join(errors)
 
 
-def live_url(server, port: int) -> str:
-    base = server.base_url
-    params = {"ds": "foxglove-websocket", "ds.url": f"ws://127.0.0.1:{port}",
-              "layoutUrl": f"{base}/models/{LAYOUT.name}"}
-    return f"{base}/index.html?{urllib.parse.urlencode(params)}"
-
-
 def start_live_run(out: Path) -> tuple[subprocess.Popen, int]:
     """A paced `millsim run --live` on a free port: the process and the port it announced."""
     process = subprocess.Popen(
@@ -493,26 +518,28 @@ def test_studio_plays_a_live_run(driver, server, tmp_path, shots_dir):
     try:
         console_errors(driver)
         start = time.monotonic()
-        driver.get(live_url(server, port))
+        base = server.base_url
+        driver.get(serve.live_url(base, f"ws://127.0.0.1:{port}", f"{base}/models/{LAYOUT.name}"))
         # Bounded wait until the robot is drawn and the plot's series cover half its axis.
+        robot, coverage, seen = None, 0.0, None
         while True:
-            png, pixels = capture(driver)
-            scene_box, plot_box = panel_box(driver, PANEL_3D), panel_box(driver, PANEL_PLOT)
-            if scene_box and plot_box:
-                robot = check_robot(crop(pixels, scene_box))
-                coverage = plot_column_coverage(crop(pixels, plot_box), PLOT_COLOURS)
+            look = poll(driver)
+            if look is not None:
+                seen = look
+            if look is not None and look.scene_box and look.plot_box:
+                robot = check_robot(crop(look.pixels, look.scene_box))
+                coverage = plot_column_coverage(crop(look.pixels, look.plot_box), PLOT_COLOURS)
                 if robot.drawn and coverage >= MIN_LIVE_PLOT_COLUMNS:
                     break
-            else:
-                robot, coverage = None, 0.0
             if time.monotonic() - start > DRAW_TIMEOUT_S:
                 path = shots_dir / "studio_live_timeout.png"
-                path.write_bytes(png)
+                if seen is not None:
+                    path.write_bytes(seen.png)
                 pytest.fail(f"live: after {DRAW_TIMEOUT_S} s the 3D panel shows {robot} and the plot's "
                             f"series span {coverage:.0%} of it (< {MIN_LIVE_PLOT_COLUMNS:.0%}; {path})")
             time.sleep(POLL_S)
-        first_png, first = png, crop(pixels, scene_box)
-        (shots_dir / "studio_live_1.png").write_bytes(first_png)
+        first = crop(look.pixels, look.scene_box)
+        (shots_dir / "studio_live_1.png").write_bytes(look.png)
         print(f"  live: robot and plot drawn after {time.monotonic() - start:.1f} s, {robot}, "
               f"plot columns {coverage:.0%}")
         time.sleep(LIVE_MOTION_S)

@@ -7,11 +7,12 @@ first, then the chunks it needs) and refuses a server that does not answer them;
 request (the page fetches the 56 MB bundle, its chunks, its workers and the log in parallel).
 
     python/viewer/serve.py LOG.mcap [--port N]
+    python/viewer/serve.py --live ws://127.0.0.1:8765 [--port N]
 
 serves python/viewer/ at /, <repo>/.viewer/node_modules at /node_modules/, models/ at
 /models/ and the log's directory at /logs/, on 127.0.0.1 only, and prints the URL that opens
-the log with the layout models/foxglove_layout.json (Ctrl-C stops it). The browser test
-uses `start(...)`.
+the log (or the live run of `millsim run --live` at that address) with the layout
+models/foxglove_layout.json (Ctrl-C stops it). The browser test uses `start(...)`.
 """
 
 from __future__ import annotations
@@ -184,19 +185,36 @@ def studio_url(base_url: str, log_url: str, layout_url: str, time_rfc3339: str |
     return f"{base_url}/index.html?{urllib.parse.urlencode(params)}"
 
 
+def live_url(base_url: str, websocket_url: str, layout_url: str) -> str:
+    """The page's URL that connects to a live run (`millsim run --live`) with the layout."""
+    params = {"ds": "foxglove-websocket", "ds.url": websocket_url, "layoutUrl": layout_url}
+    return f"{base_url}/index.html?{urllib.parse.urlencode(params)}"
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("log", type=Path, help="an MCAP log (its directory is served at /logs/)")
+    parser.add_argument("log", type=Path, nargs="?", help="an MCAP log (its directory is served at /logs/)")
+    parser.add_argument("--live", metavar="WS_URL",
+                        help="instead of a log, the address `millsim run --live` printed, e.g. ws://127.0.0.1:8765")
     parser.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free one)")
     args = parser.parse_args()
     if not NODE_MODULES.is_dir():
         parser.error(f"{NODE_MODULES} missing: run python/setup.sh --test")
-    if not args.log.is_file():
+    if (args.log is None) == (args.live is None):
+        parser.error("give a log, or --live WS_URL: one of the two")
+    if args.live is not None and not re.match(r"wss?://[^/]+", args.live):
+        parser.error(f"--live {args.live}: expected a WebSocket address such as ws://127.0.0.1:8765")
+    if args.log is not None and not args.log.is_file():
         parser.error(f"{args.log}: no such file")
-    server = start(args.log.resolve().parent, args.port)
+    log_dir = args.log.resolve().parent if args.log is not None else VIEWER_DIR
+    server = start(log_dir, args.port)
     base = server.base_url
-    log_url = f"{base}/logs/{urllib.parse.quote(args.log.name)}"
-    print(studio_url(base, log_url, f"{base}/models/foxglove_layout.json"), flush=True)
+    layout = f"{base}/models/foxglove_layout.json"
+    if args.live is not None:
+        print(live_url(base, args.live, layout), flush=True)
+    else:
+        log_url = f"{base}/logs/{urllib.parse.quote(args.log.name)}"
+        print(studio_url(base, log_url, layout), flush=True)
     try:
         threading.Event().wait()
     except KeyboardInterrupt:
