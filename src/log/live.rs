@@ -12,9 +12,9 @@
 //! simulated time in ns, as in the log, and the server's clock (its `Time` messages) is the
 //! simulated time too, sent before each batch: a Foxglove viewer stamps what it receives
 //! with that clock, so its current time, its plots' receive-time axis and its transform
-//! lookups follow the run. (Declaring the clock and sending none left Foxglove at time 0.) `--realtime` paces the loop so that simulated time
-//! does not run ahead of the wall clock (a run that steps slower than real time is not
-//! slowed further).
+//! lookups follow the run. (Declaring the clock and sending none left Foxglove at time 0.)
+//! `--realtime` paces the loop so that simulated time does not run ahead of the wall clock
+//! (a run that steps slower than real time is not slowed further).
 //!
 //! The server lives from before the first run to after the last; stopping it waits for
 //! its connections to close, so no port stays open after the command.
