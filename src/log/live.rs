@@ -71,6 +71,23 @@ impl LiveOptions {
     }
 }
 
+/// A refusal to bind, with the fix its cause calls for.
+fn bind_error(options: &LiveOptions, error: &std::io::Error) -> crate::Error {
+    let (host, port) = (&options.host, options.port);
+    let fix = match error.kind() {
+        std::io::ErrorKind::AddrInUse | std::io::ErrorKind::PermissionDenied => {
+            format!("give another port (--live {host}:0 picks a free one)")
+        }
+        // No such host, or an address that is not this machine's.
+        _ => format!(
+            "give an address of this machine (--live 127.0.0.1:{port}, or 0.0.0.0:{port} for every interface)"
+        ),
+    };
+    crate::Error::Input(format!(
+        "--live {host}:{port}: cannot serve there: {error}; {fix}"
+    ))
+}
+
 /// The running server and every controller's channels, advertised from the start so that
 /// a viewer can subscribe to all of them at once.
 pub struct LiveServer {
@@ -135,12 +152,8 @@ impl LiveServer {
             specs.extend(channel_specs(&prefix(controller)));
         }
         let (server, handles) =
-            FoxgloveServer::start(&options.host, options.port, "millsim", &specs).map_err(|e| {
-                crate::Error::Input(format!(
-                    "--live {}:{}: cannot serve there: {e}; give another port (--live {}:0 picks a free one)",
-                    options.host, options.port, options.host
-                ))
-            })?;
+            FoxgloveServer::start(&options.host, options.port, "millsim", &specs)
+                .map_err(|e| bind_error(options, &e))?;
         let set_of = |set: &[Channel]| Channels {
             step: set[0].clone(),
             transforms: set[1].clone(),
@@ -295,6 +308,36 @@ impl StepSink for LiveSink {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refused_address_names_the_fix_its_cause_calls_for() {
+        let busy = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();
+        let port = busy.local_addr().unwrap().port();
+        let in_use = LiveServer::start(
+            &LiveOptions::parse(&format!("127.0.0.1:{port}"), false).unwrap(),
+            &["idpd".into()],
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(in_use.contains("Address already in use"), "{in_use}");
+        assert!(
+            in_use.ends_with("give another port (--live 127.0.0.1:0 picks a free one)"),
+            "{in_use}"
+        );
+        // 192.0.2.1 (TEST-NET-1, RFC 5737) is no machine's own address.
+        let elsewhere = LiveServer::start(
+            &LiveOptions::parse("192.0.2.1:0", false).unwrap(),
+            &["idpd".into()],
+        )
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(
+            elsewhere.ends_with("give an address of this machine (--live 127.0.0.1:0, or 0.0.0.0:0 for every interface)"),
+            "{elsewhere}"
+        );
+    }
 
     #[test]
     fn an_address_is_host_and_port_and_a_bad_one_says_what_it_expects() {
