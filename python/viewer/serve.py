@@ -164,16 +164,15 @@ class ViewerServer:
         self.httpd.server_close()
 
 
-def default_mounts(log_dir: Path) -> dict[str, Path]:
-    return {
-        "/": VIEWER_DIR,
-        "/node_modules/": NODE_MODULES,
-        "/models/": REPO / "models",
-        "/logs/": Path(log_dir),
-    }
+def default_mounts(log_dir: Path | None) -> dict[str, Path]:
+    """The page, the app, the layouts and (unless None: a live run) the log's directory."""
+    mounts = {"/": VIEWER_DIR, "/node_modules/": NODE_MODULES, "/models/": REPO / "models"}
+    if log_dir is not None:
+        mounts["/logs/"] = Path(log_dir)
+    return mounts
 
 
-def start(log_dir: Path, port: int = 0) -> ViewerServer:
+def start(log_dir: Path | None, port: int = 0) -> ViewerServer:
     return ViewerServer(default_mounts(log_dir), port, cacheable=("/node_modules/",))
 
 
@@ -206,8 +205,7 @@ def main():
         parser.error(f"--live {args.live}: expected a WebSocket address such as ws://127.0.0.1:8765")
     if args.log is not None and not args.log.is_file():
         parser.error(f"{args.log}: no such file")
-    log_dir = args.log.resolve().parent if args.log is not None else VIEWER_DIR
-    server = start(log_dir, args.port)
+    server = start(args.log.resolve().parent if args.log is not None else None, args.port)
     base = server.base_url
     layout = f"{base}/models/foxglove_layout.json"
     if args.live is not None:
