@@ -17,6 +17,7 @@ a running cluster's workers have the environment of its `ray start`).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import socket
@@ -44,6 +45,30 @@ def free_port() -> int:
 def listening(port: int) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+# How `millsim ... --live` announces its address on stderr, before the run starts.
+LIVE_ANNOUNCED = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
+
+
+def start_live(binary: Path, *args: str, announce_timeout_s: float = 60.0) -> tuple[subprocess.Popen, int]:
+    """`BINARY ARGS --live 127.0.0.1:0 --realtime`, a paced live run on a free port: the process
+    and the port it announced."""
+    process = subprocess.Popen(
+        [str(binary), *args, "--live", "127.0.0.1:0", "--realtime"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    assert process.stderr is not None
+    deadline = time.monotonic() + announce_timeout_s
+    while time.monotonic() < deadline:
+        line = process.stderr.readline()
+        found = LIVE_ANNOUNCED.search(line)
+        if found:
+            return process, int(found.group(1))
+        if not line and process.poll() is not None:
+            break
+    process.kill()
+    pytest.fail(f"millsim announced no live view: {process.stderr.read()}")
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,6 @@ from __future__ import annotations
 import base64
 import json
 import os
-import re
 import socket
 import struct
 import subprocess
@@ -25,34 +24,18 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from conftest import listening
+from conftest import listening, start_live
 
 REPO = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 BINARY = TARGET / "release" / "millsim"
 SUBPROTOCOL = "foxglove.sdk.v1"
-# The server announces its address on stderr before the run starts.
-ANNOUNCED = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
 # The longest a client watches a run (they end within a few seconds).
 WATCH_LIMIT_S = 30.0
 
 
 def start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, int]:
-    process = subprocess.Popen(
-        [str(BINARY), *args, "--live", "127.0.0.1:0", "--realtime", "--out", str(tmp_path / "out")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
-    deadline = time.monotonic() + 30
-    assert process.stderr is not None
-    while time.monotonic() < deadline:
-        line = process.stderr.readline()
-        found = ANNOUNCED.search(line)
-        if found:
-            return process, int(found.group(1))
-        if not line and process.poll() is not None:
-            break
-    process.kill()
-    pytest.fail(f"millsim announced no live view: {process.stderr.read()}")
+    return start_live(BINARY, *args, "--out", str(tmp_path / "out"), announce_timeout_s=30)
 
 
 def decoder(channel: dict):

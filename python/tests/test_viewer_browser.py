@@ -36,7 +36,6 @@ from __future__ import annotations
 import base64
 import json
 import os
-import re
 import struct
 import subprocess
 import sys
@@ -58,6 +57,7 @@ TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 BINARY = TARGET / "release" / "millsim"
 sys.path.insert(0, str(REPO / "python" / "viewer"))
 import serve  # noqa: E402  (python/viewer/serve.py, not a package)
+from conftest import start_live  # noqa: E402
 
 # One worker runs this module (pytest-xdist): its fixtures (the logs, the server, the browser)
 # are made once, and two Chromiums loading Studio at once on two cores took 87 s and 73 s
@@ -493,28 +493,9 @@ def test_studio_draws_the_robot_moving_and_the_plots(driver, server, log_dir, sh
     assert not errors, "errors in the browser console:\n" + "\n".join(errors)
 
 
-def start_live_run(out: Path) -> tuple[subprocess.Popen, int]:
-    """A paced `millsim run --live` on a free port: the process and the port it announced."""
-    process = subprocess.Popen(
-        [str(BINARY), "run", "--controller", "idpd-hc", "--duration", str(LIVE_DURATION_S), "--no-log",
-         "--live", "127.0.0.1:0", "--realtime", "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )
-    assert process.stderr is not None
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        line = process.stderr.readline()
-        found = re.search(r"live view on ws://127\.0\.0\.1:(\d+)", line)
-        if found:
-            return process, int(found.group(1))
-        if not line and process.poll() is not None:
-            break
-    process.kill()
-    pytest.fail(f"millsim announced no live view: {process.stderr.read()}")
-
-
 def test_studio_plays_a_live_run(driver, server, tmp_path, shots_dir):
-    process, port = start_live_run(tmp_path / "live")
+    process, port = start_live(BINARY, "run", "--controller", "idpd-hc", "--duration", str(LIVE_DURATION_S),
+                               "--no-log", "--out", str(tmp_path / "live"))
     try:
         console_errors(driver)
         start = time.monotonic()
