@@ -7,6 +7,12 @@
 # the table shows medians.
 #
 #   python/bench_process.sh [ROUNDS]   (default 5)
+#   python/bench_process.sh --instructions
+#
+# --instructions counts instructions instead of CPU time (valgrind's callgrind, every thread,
+# the difference of a 0.4 s and a 0.2 s run): the same cases without the machine's noise, one
+# run each. Instructions are not time (the two codes need not retire as many per cycle), so
+# this says where the work is, the timed rounds what it costs.
 #
 # Cases: `millsim run --controller idpd-hc` with the default log (the writer thread's CPU
 # counts), and with --no-log; the bare loop runs the emitted MJCF at the path's start pose,
@@ -15,7 +21,17 @@
 # the default log at most 2x.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+instructions=false
+if [ "${1:-}" = "--instructions" ]; then
+    instructions=true
+    command -v valgrind >/dev/null ||
+        { echo "bench_process: --instructions needs valgrind (apt-get install valgrind)" >&2; exit 1; }
+    shift
+fi
 rounds="${1:-5}"
+case "$rounds" in
+    '' | *[!0-9]* | 0) echo "bench_process: ROUNDS must be a whole number above 0, not '$rounds'" >&2; exit 2 ;;
+esac
 bin=target/release/millsim
 python=.venv/bin/python
 [ -x "$bin" ] || cargo build --release
@@ -52,6 +68,37 @@ else
             { cat "$dir/stderr" >&2; exit 1; }
         awk '{print $1 + $2}' "$dir/time"
     }
+fi
+if $instructions; then
+    # Instructions of the whole process, all threads (callgrind runs them one at a time).
+    count() {
+        valgrind --tool=callgrind --callgrind-out-file=/dev/null "$@" >/dev/null 2>"$dir/stderr" ||
+            { cat "$dir/stderr" >&2; exit 1; }
+        awk '/Collected :/ {print $NF}' "$dir/stderr"
+    }
+    echo "instructions per plant step, all threads, (0.4 s run - 0.2 s run) / 2 000 steps (callgrind):"
+    printf '%-34s %10s %10s %8s\n' case instr/step x_bare target
+    declare -A per_step
+    for case in bare nolog log; do
+        for seconds in 0.2 0.4; do
+            steps=$(awk -v s="$seconds" 'BEGIN {printf "%d", s * 10000 + 0.5}')
+            case "$case" in
+                bare) n=$(count "$dir/bare_step" "$mjcf" "$dt" "$steps" $q0) ;;
+                nolog) n=$(count "$bin" run --controller idpd-hc --no-log \
+                    --set timing.duration_s=$seconds --out "$dir/nolog") ;;
+                log) n=$(count "$bin" run --controller idpd-hc --set timing.duration_s=$seconds \
+                    --out "$dir/log") ;;
+            esac
+            per_step[$case,$seconds]=$n
+        done
+        per_step[$case]=$(( (per_step[$case,0.4] - per_step[$case,0.2]) / 2000 ))
+    done
+    printf '%-34s %10d %10s %8s\n' "bare C mj_step" "${per_step[bare]}" 1 -
+    printf '%-34s %10d %10.2f %8s\n' "millsim run --no-log (idpd-hc)" "${per_step[nolog]}" \
+        "$(awk -v a="${per_step[nolog]}" -v b="${per_step[bare]}" 'BEGIN {print a / b}')" 1.4
+    printf '%-34s %10d %10.2f %8s\n' "millsim run, default log" "${per_step[log]}" \
+        "$(awk -v a="${per_step[log]}" -v b="${per_step[bare]}" 'BEGIN {print a / b}')" 2
+    exit 0
 fi
 rows="$dir/rows"
 : >"$rows"
