@@ -433,3 +433,238 @@ fn a_job_replaces_the_previous_jobs_files_and_keeps_the_users() {
     );
     assert!(left.contains(&"metrics.json".to_string()));
 }
+
+/// A path that is not a regular file (a FIFO, a symbolic link, a device) is never replaced
+/// by an output: every write ends in a rename over the name, which would turn `/dev/null`
+/// into a plain file. Refused before anything runs, for the log and for single-file outputs.
+#[test]
+fn outputs_never_replace_a_fifo_a_link_or_a_device() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = scratch("output", "special");
+    let fifo = dir.join("pipe.mcap");
+    let c_path = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path; mkfifo has no other precondition.
+    assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o644) }, 0);
+    let target = dir.join("real.csv");
+    std::fs::write(&target, "the user's").unwrap();
+    let link = dir.join("link.csv");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    // A character device of our own (as /dev/null, 1:3) where the test may make one (root).
+    let device = dir.join("null");
+    let c_device = std::ffi::CString::new(device.to_str().unwrap()).unwrap();
+    // SAFETY: as above; mknod fails harmlessly without the privilege.
+    let have_device = unsafe {
+        libc::mknod(
+            c_device.as_ptr(),
+            libc::S_IFCHR | 0o666,
+            libc::makedev(1, 3),
+        )
+    } == 0;
+    let out = dir.join("out");
+    let mut cases: Vec<(Vec<String>, &Path, &str)> = vec![
+        (
+            [
+                "run",
+                "--duration",
+                "0.2",
+                "--out",
+                out.to_str().unwrap(),
+                "--log",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .chain([fifo.display().to_string()])
+            .collect(),
+            &fifo,
+            "it is a FIFO",
+        ),
+        (
+            vec!["forces".into(), "--csv".into(), link.display().to_string()],
+            &link,
+            "it is a symbolic link to",
+        ),
+    ];
+    if have_device {
+        cases.push((
+            vec!["path".into(), "--csv".into(), device.display().to_string()],
+            &device,
+            "it is a character device",
+        ));
+    }
+    for (args, path, expected) in &cases {
+        let run = millsim(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{args:?}: {said}");
+        assert!(said.contains(expected), "{args:?}: {said}");
+        assert!(
+            said.contains("regular file") || said.contains("points to"),
+            "{said}"
+        );
+        assert!(!said.contains("wrote"), "{args:?}: {said}");
+        let kind = path.symlink_metadata().unwrap().file_type();
+        assert!(
+            !kind.is_file(),
+            "{}: replaced by a plain file",
+            path.display()
+        );
+    }
+    assert!(fifo.symlink_metadata().unwrap().file_type().is_fifo());
+    assert!(link.symlink_metadata().unwrap().file_type().is_symlink());
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "the user's");
+    if have_device {
+        assert!(device
+            .symlink_metadata()
+            .unwrap()
+            .file_type()
+            .is_char_device());
+    }
+    assert!(!out.join("metrics.json").exists(), "the run ran");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `--log` or `--plot` naming a file the job writes for something else is refused before
+/// the run: the later write would replace the earlier (a log renamed over by metrics.json).
+#[test]
+fn a_log_or_plot_on_another_output_of_the_job_is_refused() {
+    let dir = scratch("output", "collide");
+    let out = dir.join("out");
+    std::fs::create_dir(&out).unwrap();
+    let o = out.to_str().unwrap();
+    let in_out = |name: &str| out.join(name).display().to_string();
+    let cases: [(Vec<String>, &str); 4] = [
+        (
+            vec!["run".into(), "--log".into(), in_out("metrics.json")],
+            "--log",
+        ),
+        // The same file spelled through `..`.
+        (
+            vec![
+                "run".into(),
+                "--log".into(),
+                format!("{o}/../out/metrics.json"),
+            ],
+            "--log",
+        ),
+        (
+            vec!["compare".into(), "--plot".into(), in_out("idpd.mcap")],
+            "--plot",
+        ),
+        (
+            vec![
+                "run".into(),
+                "--log".into(),
+                in_out("table1_milling_robot.xml"),
+            ],
+            "--log",
+        ),
+    ];
+    for (head, flag) in cases {
+        let args: Vec<String> = head
+            .into_iter()
+            .chain(["--duration", "0.2", "--out", o].map(String::from))
+            .collect();
+        let run = millsim(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: {said}");
+        assert!(
+            said.contains(&format!("give {flag} another file name")),
+            "{args:?}: {said}"
+        );
+        assert!(said.contains("this job"), "{said}");
+        assert!(!said.contains("wrote"), "{args:?}: {said}");
+        assert!(!out.join("metrics.json").exists(), "{args:?}: the run ran");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A scenario's or a sweep's name is the default output directory `logs/<name>`: a name
+/// that would leave `logs/` (absolute, `..`, a path) or be `logs/` itself is refused.
+#[test]
+fn a_name_that_leaves_the_logs_directory_is_refused() {
+    let dir = scratch("output", "names");
+    let escape = dir.join("escaped");
+    for name in [escape.display().to_string(), "../../x".into(), "".into()] {
+        let setting = format!("scenario.name={}", toml_string(&name));
+        let run = millsim(&["run", "--duration", "0.2", "--set", &setting]);
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{name:?}: {said}");
+        assert!(said.contains("`scenario.name`"), "{said}");
+        assert!(said.contains("logs/<name>"), "{said}");
+    }
+    let spec = dir.join("sweep.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "[sweep]\nname = {}\n[grid]\n\"timing.duration_s\" = [0.2]\n",
+            toml_string(&format!("../../../../{}", escape.display()))
+        ),
+    )
+    .unwrap();
+    let run = millsim(&["sweep", spec.to_str().unwrap()]);
+    let said = text(&run);
+    assert_eq!(run.status.code(), Some(1), "{said}");
+    assert!(said.contains("`sweep.name`"), "{said}");
+    assert!(!escape.exists(), "written outside logs/");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn toml_string(text: &str) -> String {
+    toml::Value::String(text.into()).to_string()
+}
+
+/// Commands whose outputs are single files (`forces --csv`, `path --csv`, `diff --json`,
+/// `lobes --json`, `crosscheck --json`) take their directory's lock as `run` does: a
+/// directory another millsim holds is refused naming it, and nothing is written there.
+#[test]
+fn single_file_outputs_respect_a_directory_in_use() {
+    let dir = scratch("output", "single-files");
+    let held = millsim::output::DirLock::acquire(&dir, "--out").unwrap();
+    let file = |name: &str| dir.join(name).display().to_string();
+    let commands: [Vec<String>; 4] = [
+        vec!["forces".into(), "--csv".into(), file("forces.csv")],
+        vec!["path".into(), "--csv".into(), file("path.csv")],
+        vec![
+            "lobes".into(),
+            "--mode".into(),
+            "feed:922:0.011:1.340e6".into(),
+            "--teeth".into(),
+            "2".into(),
+            "--kt".into(),
+            "6e8".into(),
+            "--kn".into(),
+            "2e8".into(),
+            "--radial-immersion".into(),
+            "0.05".into(),
+            "--rpm-range".into(),
+            "5000:6000:500".into(),
+            "--method".into(),
+            "zoa".into(),
+            "--json".into(),
+            file("lobes.json"),
+        ],
+        vec![
+            "crosscheck".into(),
+            "--json".into(),
+            file("crosscheck.json"),
+        ],
+    ];
+    for args in &commands {
+        let run = millsim(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{args:?}: {said}");
+        assert!(
+            said.contains("is in use by millsim PID"),
+            "{args:?}: {said}"
+        );
+        assert!(!said.contains("wrote"), "{args:?}: {said}");
+    }
+    drop(held);
+    assert_eq!(
+        names(&dir),
+        Vec::<String>::new(),
+        "written into a held directory"
+    );
+    let run = millsim(&["forces", "--csv", &file("forces.csv")]);
+    assert!(run.status.success(), "{}", text(&run));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

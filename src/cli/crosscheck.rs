@@ -84,6 +84,12 @@ pub fn run(args: Args) -> Result<(), Error> {
             args.tolerance
         )));
     }
+    // Held until the reports are written: no other millsim writes there meanwhile.
+    let _outputs = crate::output::OutputDirs::for_files(&[
+        (args.json.as_deref(), "--json"),
+        (args.junit.as_deref(), "--junit"),
+        (args.plot.as_deref(), "--plot"),
+    ])?;
     if args.trajectory {
         let scratch = ScratchDir::new()?;
         return super::twin::run(super::twin::TwinArgs {

@@ -44,6 +44,7 @@ pub fn run(args: Args) -> Result<(), Error> {
         )));
     }
     let selected = select_fields(&args.fields).map_err(Error::Usage)?;
+    let _outputs = crate::output::OutputDirs::for_files(&[(args.json.as_deref(), "--json")])?;
     let diff = diff_logs(&args.a, &args.b, &selected, args.tolerance)?;
     print_diff(&diff);
     if let Some(out) = &args.json {

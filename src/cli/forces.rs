@@ -98,6 +98,11 @@ pub fn run(args: Args) -> Result<(), Error> {
     if let Some(plot) = &args.plot {
         PlotFormat::from_path(plot).map_err(report_error)?;
     }
+    // Held until the files are written: no other millsim writes there meanwhile.
+    let _outputs = crate::output::OutputDirs::for_files(&[
+        (args.csv.as_deref(), "--csv"),
+        (args.plot.as_deref(), "--plot"),
+    ])?;
     let process = load_process(&args.model)?;
     let cases = select_cases(&process, args.case)?;
     let cutter = Cutter::from_process(&process)?;

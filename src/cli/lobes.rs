@@ -294,6 +294,11 @@ pub fn run(args: Args) -> Result<(), Error> {
     if let Some(path) = &args.plot {
         PlotFormat::from_path(path).map_err(super::path::report_error)?;
     }
+    // Held until the files are written: no other millsim writes there meanwhile.
+    let _outputs = crate::output::OutputDirs::for_files(&[
+        (args.json.as_deref(), "--json"),
+        (args.plot.as_deref(), "--plot"),
+    ])?;
     let search = LobeSearch {
         max_depth_m: args.max_depth_mm.map(|d| d * 1e-3),
         scan_steps: args.scan_steps as usize,

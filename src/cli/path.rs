@@ -77,6 +77,10 @@ pub fn run(args: Args) -> Result<(), Error> {
     if let Some(plot) = &args.plot {
         PlotFormat::from_path(plot).map_err(report_error)?;
     }
+    let _outputs = crate::output::OutputDirs::for_files(&[
+        (args.csv.as_deref(), "--csv"),
+        (args.plot.as_deref(), "--plot"),
+    ])?;
     let file_label = args.model.display().to_string();
     let file = robot_file::load(&args.model)?;
     let spec = PathSpec::from_file(&file, &file_label)?;

@@ -143,6 +143,13 @@ pub fn run(args: Args) -> Result<(), Error> {
             );
         }
     }
+    // The table's directory and the markdown file, held until they are written (each
+    // condition's own directory is claimed by its run).
+    let mut outputs = crate::output::OutputDirs::default();
+    outputs.claim(&out, "--out")?;
+    if let Some(markdown) = &args.markdown {
+        outputs.claim_parent_of(markdown, "--markdown")?;
+    }
     let mut conditions = Vec::new();
     for file in &files {
         let mut scenario = Scenario::load(file)?;

@@ -373,6 +373,8 @@ fn summaryless_end() -> Vec<u8> {
 impl Encoder {
     fn create(settings: LogSettings) -> Result<Self, LogError> {
         let final_path = settings.path;
+        // A device, a FIFO or a link under the final name is never removed nor replaced.
+        output::check_replaceable(&final_path)?;
         // Never the final name while writing: see the module docs.
         let path = output::incomplete_path(&final_path);
         let mcap_error = |context| {

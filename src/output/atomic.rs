@@ -33,9 +33,57 @@ fn with_suffix(path: &Path, what: &str) -> PathBuf {
     path.with_file_name(format!("{name}.{what}-{}", std::process::id()))
 }
 
+/// Why `path` must not be replaced by a file, when something other than a regular file is
+/// there: a write ends in a rename over the name, which would replace a device (`/dev/null`),
+/// a FIFO or a socket by a plain file, and a symbolic link by a copy (its target untouched).
+pub fn replace_refusal(path: &Path) -> Option<String> {
+    use std::os::unix::fs::FileTypeExt;
+    let kind = path.symlink_metadata().ok()?.file_type();
+    let what = if kind.is_file() || kind.is_dir() {
+        // A directory is refused by `check_file_path`, which knows the flag's example.
+        return None;
+    } else if kind.is_symlink() {
+        let target = std::fs::read_link(path)
+            .map(|t| format!(" to {}", t.display()))
+            .unwrap_or_default();
+        return Some(format!(
+            "it is a symbolic link{target}, which the write would replace by a plain file; \
+             give the file it points to, or another name"
+        ));
+    } else if kind.is_char_device() {
+        "a character device"
+    } else if kind.is_block_device() {
+        "a block device"
+    } else if kind.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if kind.is_socket() {
+        "a socket"
+    } else {
+        "not a regular file"
+    };
+    Some(format!(
+        "it is {what}, which the write would replace by a plain file (outputs are written \
+         whole and renamed into place); give the path of a regular file, or a new name"
+    ))
+}
+
+/// [`replace_refusal`] as an error, for a write whose option is not known here.
+pub fn check_replaceable(path: &Path) -> Result<(), OutputError> {
+    match replace_refusal(path) {
+        Some(reason) => Err(OutputError::NotAFile {
+            path: path.to_path_buf(),
+            flag: "output",
+            reason,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Writes `bytes` to `path` whole: through [`temp_path`], flushed, renamed. On failure the
-/// temporary is removed and a previous `path` is left as it was.
+/// temporary is removed and a previous `path` is left as it was. A `path` that is not a
+/// regular file ([`replace_refusal`]) is refused before anything is written.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    check_replaceable(path)?;
     let temp = temp_path(path);
     let error = |context: &'static str| {
         let (path, temp) = (path.to_path_buf(), temp.clone());
@@ -76,6 +124,8 @@ pub fn publish(file: &File, temp: &Path, path: &Path) -> Result<(), OutputError>
             source,
         }
     };
+    // Checked again at the rename: the name may have become something else meanwhile.
+    check_replaceable(path)?;
     file.sync_all()
         .map_err(error("cannot flush the temporary file to the disk"))?;
     std::fs::rename(temp, path).map_err(error("cannot rename the temporary file"))?;
@@ -150,6 +200,42 @@ mod tests {
         assert!(message.contains("metrics.json.tmp-"), "{message}");
         assert!(message.contains("is unchanged"), "{message}");
         assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn devices_fifos_and_links_are_never_replaced() {
+        let dir = scratch("special");
+        let fifo = dir.join("pipe");
+        let c_path = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path; mkfifo has no other precondition.
+        assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o644) }, 0);
+        let target = dir.join("real.csv");
+        std::fs::write(&target, b"kept").unwrap();
+        let link = dir.join("link.csv");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        for (path, what) in [
+            (Path::new("/dev/null"), "a character device"),
+            (fifo.as_path(), "a FIFO"),
+            (link.as_path(), "a symbolic link to"),
+        ] {
+            let message = write_file(path, b"new").unwrap_err().to_string();
+            assert!(message.contains(what), "{message}");
+            assert!(message.contains("regular file") || message.contains("points to"));
+        }
+        use std::os::unix::fs::FileTypeExt;
+        assert!(fifo.symlink_metadata().unwrap().file_type().is_fifo());
+        assert!(link.symlink_metadata().unwrap().file_type().is_symlink());
+        assert!(Path::new("/dev/null")
+            .metadata()
+            .unwrap()
+            .file_type()
+            .is_char_device());
+        assert_eq!(std::fs::read(&target).unwrap(), b"kept");
+        // The file a link points to is an ordinary target.
+        write_file(&target, b"new").unwrap();
+        assert_eq!(std::fs::read(&link).unwrap(), b"new");
+        assert_eq!(names(&dir), ["link.csv", "pipe", "real.csv"]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

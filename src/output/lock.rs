@@ -153,8 +153,9 @@ impl Drop for DirLock {
     }
 }
 
-/// Refuses a `flag` path that cannot become a file: an existing directory, a name ending in
-/// `/` (or `.`, `..`), or a file in a directory that does not exist.
+/// Refuses a `flag` path that cannot become a file: an existing directory, something that is
+/// not a regular file (a device, a FIFO, a symbolic link: a write would replace it), a name
+/// ending in `/` (or `.`, `..`), or a file in a directory that does not exist.
 pub fn check_file_path(file: &Path, flag: &'static str) -> Result<(), OutputError> {
     let refuse = |reason: String| OutputError::NotAFile {
         path: file.to_path_buf(),
@@ -175,6 +176,9 @@ pub fn check_file_path(file: &Path, flag: &'static str) -> Result<(), OutputErro
             "it is a directory; give a file name in it, e.g. {}/{example}",
             file.display()
         )));
+    }
+    if let Some(reason) = super::atomic::replace_refusal(file) {
+        return Err(refuse(reason));
     }
     if text.ends_with('/') || file.file_name().is_none() {
         return Err(refuse("it names no file (it ends in a directory)".into()));
@@ -285,6 +289,19 @@ impl OutputDirs {
             Some(dir) if !dir.as_os_str().is_empty() => self.claim(dir, flag),
             _ => self.claim(Path::new("."), flag),
         }
+    }
+
+    /// Claims the directory of every file given (`(path, flag)`, `None` for an option not
+    /// given), each checked as [`OutputDirs::claim_parent_of`] does: for a command whose
+    /// outputs are single files (`forces --csv`, `diff --json`, ...), before it computes.
+    pub fn for_files(files: &[(Option<&Path>, &'static str)]) -> Result<Self, OutputError> {
+        let mut outputs = Self::default();
+        for (file, flag) in files {
+            if let Some(file) = file {
+                outputs.claim_parent_of(file, flag)?;
+            }
+        }
+        Ok(outputs)
     }
 
     /// The directories held, canonical.

@@ -23,7 +23,7 @@ pub mod atomic;
 pub mod job;
 pub mod lock;
 
-pub use atomic::{incomplete_path, publish, temp_path, write_file};
+pub use atomic::{check_replaceable, incomplete_path, publish, temp_path, write_file};
 pub use lock::{check_file_path, DirLock, OutputDirs, LOCK_FILE};
 
 use std::path::PathBuf;
@@ -75,6 +75,23 @@ pub enum OutputError {
     },
 }
 
+/// Why `name` cannot be the name of a default output directory `logs/<name>` (a scenario's or
+/// a sweep's name), or `None`: the name must stay one directory inside `logs/`.
+pub fn directory_name_refusal(name: &str) -> Option<&'static str> {
+    if name.is_empty() || name.trim().is_empty() {
+        Some("must not be empty: it names the default output directory logs/<name>")
+    } else if name.contains('/') || name.contains('\\') || name.contains('\0') {
+        Some(
+            "must be one directory name (no '/', '\\' or NUL): it names the default output \
+             directory logs/<name>; give --out DIR to write elsewhere",
+        )
+    } else if name == "." || name == ".." {
+        Some("must not be '.' or '..': it names the default output directory logs/<name>")
+    } else {
+        None
+    }
+}
+
 /// Makes a write over the process's file size limit (`ulimit -f`) an error instead of death.
 ///
 /// Past the limit the kernel sends SIGXFSZ, whose default action kills the process before it
@@ -95,5 +112,30 @@ pub fn default_broken_pipe_signal() {
     // SAFETY: restores the default disposition; no handler code, no precondition.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::directory_name_refusal;
+
+    #[test]
+    fn a_default_output_name_stays_one_directory_in_logs() {
+        for good in ["paper", "robustness study", "sweep-1.v2", "ünï"] {
+            assert_eq!(directory_name_refusal(good), None, "{good}");
+        }
+        for bad in [
+            "",
+            " ",
+            "/tmp/x",
+            "../../tmp",
+            "a/b",
+            "..",
+            ".",
+            "a\\b",
+            "a\0b",
+        ] {
+            assert!(directory_name_refusal(bad).is_some(), "{bad:?}");
+        }
     }
 }

@@ -298,6 +298,7 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
     if let Some(plot) = &request.plot {
         check_output_file(plot, "--plot", &out)?;
     }
+    check_no_collision(request, &out, &[])?;
     // Bound after the checks of what was asked (a bad scenario is refused without a live
     // view announced first) and before anything is written, so that a port in use stops
     // the request with nothing written.
@@ -336,6 +337,13 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
             top_face_center_mm: vec![c.x, c.y, c.z],
         });
     }
+    // The emitted models' names are known now.
+    let models = [&prepared.mjcf, &prepared.urdf, &prepared.plant_mjcf];
+    check_no_collision(
+        request,
+        &prepared.out,
+        &models.map(|p| (p.as_path(), "model")),
+    )?;
     // Claimed before the runs, so that a conflict stops the request before minutes of work.
     if let Logs::File(log) = &request.logs {
         prepared.outputs.claim_parent_of(log, "--log")?;
@@ -412,6 +420,77 @@ fn check_output_file(file: &Path, flag: &'static str, out: &Path) -> Result<(), 
             .is_some_and(|parent| absolute(parent) == absolute(out));
     if !in_new_out {
         crate::output::check_file_path(file, flag)?;
+    }
+    Ok(())
+}
+
+/// Refuses a `--log` or `--plot` naming a file this job writes for something else
+/// (`metrics.json`, a vibration plot, one of `models`, each other): the later write would
+/// replace the earlier and one output would be lost. Paths compare by their directory's
+/// canonical form and their name.
+fn check_no_collision(
+    request: &RunRequest,
+    out: &Path,
+    models: &[(&Path, &'static str)],
+) -> Result<(), Error> {
+    let resolved = |path: &Path| -> PathBuf {
+        let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        match (absolute.parent(), absolute.file_name()) {
+            (Some(dir), Some(name)) => dir
+                .canonicalize()
+                .map_or(absolute.clone(), |d| d.join(name)),
+            _ => absolute,
+        }
+    };
+    let mut taken: Vec<(PathBuf, String)> = vec![(
+        out.join("metrics.json"),
+        "where this job writes its metrics.json".to_string(),
+    )];
+    for name in &request.controllers {
+        let stem = ControllerSpec::parse(name).map_or_else(|_| name.clone(), |s| s.file_stem());
+        taken.push((
+            out.join(format!("vibration_{stem}.png")),
+            format!("where this job draws the vibration plot of {name}"),
+        ));
+        if matches!(request.logs, Logs::InOut) {
+            taken.push((
+                out.join(format!("{stem}.mcap")),
+                format!("where this job writes the log of {name}"),
+            ));
+        }
+    }
+    for (path, _) in models {
+        taken.push((
+            path.to_path_buf(),
+            "a model file this job emits or loads".into(),
+        ));
+    }
+    let mut asked: Vec<(&Path, &str)> = Vec::new();
+    if let Some(plot) = &request.plot {
+        asked.push((plot, "--plot"));
+    }
+    if let Logs::File(log) = &request.logs {
+        asked.push((log, "--log"));
+    }
+    for (i, (path, flag)) in asked.iter().enumerate() {
+        let here = resolved(path);
+        let clash = taken
+            .iter()
+            .find(|(other, _)| resolved(other) == here)
+            .map(|(_, what)| what.clone())
+            .or_else(|| {
+                asked[..i]
+                    .iter()
+                    .find(|(other, _)| resolved(other) == here)
+                    .map(|(_, other_flag)| format!("the file of {other_flag} too"))
+            });
+        if let Some(what) = clash {
+            return Err(Error::Usage(format!(
+                "{flag} {}: that is {what}: one would replace the other; give {flag} \
+                 another file name",
+                path.display()
+            )));
+        }
     }
     Ok(())
 }

@@ -235,6 +235,13 @@ impl Scenario {
             value,
             reason: reason.to_string(),
         };
+        if let Some(reason) = crate::output::directory_name_refusal(&self.scenario.name) {
+            return Err(bad(
+                "scenario.name",
+                format!("{:?}", self.scenario.name),
+                reason,
+            ));
+        }
         let t = &self.timing;
         for (key, value) in [
             ("timing.duration_s", t.duration_s),

@@ -161,6 +161,9 @@ impl SweepSpec {
             path.file_stem()
                 .map_or_else(|| "sweep".into(), |s| s.to_string_lossy().into_owned())
         });
+        if let Some(reason) = crate::output::directory_name_refusal(&name) {
+            return Err(refuse(path, "sweep.name", format!("{name:?}"), reason));
+        }
         let scenario_file = match string("scenario")? {
             Some(file) => dir.join(file),
             None => crate::resources::default_scenario(),
