@@ -194,6 +194,24 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
     let xacro = demo_xacro();
     let xacro = xacro.to_str().unwrap();
     let three = fixtures().join("three_joint_arm.urdf");
+    // UR10 with one joint's limits swapped, and with a NaN in one joint's origin.
+    let ur10_text = std::fs::read_to_string(ur10()).unwrap();
+    let swapped = dir.join("ur10_swapped_limits.urdf");
+    let limit = "lower=\"-6.28318530718\" upper=\"6.28318530718\"";
+    assert!(ur10_text.contains(limit), "the fixture changed");
+    std::fs::write(
+        &swapped,
+        ur10_text.replacen(limit, "lower=\"1\" upper=\"-1\"", 1),
+    )
+    .unwrap();
+    let nan_origin = dir.join("ur10_nan_origin.urdf");
+    let origin = "xyz=\"0.0 0.0 0.1273\"";
+    assert!(ur10_text.contains(origin), "the fixture changed");
+    std::fs::write(
+        &nan_origin,
+        ur10_text.replacen(origin, "xyz=\"nan 0.0 0.1273\"", 1),
+    )
+    .unwrap();
     let tree = fixtures().join("twin_tree.urdf");
     let package = format!(
         "robot.package_path=[\"{}\"]",
@@ -263,6 +281,26 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
             "a two-number tip",
             vec!["--robot", xacro, "--set", "robot.tool_tip_mm=[1,2]"],
             "`robot.tool_tip_mm` = [1.0, 2.0]: needs three finite numbers",
+        ),
+        (
+            "limits lower above upper",
+            vec!["--robot", swapped.to_str().unwrap()],
+            "<limit lower=\"1\" upper=\"-1\">: lower must not exceed upper",
+        ),
+        (
+            "a NaN joint origin",
+            vec!["--robot", nan_origin.to_str().unwrap()],
+            "<origin xyz=\"NaN 0 0.1273\" rpy=\"0 0 0\"> is not finite",
+        ),
+        (
+            "a depth of cut past the flutes",
+            vec!["--set", "process.axial_depth_mm=1000"],
+            "`process.axial_depth_mm` = 1000: deeper than the flutes (tool.flute_length_mm = 22)",
+        ),
+        (
+            "a spindle the plant step cannot follow",
+            vec!["--set", "process.spindle_rpm=1e6"],
+            "more than a quarter of the tooth pitch (22.5 degrees for 4 teeth)",
         ),
         (
             "torque limits of the DH arm",
@@ -463,7 +501,7 @@ fn a_gcode_program_is_planned_on_its_geometry_and_milled_with_a_table_per_line()
 #[test]
 fn malformed_programs_are_refused_in_one_line_naming_file_line_and_column() {
     let dir = scratch("user-inputs", "bad-gcode");
-    let cases: [(&str, &str, &str); 12] = [
+    let cases: [(&str, &str, &str); 14] = [
         ("unknown word", "G0 X0 Y0 Z5\nE5\n", ":2:1"),
         ("feed move without feed", "G0 X0 Y0 Z5\nG1 X10\n", ":2:"),
         ("zero feed", "G0 X0 Y0 Z5\nG1 X10 F0\n", ":2:"),
@@ -500,6 +538,13 @@ fn malformed_programs_are_refused_in_one_line_naming_file_line_and_column() {
         ("unclosed comment", "G0 X0 Y0 Z5\n(a comment\n", ":2:"),
         ("malformed number", "G0 X0 Y0 Z5\nG1 X1.2.3 F100\n", ":2:"),
         ("no start point", "G1 X10 F100\n", ":1:"),
+        // The cutting model turns clockwise; a feed at S0 would cut standing still.
+        ("reversed spindle", "G0 X0 Y0 Z5 S1000 M4\n", ":1:19"),
+        (
+            "stopped spindle",
+            "G0 X0 Y0 Z5 S0 M3\nG1 X10 F100\n",
+            ":2:1",
+        ),
     ];
     for (what, program, at) in cases {
         let file = dir.join(format!("{}.nc", what.replace(' ', "_")));

@@ -141,6 +141,22 @@ pub fn import(
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut has_parent: HashMap<&str, &str> = HashMap::new();
     for joint in &robot.joints {
+        let origin = &joint.origin;
+        if !origin
+            .xyz
+            .0
+            .iter()
+            .chain(&origin.rpy.0)
+            .all(|v| v.is_finite())
+        {
+            return Err(error(format!(
+                "joint '{}': <origin xyz=\"{}\" rpy=\"{}\"> is not finite; give its pose in \
+                 finite metres and radians",
+                joint.name,
+                origin.xyz.0.map(|v| v.to_string()).join(" "),
+                origin.rpy.0.map(|v| v.to_string()).join(" ")
+            )));
+        }
         for link in [&joint.parent.link, &joint.child.link] {
             if !link_by_name.contains_key(link.as_str()) {
                 return Err(error(format!(
@@ -334,14 +350,22 @@ fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelErro
             )))
         }
     };
+    // lower = upper (urdf-rs reads absent attributes as 0) or an infinite bound states no
+    // range; lower above upper, or NaN, is a broken file, not an unlimited joint.
     let limits = || {
         let (lower, upper) = (joint.limit.lower, joint.limit.upper);
-        (lower.is_finite() && upper.is_finite() && lower < upper).then_some((lower, upper))
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(bad(format!(
+                "<limit lower=\"{lower}\" upper=\"{upper}\">: lower must not exceed upper \
+                 (and neither be NaN); swap them, or state the joint's real range"
+            )));
+        }
+        Ok((lower.is_finite() && upper.is_finite() && lower < upper).then_some((lower, upper)))
     };
     Ok(match joint.joint_type {
         urdf_rs::JointType::Revolute => JointKind::Revolute {
             axis: unit_axis()?,
-            limits_rad: limits(),
+            limits_rad: limits()?,
         },
         urdf_rs::JointType::Continuous => JointKind::Revolute {
             axis: unit_axis()?,
@@ -349,7 +373,7 @@ fn joint_kind(joint: &urdf_rs::Joint, path: &str) -> Result<JointKind, ModelErro
         },
         urdf_rs::JointType::Prismatic => JointKind::Prismatic {
             axis: unit_axis()?,
-            limits_m: limits(),
+            limits_m: limits()?,
         },
         urdf_rs::JointType::Fixed => JointKind::Fixed,
         _ => {

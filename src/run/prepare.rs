@@ -160,6 +160,61 @@ impl Prepared {
     }
 }
 
+/// The process as the scenario's `[process]` and the part program's `S` changed it, checked
+/// as the model file's own values are (the model file alone was checked when loaded): the
+/// depth of cut within the flutes, and a spindle that the plant step can follow.
+fn check_changed_process(
+    process: &MillingProcess,
+    plant_dt_s: f64,
+    from_program: bool,
+    model_text: &str,
+) -> Result<(), Error> {
+    let bad = |key: &str, value: String, reason: String| {
+        Error::from(crate::model::ModelError::BadValue {
+            path: format!("the scenario (model {model_text})"),
+            key: key.into(),
+            value,
+            reason,
+        })
+    };
+    let tool = &process.tool;
+    if process.axial_depth > tool.flute_length {
+        return Err(bad(
+            "process.axial_depth_mm",
+            (process.axial_depth * 1e3).to_string(),
+            format!(
+                "deeper than the flutes (tool.flute_length_mm = {})",
+                tool.flute_length * 1e3
+            ),
+        ));
+    }
+    // The plant samples the cutting load at one spindle angle per step: beyond a quarter of
+    // the tooth pitch per step the samples no longer follow the teeth and the load aliases.
+    let rpm = process.cutting_speed * 60.0 / (std::f64::consts::PI * tool.diameter);
+    let degrees_per_step = 360.0 * rpm / 60.0 * plant_dt_s;
+    let limit = 360.0 / tool.teeth as f64 / 4.0;
+    if degrees_per_step > limit {
+        let max_rpm = limit / 360.0 * 60.0 / plant_dt_s;
+        let key = if from_program {
+            "the part program's S"
+        } else {
+            "process.spindle_rpm"
+        };
+        return Err(bad(
+            key,
+            format!("{rpm:.6e} rpm"),
+            format!(
+                "the spindle turns {degrees_per_step:.3e} degrees per plant step \
+                 (timing.plant_dt_s = {plant_dt_s}), more than a quarter of the tooth pitch \
+                 ({limit} degrees for {} teeth): the cutting load sampled once a step would \
+                 alias; at this step at most {max_rpm:.0} rpm, or a smaller timing.plant_dt_s",
+                tool.teeth
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Loads the robot file of a validated scenario, plans the path and emits the plant's MJCF
 /// into `out`.
 pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Error> {
@@ -200,10 +255,17 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
             process.cutting_speed = std::f64::consts::PI * process.tool.diameter * rpm / 60.0;
         }
     }
-    if let Some(rpm) = program.as_ref().and_then(|p| p.spindle_rpm) {
+    let program_rpm = program.as_ref().and_then(|p| p.spindle_rpm);
+    if let Some(rpm) = program_rpm {
         // S of the program: v_c = pi D n.
         process.cutting_speed = std::f64::consts::PI * process.tool.diameter * rpm / 60.0;
     }
+    check_changed_process(
+        &process,
+        scenario.timing.plant_dt_s,
+        program_rpm.is_some(),
+        &model_text,
+    )?;
     for (key, case) in [
         ("plant.cutting_case", scenario.plant.cutting_case),
         ("controller.cutting_case", scenario.controller.cutting_case),

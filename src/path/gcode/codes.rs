@@ -193,7 +193,15 @@ pub(super) fn classify_m(value: f64) -> Result<MCode, Refusal> {
     // Integral and in range: the conversion is exact.
     Ok(match value as u32 {
         3 => MCode::Spindle(Spindle::Clockwise),
-        4 => MCode::Spindle(Spindle::CounterClockwise),
+        // The cutting model is a right-hand end mill turning clockwise (seen from the
+        // spindle): turned the other way it would rub, not cut, and no model of that exists.
+        4 => {
+            return Err((
+                "M4 (counter-clockwise spindle) is not modelled: the cutting model is a \
+                 right-hand end mill turning clockwise",
+                "write M3",
+            ))
+        }
         5 => MCode::Spindle(Spindle::Off),
         2 | 30 => MCode::End,
         0 | 1 => MCode::Ignored("program stop ignored: the operator pause is not timed"),

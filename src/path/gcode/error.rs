@@ -61,7 +61,7 @@ pub(super) fn one_based(n: usize) -> u32 {
 /// when timing a program.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GcodeError {
-    #[error("{at}: unknown word `{text}`; fix: remove it (supported: G0-G3 G17-G21 G90 G91 G94 X Y Z I J K R F S M2-M5 M30 N, comments)")]
+    #[error("{at}: unknown word `{text}`; fix: remove it (supported: G0-G3 G17-G21 G90 G91 G94 X Y Z I J K R F S M2 M3 M5 M30 N, comments)")]
     UnknownWord { at: Location, text: String },
 
     #[error("{at}: unsupported code `{text}`: {reason}; fix: {fix}")]
@@ -114,6 +114,9 @@ pub enum GcodeError {
         text: String,
         limit: &'static str,
     },
+
+    #[error("{at}: feed move `{text}` with the spindle on at S0: the tool would be fed into the part standing still; fix: give the spindle speed, S above 0, before it")]
+    StoppedSpindle { at: Location, text: String },
 
     #[error("{at}: the first motion `{text}` cannot define the start point: {reason}; fix: begin with `G0 X.. Y.. Z..` in G90")]
     StartUndefined {
@@ -218,6 +221,7 @@ impl GcodeError {
             | NoFeed { at, .. }
             | BadFeed { at, .. }
             | OutOfRange { at, .. }
+            | StoppedSpindle { at, .. }
             | StartUndefined { at, .. }
             | ArcEndNotOnCircle { at, .. }
             | ArcRadiusTooSmall { at, .. }

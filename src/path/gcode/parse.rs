@@ -287,6 +287,12 @@ impl Ctx<'_> {
                 self.arc(line, modal, motion == Motion::ArcCw, *tool, target, anchor)?
             }
         };
+        if motion != Motion::Rapid && modal.spindle != Spindle::Off && modal.rpm == Some(0.0) {
+            return Err(GcodeError::StoppedSpindle {
+                at: self.at(anchor),
+                text: self.line_text(),
+            });
+        }
         *programmed = Some(target);
         let mv = Move {
             kind,

@@ -321,6 +321,13 @@ fn malformed_programs() {
         case!(format!("{S}G4 P1\n"), Unsupported, "bad.nc:2:1", "dwell"),
         case!(format!("{S}G90.1\n"), Unsupported, "bad.nc:2:1", "G91.1"),
         case!(format!("{S}M98 P100\n"), Unsupported, "bad.nc:2:1", "`M98`"),
+        case!(format!("{S}S2000 M4\n"), Unsupported, "bad.nc:2:7", "M4"),
+        case!(
+            format!("{S}S0 M3\nG1 X10 F300\n"),
+            StoppedSpindle,
+            "bad.nc:3:1",
+            "S0"
+        ),
         case!(
             "G0 X0 Y0 Z0 A10\n".to_string(),
             Unsupported,
