@@ -184,6 +184,10 @@ impl MetricsAccumulator {
             }
         };
         let after = self.steps_after;
+        // The largest of no sample is no number (as the RMS of none), not zero.
+        let max = |value: f64, n: usize| if n == 0 { f64::NAN } else { value };
+        let maxima =
+            |values: &[f64], n: usize| -> Vec<f64> { values.iter().map(|v| max(*v, n)).collect() };
         RunMetrics {
             controller: header.controller,
             steps: self.steps,
@@ -193,21 +197,21 @@ impl MetricsAccumulator {
             transient_s: self.transient_s,
             outcome: header.outcome,
             rms_error_rad: self.sum_sq.iter().map(|s| rms(*s, after)).collect(),
-            max_error_rad: self.max_abs.clone(),
+            max_error_rad: maxima(&self.max_abs, after),
             rms_error_overall_rad: self
                 .sum_sq_all
                 .iter()
                 .map(|s| rms(*s, self.steps))
                 .collect(),
-            max_error_overall_rad: self.max_abs_all.clone(),
+            max_error_overall_rad: maxima(&self.max_abs_all, self.steps),
             convergence_time_s: match self.last_unconverged {
                 Some(t) if t >= self.final_time => None,
                 other => Some(other.unwrap_or(0.0)),
             },
             tool_position_rms_mm: 1e3 * rms(self.position_sq, after),
-            tool_position_max_mm: 1e3 * self.position_max,
+            tool_position_max_mm: 1e3 * max(self.position_max, after),
             tool_orientation_rms_mrad: 1e3 * rms(self.orientation_sq, after),
-            tool_orientation_max_mrad: 1e3 * self.orientation_max,
+            tool_orientation_max_mrad: 1e3 * max(self.orientation_max, after),
             wrench_force_error_rms_n: rms(self.force_sq, after),
             wrench_moment_error_rms_nm: rms(self.moment_sq, after),
             reconstruction_rel_error_max: self.reconstruction_max,

@@ -73,6 +73,78 @@ fn compare_reproduces_the_papers_ordering_and_check_gates_it() {
         "{}",
         text(&check)
     );
+    // A baseline that compares nothing, or fewer joints than the rerun, never passes.
+    let mut empty = m.clone();
+    empty["runs"] = serde_json::json!({});
+    let mut short = m.clone();
+    short["runs"]["idpd"]["max_error_rad"] = serde_json::json!([1e-6, 1e-6]);
+    for (name, baseline, expected) in [
+        ("empty.json", empty, "the baseline holds no run"),
+        ("short.json", short, "idpd.max_error_rad (entries)"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, baseline.to_string()).unwrap();
+        let check = millsim(&["check", "--baseline", path.to_str().unwrap()]);
+        assert_eq!(check.status.code(), Some(1), "{name}: {}", text(&check));
+        assert!(text(&check).contains(expected), "{name}: {}", text(&check));
+        assert!(!text(&check).contains("PASS"), "{name}: {}", text(&check));
+    }
+    // The rerun's scratch directory goes, also when the command fails.
+    let pid_dirs: Vec<String> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("millsim-check-"))
+        .collect();
+    let ours: Vec<&String> = pid_dirs
+        .iter()
+        .filter(|n| {
+            let pid = n.trim_start_matches("millsim-check-");
+            // Only those of finished processes: another test's check may be running.
+            // SAFETY: kill(2) with signal 0 only asks whether the process exists.
+            pid.parse::<i32>()
+                .is_ok_and(|p| unsafe { libc::kill(p, 0) } != 0)
+        })
+        .collect();
+    assert!(ours.is_empty(), "left behind: {ours:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `check` interrupted during its rerun says so (exit 130) rather than reporting drift.
+#[test]
+fn an_interrupted_check_says_so() {
+    let dir = scratch("lockstep", "check-interrupt");
+    let out = dir.join("base");
+    let run = millsim(&["run", "--duration", "0.2", "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run));
+    let mut long = metrics(&out);
+    long["scenario"]["timing"]["duration_s"] = Value::from(600.0);
+    let baseline = dir.join("long.json");
+    std::fs::write(&baseline, long.to_string()).unwrap();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(["check", "--baseline", baseline.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Past the set-up, inside the rerun's 6 million steps (minutes of work).
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let pid = child.id();
+    // SAFETY: kill(2) on our own unreaped child.
+    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGINT) }, 0);
+    let done = child.wait_with_output().unwrap();
+    let said = text(&done);
+    assert_eq!(done.status.code(), Some(130), "{said}");
+    assert!(
+        said.contains("check interrupted during the rerun"),
+        "{said}"
+    );
+    assert!(!said.contains("drifted"), "{said}");
+    let scratch_dir = std::env::temp_dir().join(format!("millsim-check-{pid}"));
+    assert!(
+        !scratch_dir.exists(),
+        "{} left behind",
+        scratch_dir.display()
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -189,6 +189,80 @@ fn report_recomputes_compares_metrics_and_table_from_the_logs() {
             assert_eq!(j.error[i], r.position[i] - j.position[i]);
         }
     }
+
+    // Several logs are one comparison: two runs of one controller, or of two scenarios, are
+    // refused (the JSON map by controller kept only the second).
+    let other = dir.join("longer");
+    let run = millsim(&["run", "--duration", "0.4", "--out", other.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", text(&run));
+    for (pair, expected) in [
+        (
+            [logs[1].clone(), other.join("idpd-hc.mcap")],
+            "are both runs of 'idpd-hc'",
+        ),
+        (
+            [logs[0].clone(), other.join("idpd-hc.mcap")],
+            "ran different scenarios",
+        ),
+    ] {
+        let report = millsim(&[
+            "report",
+            pair[0].to_str().unwrap(),
+            pair[1].to_str().unwrap(),
+            "--no-plot",
+        ]);
+        assert_eq!(report.status.code(), Some(2), "{}", text(&report));
+        assert!(text(&report).contains(expected), "{}", text(&report));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A log with no step after the transient has no metrics after it: NaN in the text, null in
+/// JSON, said in a note; not a maximum of zero beside an RMS of NaN.
+#[test]
+fn a_log_without_steps_after_the_transient_reports_no_numbers_for_it() {
+    let dir = scratch("mcap", "no-steps-after");
+    let out = dir.to_str().unwrap();
+    let run = millsim(&[
+        "run",
+        "--duration",
+        "0.2",
+        "--transient",
+        "0.05",
+        "--log-every",
+        "100000",
+        "--out",
+        out,
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let json = dir.join("report.json");
+    let report = millsim(&[
+        "report",
+        dir.join("idpd-hc.mcap").to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--no-plot",
+    ]);
+    assert!(report.status.success(), "{}", text(&report));
+    assert!(
+        text(&report).contains("lies after the transient"),
+        "{}",
+        text(&report)
+    );
+    let metrics: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let run = &metrics["runs"]["idpd-hc"];
+    for key in ["rms_error_rad", "max_error_rad"] {
+        assert!(
+            run[key].as_array().unwrap().iter().all(Value::is_null),
+            "{key}: {}",
+            run[key]
+        );
+    }
+    assert!(
+        run["tool_position_max_mm"].is_null(),
+        "{}",
+        run["tool_position_max_mm"]
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

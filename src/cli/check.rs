@@ -73,6 +73,16 @@ fn drifts(name: &str, base: &RunMetrics, now: &RunMetrics, tolerance: f64) -> Ve
         ),
     ];
     for (key, a, b) in arrays {
+        if a.len() != b.len() {
+            // Another robot, or a damaged baseline: entries would be compared with nothing.
+            out.push(Drift {
+                metric: format!("{name}.{key} (entries)"),
+                baseline: a.len() as f64,
+                now: b.len() as f64,
+                rel: f64::INFINITY,
+                pass: false,
+            });
+        }
         for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
             out.push(compare_value(
                 format!("{name}.{key}[{i}]"),
@@ -161,13 +171,32 @@ pub fn run(args: Args) -> Result<(), Error> {
         &args.set,
         &args.baseline.display().to_string(),
     )?;
-    let scratch = args.out.clone().unwrap_or_else(|| {
-        std::env::temp_dir().join(format!("millsim-check-{}", std::process::id()))
-    });
-    let prepared = crate::run::prepare_scenario(scenario, scratch.clone())?;
+    if baseline.runs.is_empty() {
+        return Err(Error::Input(format!(
+            "{}: the baseline holds no run (\"runs\" is empty): nothing to compare; give the \
+             metrics.json of a run or compare that completed",
+            args.baseline.display()
+        )));
+    }
+    crate::run::install_interrupt_handler();
+    // The rerun's files, in a directory of its own removed however the command ends
+    // (unless --out keeps them).
+    let (scratch, scratch_dir) = match &args.out {
+        Some(out) => (out.clone(), None),
+        None => {
+            let dir = crate::crosscheck::api::ScratchDir::for_command("check")?;
+            (dir.path().to_path_buf(), Some(dir))
+        }
+    };
+    let prepared = crate::run::prepare_scenario(scenario, scratch)?;
     let mut all = Vec::new();
     for (name, base) in &baseline.runs {
         let now = run_controller(&prepared, name, interrupt_flag())?;
+        if now.metrics.outcome == "interrupted" {
+            return Err(Error::Interrupted(format!(
+                "check interrupted during the rerun of '{name}': nothing was compared"
+            )));
+        }
         if now.metrics.outcome != base.outcome {
             return Err(Error::CheckFailed(format!(
                 "run '{name}' ended '{}', the baseline '{}'",
@@ -176,9 +205,8 @@ pub fn run(args: Args) -> Result<(), Error> {
         }
         all.extend(drifts(name, base, &now.metrics, args.tolerance));
     }
-    if args.out.is_none() {
-        let _ = std::fs::remove_dir_all(&scratch);
-    }
+    drop(prepared);
+    drop(scratch_dir);
     println!(
         "{:<58} {:>14} {:>14} {:>10}  result",
         "metric", "baseline", "now", "drift"

@@ -65,6 +65,7 @@ pub fn run(args: Args) -> Result<(), Error> {
         describe(&log);
         logs.push(log);
     }
+    check_one_comparison(&logs)?;
     let metrics: Vec<&RunMetrics> = logs.iter().map(|l| &l.metrics).collect();
     match metrics.as_slice() {
         [single] => print_run(single),
@@ -90,11 +91,54 @@ pub fn run(args: Args) -> Result<(), Error> {
     Ok(())
 }
 
+/// Several logs make one comparison (one table, one JSON map by controller): of one scenario,
+/// one log per controller. Two runs of one controller would keep only the second; logs of
+/// different scenarios would print under the first one's header.
+fn check_one_comparison(logs: &[LogDigest]) -> Result<(), Error> {
+    let Some((first, rest)) = logs.split_first() else {
+        return Ok(());
+    };
+    let scenario = first.info.scenario()?;
+    for (i, log) in rest.iter().enumerate() {
+        let path = log.info.path.display();
+        if let Some(twin) = logs[..=i]
+            .iter()
+            .find(|other| other.metrics.controller == log.metrics.controller)
+        {
+            return Err(Error::Usage(format!(
+                "{} and {path} are both runs of '{}': a report of several logs compares the \
+                 controllers of one scenario, one log each; report them one at a time, or \
+                 compare the two step by step with `millsim diff`",
+                twin.info.path.display(),
+                log.metrics.controller
+            )));
+        }
+        if log.info.scenario()? != scenario {
+            return Err(Error::Usage(format!(
+                "{} and {path} ran different scenarios (their attached scenario.toml differ): \
+                 a report of several logs compares the controllers of one scenario; report \
+                 them one at a time",
+                first.info.path.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Notes on stderr for what the metrics are not: of a run that did not complete, of an
 /// unfinished log (what was recovered and from when data is missing), of decimated steps.
 fn describe(log: &LogDigest) {
     let info = &log.info;
     let path = info.path.display();
+    let m = &log.metrics;
+    if m.steps > 0 && m.rms_error_rad.iter().all(|v| v.is_nan()) {
+        eprintln!(
+            "note: {path}: none of its {} logged steps lies after the transient ({} s): the \
+             metrics after it are empty (NaN here, null in JSON); log more often (--log-every) \
+             or run longer",
+            m.steps, m.transient_s
+        );
+    }
     if let Some(why) = info.unfinished() {
         // Messages on /step the run would have written (one in `log_every` plant steps).
         let planned = match (info.planned_steps(), info.log_every()) {

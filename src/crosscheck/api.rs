@@ -114,7 +114,13 @@ pub struct ScratchDir(PathBuf);
 
 impl ScratchDir {
     pub fn new() -> Result<Self, Error> {
-        let path = std::env::temp_dir().join(format!("millsim-crosscheck-{}", std::process::id()));
+        Self::for_command("crosscheck")
+    }
+
+    /// `<tmp>/millsim-<command>-<pid>`, removed when dropped (also after an error or an
+    /// interrupt, which end the command by returning).
+    pub fn for_command(command: &str) -> Result<Self, Error> {
+        let path = std::env::temp_dir().join(format!("millsim-{command}-{}", std::process::id()));
         std::fs::create_dir_all(&path)
             .map_err(|e| Error::io(format!("cannot create {}", path.display()), e))?;
         Ok(Self(path))
