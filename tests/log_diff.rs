@@ -144,6 +144,15 @@ fn logs_of_different_scenarios_or_lengths_are_refused() {
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("plant.cutting_case = 1 in A, 2 in B"), "{out}");
     assert!(out.contains(&format!("cannot compare {a} (A)")), "{out}");
+    // The same run logged lean: its missing fields would read as zero deviations.
+    let lean = other("0.2", &["--log-fields", "lean"], "lean");
+    let (code, out) = diff(&[&a, lean.to_str().unwrap()]);
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("they log different fields (--log-fields full in A, lean in B)"),
+        "{out}"
+    );
+    assert!(!out.contains("exceed"), "{out}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

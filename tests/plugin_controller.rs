@@ -425,3 +425,55 @@ fn a_broken_plugin_is_refused_in_one_line_naming_the_cause() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A plugin that crashes the process (a NULL write, an abort) cannot be caught: the process
+/// dies of the signal, but says so in one line first, naming the signal and what to suspect,
+/// and the log it was writing stays readable from its complete chunks.
+#[test]
+fn a_crashing_plugin_is_named_before_the_process_dies() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = scratch("plugin", "crash");
+    let cases = [
+        (
+            "segv",
+            "if (m->time > 0.05) { volatile int *p = 0; *p = 1; }",
+            libc::SIGSEGV,
+            "crashed: SIGSEGV",
+        ),
+        (
+            "abort",
+            "if (m->time > 0.05) abort();",
+            libc::SIGABRT,
+            "aborted (SIGABRT)",
+        ),
+    ];
+    for (case, body, signal, words) in cases {
+        let code = plugin_source(1, "return &instance;", Some(body))
+            .replace("(void)c; (void)m;", "(void)c;")
+            .replace(
+                "#include <stdio.h>",
+                "#include <stdio.h>\n#include <stdlib.h>",
+            );
+        let library = compile_text(&dir, case, &code);
+        let name = format!("plugin:{}", library.display());
+        let log = dir.join(format!("{case}.mcap"));
+        let output = millsim(&[
+            "run",
+            "--controller",
+            &name,
+            "--duration",
+            "0.2",
+            "--log",
+            log.to_str().unwrap(),
+            "--out",
+            dir.join(format!("out-{case}")).to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.signal(), Some(signal), "{case}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{case}: {stderr}");
+        assert!(lines[0].contains(words), "{case}: {stderr}");
+        assert!(lines[0].contains("a plugin controller"), "{case}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

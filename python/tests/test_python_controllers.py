@@ -87,6 +87,16 @@ class WrongLength(Idpd):
         return np.zeros(5)
 
 
+class Complex(Idpd):
+    def update(self, m):
+        return super().update(m).astype(complex)
+
+
+class Matrix(Idpd):
+    def update(self, m):
+        return super().update(m).reshape(2, 3)
+
+
 class NanAtStep3(Idpd):
     def update(self, m):
         u = super().update(m)
@@ -120,6 +130,8 @@ class WrongService(Idpd):
                    "plant step 0", "t = 0.000000 s"]),
     (NanAtStep3, ["update(m) returned U[1] = NaN (joint 2)", "plant step 3", "t = 0.000300 s"]),
     (AString, ["update(m) returned a str, not 6 numbers", "plant step 0"]),
+    (Complex, ["update(m) returned an array of dtype complex128, not 6 real numbers"]),
+    (Matrix, ["update(m) returned an array of shape [2, 3], not a vector of 6 numbers"]),
     (Raises, ["update(m) raised ValueError: gain table empty (", "test_python_controllers.py:",
               "plant step 0"]),
     (ResetRaises, ["reset(robot) raised RuntimeError: no robot for me"]),

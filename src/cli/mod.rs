@@ -104,6 +104,7 @@ where
 {
     crate::output::ignore_file_size_signal();
     crate::output::default_broken_pipe_signal();
+    crate::run::report_crashes();
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(error) => {

@@ -339,9 +339,33 @@ fn read_array(value: &Bound<'_, PyAny>, out: &mut [f64]) -> Result<(), String> {
                 buffer.shape()
             ));
         }
+        // (n,), (n, 1) or (1, n) hold the joints in one order; (2, 3) for six joints does not.
+        if buffer.shape().iter().filter(|&&d| d > 1).count() > 1 {
+            return Err(format!(
+                "an array of shape {:?}, not a vector of {n} numbers (give shape ({n},))",
+                buffer.shape()
+            ));
+        }
         return buffer
             .copy_to_slice(py, out)
             .map_err(|e| exception_text(py, &e));
+    }
+    // numpy converts a complex array element by element to float, dropping the imaginary
+    // part with only a warning: refuse complex (and any non-numeric) dtypes by name.
+    if let Ok(kind) = value
+        .getattr("dtype")
+        .and_then(|d| d.getattr("kind"))
+        .and_then(|k| k.extract::<String>())
+    {
+        if !matches!(kind.as_str(), "f" | "i" | "u" | "b" | "O") {
+            let dtype = value
+                .getattr("dtype")
+                .map(|d| d.to_string())
+                .unwrap_or_default();
+            return Err(format!(
+                "an array of dtype {dtype}, not {n} real numbers (give a numpy array of float64)"
+            ));
+        }
     }
     let values: Vec<f64> = value.extract().map_err(|_| {
         let kind = value

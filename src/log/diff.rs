@@ -530,6 +530,25 @@ fn check_comparable(
             ));
         }
     }
+    // A lean log lacks fields a full one has: compared, they would read as their defaults
+    // (zero) and show as deviations. Logs older than the choice are full.
+    let fields = |h: &Header| {
+        h.run
+            .get(schema::META_LOG_FIELDS)
+            .cloned()
+            .unwrap_or_else(|| "full".into())
+    };
+    let (fa, fb) = (fields(ha), fields(hb));
+    if fa != fb {
+        return Err(refuse(
+            a,
+            b,
+            format!(
+                "they log different fields (--log-fields {fa} in A, {fb} in B): fields one \
+                 lacks would read as zero; compare logs written with the same --log-fields"
+            ),
+        ));
+    }
     let logged = |h: &Header, path: &Path| -> Result<u64, LogError> {
         let text = h
             .outcome

@@ -36,4 +36,6 @@ pub use request::{
     RunReport, RunRequest, ScenarioSource, TimingOverrides,
 };
 pub use series::{RunSeries, SeriesSink};
-pub use signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};
+pub use signals::{
+    install_interrupt_handler, interrupt_flag, report_crashes, single_threaded_blas,
+};

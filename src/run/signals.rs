@@ -39,3 +39,56 @@ pub fn single_threaded_blas() {
         std::env::set_var("OPENBLAS_NUM_THREADS", "1");
     }
 }
+
+/// A crash in native code (a C plugin controller, MuJoCo, a Python extension, a stack
+/// overflow) would end the process without a word; this prints one line first, then lets the
+/// signal take its default course, so the process still dies of it (its exit status names
+/// the signal) and nothing after the fault runs in a corrupted process. A log being written
+/// keeps the chunks it completed (`NAME.incomplete-<pid>`, which `millsim report` reads).
+/// For the command line only: a host program embedding the Python package keeps its own
+/// handlers.
+pub fn report_crashes() {
+    extern "C" fn on_crash(signal: libc::c_int) {
+        let message: &[u8] = match signal {
+            libc::SIGSEGV => {
+                b"\nmillsim: crashed: SIGSEGV (an invalid memory access, or a stack overflow) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+            }
+            libc::SIGBUS => {
+                b"\nmillsim: crashed: SIGBUS (a bad memory access) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+            }
+            libc::SIGILL => {
+                b"\nmillsim: crashed: SIGILL (an illegal instruction) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+            }
+            libc::SIGFPE => {
+                b"\nmillsim: crashed: SIGFPE (an arithmetic fault, e.g. an integer division by zero) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+            }
+            _ => {
+                b"\nmillsim: aborted (SIGABRT) by native code: a plugin controller, MuJoCo or a Python extension called abort(); a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+            }
+        };
+        // SAFETY: write(2) and raise(3) are async-signal-safe; the message is static.
+        unsafe {
+            libc::write(2, message.as_ptr().cast(), message.len());
+            // SA_RESETHAND restored the default action: the process dies of the signal.
+            libc::raise(signal);
+        }
+    }
+    for signal in [
+        libc::SIGSEGV,
+        libc::SIGBUS,
+        libc::SIGILL,
+        libc::SIGFPE,
+        libc::SIGABRT,
+    ] {
+        // SAFETY: a zeroed sigaction is valid; the handler only calls async-signal-safe
+        // functions; SA_ONSTACK uses the alternate stack std sets up for the main thread,
+        // so a stack overflow can still be reported.
+        unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = on_crash as extern "C" fn(libc::c_int) as usize;
+            action.sa_flags = libc::SA_RESETHAND | libc::SA_ONSTACK | libc::SA_NODEFER;
+            libc::sigemptyset(&mut action.sa_mask);
+            libc::sigaction(signal, &action, std::ptr::null_mut());
+        }
+    }
+}
