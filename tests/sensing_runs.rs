@@ -288,6 +288,16 @@ fn bad_sensing_mismatch_and_set_values_are_refused_by_key() {
         ),
         (vec!["plant.mass_scale=[1, 1]"], "plant.mass_scale"),
         (vec!["plant.payload_mass_kg=nan"], "plant.payload_mass_kg"),
+        // A payload key without a mass is named itself; a centre of mass far beyond the
+        // tool by its key (its parallel-axis inertia overflowed with no key named).
+        (
+            vec!["plant.payload_inertia_kg_m2=[1,1,1,0,0,0]"],
+            "`plant.payload_inertia_kg_m2` = set: a payload needs plant.payload_mass_kg",
+        ),
+        (
+            vec!["plant.payload_mass_kg=5", "plant.payload_com_m=[1e300,0,0]"],
+            "`plant.payload_com_m` = [1e300, 0.0, 0.0]",
+        ),
         (
             vec!["controller.dob_gain_per_s=20000"],
             "controller.dob_gain_per_s",

@@ -226,9 +226,17 @@ fn read(plant: &PlantSection, n: usize, origin: &str) -> Result<Mismatch, ModelE
     };
     let payload = match plant.payload_mass_kg {
         None => {
-            if plant.payload_com_m.is_some() || plant.payload_inertia_kg_m2.is_some() {
+            // Named by the key that was set without a mass.
+            let set = if plant.payload_com_m.is_some() {
+                Some("payload_com_m")
+            } else if plant.payload_inertia_kg_m2.is_some() {
+                Some("payload_inertia_kg_m2")
+            } else {
+                None
+            };
+            if let Some(key) = set {
                 return Err(bad(
-                    "payload_com_m",
+                    key,
                     "set".into(),
                     "a payload needs plant.payload_mass_kg",
                 ));
@@ -244,11 +252,13 @@ fn read(plant: &PlantSection, n: usize, origin: &str) -> Result<Mismatch, ModelE
                 ));
             }
             let com = plant.payload_com_m.clone().unwrap_or(vec![0.0; 3]);
-            if com.len() != 3 || !com.iter().all(|v| finite(*v)) {
+            // Beyond 1e3 m the parallel-axis terms (m |c|^2) leave what the MJCF carries.
+            if com.len() != 3 || !com.iter().all(|v| finite(*v) && v.abs() <= 1e3) {
                 return Err(bad(
                     "payload_com_m",
                     format!("{com:?}"),
-                    "must be three finite coordinates in the tool frame, m",
+                    "must be three finite coordinates in the tool frame, m, each within \
+                     1000 m (a payload is held at the tool)",
                 ));
             }
             let elements = plant.payload_inertia_kg_m2.clone().unwrap_or(vec![0.0; 6]);
