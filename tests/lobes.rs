@@ -257,6 +257,17 @@ fn bad_lobes_inputs_exit_2_naming_the_value() {
                 "feed:922:0.011:1e6",
                 "--rpm",
                 "1000",
+                "--mark-depth-mm",
+                "nan",
+            ],
+            "--mark-depth-mm NaN",
+        ),
+        (
+            vec![
+                "--mode",
+                "feed:922:0.011:1e6",
+                "--rpm",
+                "1000",
                 "--plot",
                 "x.gif",
             ],

@@ -273,6 +273,16 @@ fn arms_the_loop_cannot_take_are_refused_in_one_line() {
             "no joint configuration inside the joint limits reaches the path's first point",
         ),
         (
+            "a package path that is not there",
+            vec![
+                "--robot",
+                xacro,
+                "--set",
+                "robot.package_path=[\"/nonexistent/packages\"]",
+            ],
+            "robot.package_path: /nonexistent/packages is not a directory",
+        ),
+        (
             "mismatch keys with a URDF arm",
             vec!["--robot", xacro, "--set", "plant.mass_scale=1.1"],
             "apply to the robot file's arm only",

@@ -284,10 +284,13 @@ pub fn run(args: Args) -> Result<(), Error> {
             "--rpm {bad}: a spindle speed must be a positive number of rpm"
         )));
     }
-    if let Some(depth) = args.max_depth_mm {
-        if !(depth.is_finite() && depth > 0.0) {
+    for (flag, value) in [
+        ("--max-depth-mm", args.max_depth_mm),
+        ("--mark-depth-mm", args.mark_depth_mm),
+    ] {
+        if let Some(depth) = value.filter(|d| !(d.is_finite() && *d > 0.0)) {
             return Err(Error::Usage(format!(
-                "--max-depth-mm {depth}: must be a positive depth in mm"
+                "{flag} {depth}: must be a positive depth in mm"
             )));
         }
     }

@@ -92,6 +92,15 @@ pub fn load_scenario_arm(
             .flatten()
             .map(|p| scenario.base_dir.join(p))
             .collect();
+        // A directory that is not there finds no package: said here, not as a package
+        // missing from the other directories.
+        if let Some(missing) = package_path.iter().find(|p| !p.is_dir()) {
+            return Err(Error::Input(format!(
+                "robot.package_path: {} is not a directory (give directories that hold ROS \
+                 packages, as ROS_PACKAGE_PATH would)",
+                missing.display()
+            )));
+        }
         let args = section.xacro_args.clone().unwrap_or_default();
         (
             crate::plant::expand_xacro(&source, &package_path, &args)?,
