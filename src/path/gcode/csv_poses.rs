@@ -57,6 +57,8 @@ const NAMES: [&[&str]; 7] = [
 /// not be zero). Times strictly increasing, all values finite. Blank lines
 /// and lines starting with `#` are skipped.
 pub fn parse_pose_csv(text: &str, file: &str) -> Result<PoseTable, GcodeError> {
+    // Spreadsheets save CSV with a byte-order mark before the header.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut columns = 0usize;
     let mut times = Vec::new();
     let mut positions = Vec::new();
@@ -165,6 +167,13 @@ pub fn parse_pose_csv(text: &str, file: &str) -> Result<PoseTable, GcodeError> {
             at: eof,
             text: String::new(),
             reason: "the table has no rows",
+        });
+    }
+    if times.len() < 2 {
+        return Err(GcodeError::CsvValue {
+            at: eof,
+            text: String::new(),
+            reason: "the table has one row: a path needs at least two (a start and an end)",
         });
     }
     let second = natural_spline(&times, &positions);
@@ -313,6 +322,17 @@ impl PoseTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_one_row_is_no_path() {
+        let text = "t,x,y,z\n0,0,0,0\n1,10,0,0\n";
+        let marked = parse_pose_csv(&format!("\u{feff}{text}"), "p.csv").unwrap();
+        assert_eq!(marked.len(), 2);
+        let one = parse_pose_csv("t,x,y,z\n0,0,0,0\n", "one.csv").unwrap_err();
+        let message = one.to_string();
+        assert!(message.contains("one.csv"), "{message}");
+        assert!(message.contains("at least two"), "{message}");
+    }
 
     #[test]
     fn good_table_interpolates_c2() {

@@ -55,6 +55,8 @@ struct LineWords<'w, 'a> {
 
 /// Reads a program. See the module documentation for the subset.
 pub fn parse_program(text: &str, file: &str) -> Result<Program, GcodeError> {
+    // Windows editors and some CAM post-processors start the file with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut modal = Modal {
         motion: None,
         plane: Plane::Xy,

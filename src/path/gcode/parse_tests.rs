@@ -177,6 +177,15 @@ fn zero_length_moves_dropped_and_feed_only_lines() {
 }
 
 #[test]
+fn a_byte_order_mark_before_the_program_is_not_a_word() {
+    let text = "G0 X0 Y0 Z0\nG1 X1 F100\n";
+    let plain = parse_program(text, "p.nc").unwrap();
+    let marked = parse_program(&format!("\u{feff}{text}"), "p.nc").unwrap();
+    assert_eq!(marked.moves.len(), plain.moves.len());
+    assert_eq!(marked.moves[0].end, plain.moves[0].end);
+}
+
+#[test]
 fn full_circle_with_offsets() {
     let p = parse_program("G0 X0 Y0 Z0\nG2 I5 F100\nG0 Z1\n", "c.nc").unwrap();
     let MoveKind::Arc {
