@@ -51,11 +51,15 @@ const NAMES: [&[&str]; 7] = [
     &["k"],
 ];
 
+/// The fastest step between two rows, m/s: a G-code feed's bound, 1 000 000 mm/min.
+const MAX_ROW_SPEED_M_PER_S: f64 = 1e6 * 1e-3 / 60.0;
+
 /// Reads a pose table: a header naming the columns (`t,x,y,z` or
 /// `t,x,y,z,i,j,k`; `t_s`, `x_mm`, ... also accepted), then one row per
 /// pose: t in s, x y z in mm, i j k the tool axis (normalised here; it must
-/// not be zero). Times strictly increasing, all values finite. Blank lines
-/// and lines starting with `#` are skipped.
+/// not be zero). Times strictly increasing, all values finite, no step between
+/// rows faster than [`MAX_ROW_SPEED_M_PER_S`]. Blank lines and lines starting
+/// with `#` are skipped.
 pub fn parse_pose_csv(text: &str, file: &str) -> Result<PoseTable, GcodeError> {
     // Spreadsheets save CSV with a byte-order mark before the header.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
@@ -138,8 +142,24 @@ pub fn parse_pose_csv(text: &str, file: &str) -> Result<PoseTable, GcodeError> {
                 });
             }
         }
+        let position = Vector3::new(x, y, z) * 1e-3;
+        if let (Some(&t0), Some(p0)) = (times.last(), positions.last()) {
+            // The bound of a G-code feed (1 000 000 mm/min): rows closer in time than the
+            // tool can travel would make the spline swing far outside the part.
+            let step: Vector3<f64> = position - p0;
+            let speed = step.norm() / (t - t0);
+            if speed > MAX_ROW_SPEED_M_PER_S {
+                return Err(GcodeError::CsvValue {
+                    at: at(t_col),
+                    text: one_line(trimmed),
+                    reason: "the step from the previous row is faster than 1000000 mm/min \
+                             (16.7 m/s): times too close together, or positions in the \
+                             wrong unit (the table is in mm and s)",
+                });
+            }
+        }
         times.push(t);
-        positions.push(Vector3::new(x, y, z) * 1e-3);
+        positions.push(position);
         if columns == 7 {
             let axis_col = fields.get(4).map_or(1, |f| f.1);
             match Vector3::new(i, j, k).try_normalize(1e-9) {
@@ -328,6 +348,9 @@ mod tests {
         let text = "t,x,y,z\n0,0,0,0\n1,10,0,0\n";
         let marked = parse_pose_csv(&format!("\u{feff}{text}"), "p.csv").unwrap();
         assert_eq!(marked.len(), 2);
+        let fast = parse_pose_csv("t,x,y,z\n0,0,0,0\n1e-12,1,0,0\n", "fast.csv").unwrap_err();
+        assert!(fast.to_string().contains("fast.csv:3:1"), "{fast}");
+        assert!(fast.to_string().contains("1000000 mm/min"), "{fast}");
         let one = parse_pose_csv("t,x,y,z\n0,0,0,0\n", "one.csv").unwrap_err();
         let message = one.to_string();
         assert!(message.contains("one.csv"), "{message}");
