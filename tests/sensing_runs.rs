@@ -288,6 +288,16 @@ fn bad_sensing_mismatch_and_set_values_are_refused_by_key() {
         ),
         (vec!["plant.mass_scale=[1, 1]"], "plant.mass_scale"),
         (vec!["plant.payload_mass_kg=nan"], "plant.payload_mass_kg"),
+        // An encoder counts whole steps (1.5 counts ran and diverged, blaming the gains).
+        (
+            vec!["sensing.mode=encoder", "sensing.counts_per_rev=1.5"],
+            "must be a whole number of counts per revolution",
+        ),
+        // The array of the wrong length is the one named.
+        (
+            vec!["start.initial_offset_rad=[0.1, 0.1]"],
+            "`start.initial_offset_rad` = 2 values",
+        ),
         // A payload key without a mass is named itself; a centre of mass far beyond the
         // tool by its key (its parallel-axis inertia overflowed with no key named).
         (

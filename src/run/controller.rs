@@ -142,7 +142,8 @@ pub fn diverged(finished: &Finished) -> Option<String> {
     });
     Some(format!(
         "run '{name}' diverged at step {step} (t = {time:.6} s): {detail}; no metrics written{kept}. \
-         Check the gains and the scenario's plant_dt_s"
+         Check the gains, the scenario's plant_dt_s, and what it changes from the paper's \
+         scenario ([sensing], [plant] mismatch, [process])"
     ))
 }
 

@@ -314,9 +314,22 @@ impl Scenario {
         if c.kp_per_s2.len() != c.kd_per_s.len()
             || c.kp_per_s2.len() != self.start.initial_offset_rad.len()
         {
+            // Named by the one whose length differs from the other two.
+            let (kp, kd, offset) = (
+                c.kp_per_s2.len(),
+                c.kd_per_s.len(),
+                self.start.initial_offset_rad.len(),
+            );
+            let (key, len) = if kp == kd {
+                ("start.initial_offset_rad", offset)
+            } else if kp == offset {
+                ("controller.kd_per_s", kd)
+            } else {
+                ("controller.kp_per_s2", kp)
+            };
             return Err(bad(
-                "controller.kp_per_s2",
-                format!("{} values", c.kp_per_s2.len()),
+                key,
+                format!("{len} values"),
                 &format!(
                     "kp_per_s2, kd_per_s and start.initial_offset_rad need one value per joint (they have {}, {}, {})",
                     c.kp_per_s2.len(),

@@ -169,11 +169,16 @@ pub fn resolve(
         Some(v) => v.values("sensing.counts_per_rev", dof, origin)?,
         None => vec![DEFAULT_COUNTS_PER_REV; dof],
     };
-    if let Some(c) = counts_per_rev.iter().find(|c| c.is_nan() || **c <= 0.0) {
+    // An encoder counts whole steps per revolution.
+    if let Some(c) = counts_per_rev
+        .iter()
+        .find(|c| c.is_nan() || **c < 1.0 || (c.is_finite() && c.fract() != 0.0))
+    {
         return Err(bad(
             "counts_per_rev",
             c.to_string(),
-            "must be a positive number of counts per revolution (inf for an unquantized reading)",
+            "must be a whole number of counts per revolution, at least 1 (inf for an \
+             unquantized reading)",
         ));
     }
     let gear_ratio = match &section.gear_ratio {
