@@ -330,6 +330,15 @@ fn ctrl_c_leaves_a_consistent_table_and_a_rerun_finishes_it() {
         "{said}"
     );
     assert!(before.iter().all(|r| r[4] == "completed"), "{before:?}");
+    // The summary adds up: what was not computed is counted as not started.
+    assert!(
+        said.contains(&format!(
+            "24 runs, {} computed now, 0 finished before, 0 not completed, {} not started",
+            before.len(),
+            24 - before.len()
+        )),
+        "{said}"
+    );
     assert_consistent(&out);
     let rerun = millsim(&[
         "sweep",

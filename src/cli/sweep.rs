@@ -56,8 +56,18 @@ pub fn run(args: Args) -> Result<(), Error> {
         log: args.log,
         progress: true,
     })?;
+    // An interrupted sweep leaves points it never started (or stopped mid-run): counted, so
+    // the figures add up (the runs not completed are among those computed or finished).
+    let not_started = report
+        .total
+        .saturating_sub(report.computed + report.skipped);
+    let not_started = if not_started > 0 {
+        format!(", {not_started} not started")
+    } else {
+        String::new()
+    };
     println!(
-        "sweep {}: {} runs, {} computed now, {} finished before, {} not completed; {:.1} s",
+        "sweep {}: {} runs, {} computed now, {} finished before, {} not completed{not_started}; {:.1} s",
         args.spec.display(),
         report.total,
         report.computed,
