@@ -668,3 +668,52 @@ fn single_file_outputs_respect_a_directory_in_use() {
     assert!(run.status.success(), "{}", text(&run));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A run refused before it starts leaves the previous job's files in `--out` alone: the
+/// checks that can refuse it (a busy log directory, a missing Python environment) come
+/// before the directory is claimed, which replaces those files.
+#[test]
+fn a_run_refused_before_it_starts_keeps_the_previous_jobs_files() {
+    let dir = scratch("output", "refused-keeps");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let first = millsim(&["run", "--duration", "0.2", "--no-log", "--out", o]);
+    assert!(first.status.success(), "{}", text(&first));
+    let before = std::fs::read(out.join("metrics.json")).unwrap();
+    // No Python environment.
+    let no_venv = Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(["run", "--duration", "0.2", "--no-log", "--out", o])
+        .env("MILLSIM_VENV", dir.join("no-venv"))
+        .output()
+        .unwrap();
+    assert_eq!(no_venv.status.code(), Some(1), "{}", text(&no_venv));
+    assert!(
+        text(&no_venv).contains("no Python venv"),
+        "{}",
+        text(&no_venv)
+    );
+    // A log directory another millsim holds.
+    let busy = dir.join("busy");
+    std::fs::create_dir(&busy).unwrap();
+    let held = millsim::output::DirLock::acquire(&busy, "--out").unwrap();
+    let log = busy.join("run.mcap");
+    let busy_log = millsim(&[
+        "run",
+        "--duration",
+        "0.2",
+        "--out",
+        o,
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(busy_log.status.code(), Some(1), "{}", text(&busy_log));
+    assert!(
+        text(&busy_log).contains("is in use by"),
+        "{}",
+        text(&busy_log)
+    );
+    drop(held);
+    assert_eq!(std::fs::read(out.join("metrics.json")).unwrap(), before);
+    assert!(out.join("table1_milling_robot.xml").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -47,6 +47,26 @@ def test_run_equals_the_cli_metrics_json_bit_for_bit(tmp_path, controller, extra
     assert (tmp_path / "py" / "metrics.json").read_text() == cli_text
 
 
+def test_two_threads_may_make_the_first_run_at_once(tmp_path):
+    # In a fresh interpreter: the first run checks the environment once, and the thread
+    # that waits for that check must not hold the GIL (they hung for good).
+    script = (
+        "import sys, threading, millsim\n"
+        "out = sys.argv[1]\n"
+        "def go(i):\n"
+        "    millsim.run(overrides={'timing.duration_s': 0.05, 'timing.transient_s': 0.0},\n"
+        "                out=f'{out}/t{i}', log=None)\n"
+        "threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]\n"
+        "[t.start() for t in threads]\n"
+        "[t.join() for t in threads]\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, str(tmp_path)], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for i in range(2):
+        assert (tmp_path / f"t{i}" / "metrics.json").is_file()
+
+
 def test_arrays_describe_the_run(tmp_path):
     r = millsim.run(controller="idpd-hc", overrides=SHORT, out=tmp_path, every=10)
     assert r.outcome == "completed" and r.every == 10

@@ -72,16 +72,24 @@ pub fn run_in_host_interpreter() {
 /// Starts the interpreter (first call only) and returns what the start-up guard found.
 /// Every later call returns the first outcome: CPython cannot be re-initialised.
 pub fn python_env() -> Result<&'static PythonEnv, PlantError> {
-    PYTHON_ENV
-        .get_or_init(|| {
-            if HOSTED.load(Ordering::SeqCst) {
-                start_hosted()
-            } else {
-                start_embedded(&venv_path())
-            }
-        })
-        .as_ref()
-        .map_err(Clone::clone)
+    let start = || {
+        if HOSTED.load(Ordering::SeqCst) {
+            start_hosted()
+        } else {
+            start_embedded(&venv_path())
+        }
+    };
+    let env = if HOSTED.load(Ordering::SeqCst) && PYTHON_ENV.get().is_none() {
+        // Two threads of the host may get here at once. The one that starts the check
+        // imports modules, and an import lets go of the GIL now and then; were the other
+        // waiting for the check while holding the GIL, neither could go on (seen: two
+        // threads' first `millsim.run` hung for good). So the wait holds no GIL; the check
+        // takes it again itself.
+        Python::attach(|py| py.detach(|| PYTHON_ENV.get_or_init(start)))
+    } else {
+        PYTHON_ENV.get_or_init(start)
+    };
+    env.as_ref().map_err(Clone::clone)
 }
 
 /// Inside the extension module the host interpreter is already running: it is whatever the

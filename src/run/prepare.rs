@@ -218,6 +218,17 @@ fn check_changed_process(
 /// Loads the robot file of a validated scenario, plans the path and emits the plant's MJCF
 /// into `out`.
 pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Error> {
+    prepare_scenario_claimed(scenario, out, OutputDirs::default())
+}
+
+/// [`prepare_scenario`] for a command that claimed some of its directories already
+/// (`outputs`: the log's, the plot's), so that a busy one refuses the command before `out`
+/// is claimed, which replaces the previous job's files there.
+pub fn prepare_scenario_claimed(
+    scenario: Scenario,
+    out: PathBuf,
+    mut outputs: OutputDirs,
+) -> Result<Prepared, Error> {
     let model_path = scenario.model_path();
     let model_text = model_path.display().to_string();
     let mut file = robot_file::load(&model_path)?;
@@ -291,7 +302,6 @@ pub fn prepare_scenario(scenario: Scenario, out: PathBuf) -> Result<Prepared, Er
 
     // Before anything is written there: another run writing into `out` is refused here.
     // The directory becomes this job's: the previous job's files there go.
-    let mut outputs = OutputDirs::default();
     let replaced = outputs.claim_job(&out, "--out")?;
     let scene = emit::scene_from_file(&file, &model_text)?;
     if let Some(arm) = arm {

@@ -3,7 +3,7 @@
 
 use super::controller::{diverged, run_controller_with, Finished, LogFormat, RunOptions};
 use super::files::{check_log_reproduces, draw_fig7, metrics_text, PLOT_POINTS};
-use super::prepare::{prepare_scenario, Prepared};
+use super::prepare::{prepare_scenario_claimed, Prepared};
 use super::signals::{install_interrupt_handler, interrupt_flag, single_threaded_blas};
 use crate::control::extension::check_custom_name;
 use crate::control::{ControllerFactory, ControllerSpec};
@@ -11,6 +11,7 @@ use crate::lockstep::Outcome;
 use crate::log::digest_log;
 use crate::log::live::{LiveOptions, LiveServer};
 use crate::metrics::RunMetrics;
+use crate::output::OutputDirs;
 use crate::plant::Bridge;
 use crate::scenario::overrides::{self, Setting};
 use crate::scenario::Scenario;
@@ -59,6 +60,16 @@ pub enum Logs {
     InOut,
     /// This file (one controller only: `run --log FILE`).
     File(PathBuf),
+}
+
+impl Logs {
+    /// The file of [`Logs::File`].
+    pub fn file(&self) -> Option<&Path> {
+        match self {
+            Logs::File(path) => Some(path),
+            _ => None,
+        }
+    }
 }
 
 /// What a diverged controller does to the request.
@@ -313,7 +324,21 @@ pub fn execute(request: &RunRequest) -> Result<RunReport, Error> {
         }
         None => None,
     };
-    let mut prepared = prepare_scenario(scenario, out)?;
+    // What can still refuse the request is found before `out` is claimed, which replaces
+    // the previous job's files there: a busy log or plot directory, and the Python
+    // environment the plant needs (a missing venv deleted the previous metrics.json).
+    let mut outputs = OutputDirs::default();
+    for (file, flag) in [
+        (request.logs.file(), "--log"),
+        (request.plot.as_deref(), "--plot"),
+    ] {
+        // A file directly in an `out` not made yet is claimed with `out` itself.
+        if let Some(file) = file.filter(|f| f.parent().is_some_and(|d| d.is_dir())) {
+            outputs.claim_parent_of(file, flag)?;
+        }
+    }
+    crate::plant::python_env()?;
+    let mut prepared = prepare_scenario_claimed(scenario, out, outputs)?;
     prepared.bridge = request.bridge;
     if request.progress && !prepared.replaced.is_empty() {
         eprintln!(
