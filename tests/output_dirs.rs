@@ -717,3 +717,59 @@ fn a_run_refused_before_it_starts_keeps_the_previous_jobs_files() {
     assert!(out.join("table1_milling_robot.xml").is_file());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A job's or a sweep's output directory holds its subdirectories too (a sweep's points):
+/// another command writing below it is refused naming the holder. A directory held only for
+/// the files written in it (a `--csv` in /tmp) does not hold what is below it.
+#[test]
+fn a_directory_inside_a_running_job_is_refused() {
+    let dir = scratch("output", "inside-job");
+    let job = dir.join("job");
+    std::fs::create_dir_all(job.join("points/p1")).unwrap();
+    let mut held = millsim::output::OutputDirs::default();
+    held.claim_tree(&job, "--out").unwrap();
+    let inside = job.join("points/p1");
+    let csv = inside.join("forces.csv");
+    for args in [
+        vec![
+            "run",
+            "--duration",
+            "0.2",
+            "--no-log",
+            "--out",
+            inside.to_str().unwrap(),
+        ],
+        vec!["forces", "--csv", csv.to_str().unwrap()],
+    ] {
+        let run = millsim(&args);
+        let said = text(&run);
+        assert_eq!(run.status.code(), Some(1), "{args:?}: {said}");
+        assert!(
+            said.contains(&format!(
+                "{} is in use by millsim PID {}",
+                job.display(),
+                std::process::id()
+            )),
+            "{args:?}: {said}"
+        );
+    }
+    assert_eq!(
+        names(&inside),
+        Vec::<String>::new(),
+        "written inside the job"
+    );
+    drop(held);
+    // Held for its own files only: what is below it is free.
+    let files_only = millsim::output::DirLock::acquire(&dir, "--csv").unwrap();
+    let run = millsim(&[
+        "run",
+        "--duration",
+        "0.2",
+        "--no-log",
+        "--out",
+        inside.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    drop(files_only);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

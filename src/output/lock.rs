@@ -36,6 +36,10 @@ const ATTEMPTS: usize = 20;
 struct Owner {
     pid: u32,
     command: String,
+    /// Whether the holder owns the directories below this one too (a job's or a sweep's
+    /// output directory), not only the files it writes here (the directory of a `--csv`).
+    #[serde(default)]
+    tree: bool,
 }
 
 impl Owner {
@@ -46,6 +50,7 @@ impl Owner {
                 .map(|a| a.to_string_lossy().into_owned())
                 .collect::<Vec<_>>()
                 .join(" "),
+            tree: false,
         }
     }
 
@@ -140,6 +145,25 @@ impl DirLock {
     pub fn dir(&self) -> &Path {
         &self.dir
     }
+
+    /// Records that this process owns the directories below this one too, so that another
+    /// millsim refuses to write into them ([`OutputDirs::claim`]).
+    fn hold_tree(&mut self) -> Result<(), OutputError> {
+        let record = toml::to_string(&Owner {
+            tree: true,
+            ..Owner::this_process()
+        })
+        .unwrap_or_default();
+        self.file
+            .set_len(0)
+            .and_then(|()| self.file.seek(SeekFrom::Start(0)))
+            .and_then(|_| self.file.write_all(record.as_bytes()))
+            .map_err(|source| OutputError::Io {
+                path: self.path.clone(),
+                context: "record this process in the lock file",
+                source,
+            })
+    }
 }
 
 impl Drop for DirLock {
@@ -199,6 +223,44 @@ pub fn check_file_path(file: &Path, flag: &'static str) -> Result<(), OutputErro
     Ok(())
 }
 
+thread_local! {
+    /// Set while this thread runs a sweep's point ([`inside_own_sweep`]).
+    static INSIDE_OWN_SWEEP: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` (a sweep's point, in a worker) with the enclosing-directory check off: the
+/// point's directory lies in the sweep's output directory, which the sweep holds for its
+/// workers.
+pub fn inside_own_sweep<T>(f: impl FnOnce() -> T) -> T {
+    let before = INSIDE_OWN_SWEEP.with(|flag| flag.replace(true));
+    let result = f();
+    INSIDE_OWN_SWEEP.with(|flag| flag.set(before));
+    result
+}
+
+/// Who holds the directory `dir` and the tree below it when it is another process (its
+/// record's description), or `None`: no lock file, a lock no one holds, a holder of the
+/// directory's own files only, or this very process. A shared, non-blocking probe: it never
+/// takes the lock from anyone.
+fn tree_held_by_another(dir: &Path) -> Option<String> {
+    let path = dir.join(LOCK_FILE);
+    let mut file = File::open(&path).ok()?;
+    // SAFETY: flock on a descriptor we own; no memory is involved.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0 {
+        // SAFETY: as above; the probe's lock is released at once (and with the file).
+        unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_UN) };
+        return None;
+    }
+    let mut text = String::new();
+    let _ = file.read_to_string(&mut text);
+    match toml::from_str::<Owner>(&text) {
+        Ok(owner) if owner.pid == std::process::id() || !owner.tree => None,
+        Ok(_) => Some(Owner::describe(&text)),
+        // Held, not recorded yet (its holder writes the record just after locking).
+        Err(_) => None,
+    }
+}
+
 /// Whether the open `file` is the file at `path` now.
 fn is_same_file(file: &File, path: &Path) -> bool {
     match (file.metadata(), std::fs::metadata(path)) {
@@ -243,6 +305,19 @@ impl OutputDirs {
         if self.held.iter().any(|lock| lock.dir == canonical) {
             return Ok(());
         }
+        // A directory inside one another millsim holds is that command's (a sweep's point,
+        // a run's subdirectory): writing there would mix with its files.
+        if !INSIDE_OWN_SWEEP.with(std::cell::Cell::get) {
+            for enclosing in canonical.ancestors().skip(1) {
+                if let Some(owner) = tree_held_by_another(enclosing) {
+                    return Err(OutputError::Busy {
+                        dir: enclosing.to_path_buf(),
+                        owner,
+                        flag,
+                    });
+                }
+            }
+        }
         let lock = DirLock::acquire(&canonical, flag).map_err(|error| match error {
             // In the user's spelling of the directory.
             OutputError::Busy { owner, flag, .. } => OutputError::Busy {
@@ -264,7 +339,7 @@ impl OutputDirs {
         dir: &Path,
         flag: &'static str,
     ) -> Result<Vec<String>, OutputError> {
-        self.claim(dir, flag)?;
+        self.claim_tree(dir, flag)?;
         let canonical = dir.canonicalize().map_err(|source| OutputError::Io {
             path: dir.to_path_buf(),
             context: "resolve the output directory",
@@ -276,6 +351,21 @@ impl OutputDirs {
         let removed = super::job::begin(&canonical)?;
         self.jobs.push(canonical);
         Ok(removed)
+    }
+
+    /// [`OutputDirs::claim`], and the directories below `dir` become this command's too: another
+    /// millsim is refused there (a job's, a sweep's output directory).
+    pub fn claim_tree(&mut self, dir: &Path, flag: &'static str) -> Result<(), OutputError> {
+        self.claim(dir, flag)?;
+        let canonical = dir.canonicalize().map_err(|source| OutputError::Io {
+            path: dir.to_path_buf(),
+            context: "resolve the output directory",
+            source,
+        })?;
+        match self.held.iter_mut().find(|lock| lock.dir == canonical) {
+            Some(lock) => lock.hold_tree(),
+            None => Ok(()),
+        }
     }
 
     /// Claims the directory `file` is written into (the current one for a bare name), after

@@ -341,7 +341,7 @@ pub fn run_sweep(request: &SweepRequest) -> Result<SweepReport, Error> {
         .clone()
         .unwrap_or_else(|| crate::resources::logs_root().join("sweep").join(&spec.name));
     let mut outputs = OutputDirs::default();
-    outputs.claim(&out, "--out")?;
+    outputs.claim_tree(&out, "--out")?;
     crate::run::single_threaded_blas();
     crate::run::install_interrupt_handler();
     let mut entries = entries(&spec, &out, request.log)?;

@@ -70,7 +70,8 @@ pub fn run_task(task: &Task, handle_signals: bool) -> TaskResult {
         handle_signals,
         ..RunRequest::default()
     };
-    let result = execute(&request);
+    // The point's directory is inside the sweep's, which the sweep holds for its workers.
+    let result = crate::output::lock::inside_own_sweep(|| execute(&request));
     let loop_s = result
         .as_ref()
         .map_or(0.0, |r| r.runs.iter().map(|f| f.loop_wall_s).sum());
