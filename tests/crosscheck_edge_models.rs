@@ -195,3 +195,52 @@ fn pinocchio_refusal_is_one_line_with_urdfdom_reason() {
     // The robot is named after the file.
     assert!(text.contains("PASS"), "{text}");
 }
+
+/// Broken trees are refused naming the joint or the links: a joint that is its own parent's
+/// child (its links were dropped silently, 0 joints, "PASS"), two joints of one name (every
+/// quantity then failed against MuJoCo).
+#[test]
+fn urdf_trees_that_are_not_trees_are_refused() {
+    let dir = common::scratch("crosscheck-edge", "trees");
+    let arm = std::fs::read_to_string(fixture("three_joint_arm.urdf")).unwrap();
+    let self_loop = dir.join("self_loop.urdf");
+    std::fs::write(
+        &self_loop,
+        arm.replacen(
+            "<parent link=\"base_link\"/>",
+            "<parent link=\"link1\"/>",
+            1,
+        ),
+    )
+    .unwrap();
+    let twice = dir.join("twice.urdf");
+    std::fs::write(&twice, arm.replace("name=\"j2\"", "name=\"j1\"")).unwrap();
+    for (urdf, expected) in [
+        (
+            &self_loop,
+            "joint 'j1' has link 'link1' as both its parent and its child",
+        ),
+        (&twice, "two joints are named 'j1'"),
+    ] {
+        let output = crosscheck(urdf, &["--no-pinocchio"]);
+        let line = one_error_line(&output);
+        assert!(line.contains(expected), "{line}");
+        assert!(line.contains(urdf.to_str().unwrap()), "{line}");
+    }
+    // A directory where no file can be checked is no pass for a CI gate, and a link to the
+    // directory itself is visited once.
+    let bad = dir.join("bad");
+    std::fs::create_dir(&bad).unwrap();
+    std::fs::write(bad.join("empty.urdf"), "").unwrap();
+    std::os::unix::fs::symlink(".", bad.join("again")).unwrap();
+    let output = common::millsim(&[
+        "crosscheck",
+        "--urdf-dir",
+        bad.to_str().unwrap(),
+        "--no-pinocchio",
+    ]);
+    let said = common::text(&output);
+    assert_eq!(output.status.code(), Some(1), "{said}");
+    assert!(said.contains("checked none of the"), "{said}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

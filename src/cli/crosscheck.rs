@@ -249,14 +249,21 @@ fn run_batch(args: &Args, dir: &Path, use_pinocchio: bool) -> Result<(), Error> 
         .filter(|r| r.verdict == Verdict::Fail)
         .map(|r| r.file.as_str())
         .collect();
-    if failed.is_empty() {
-        Ok(())
-    } else {
-        Err(Error::CheckFailed(format!(
+    if !failed.is_empty() {
+        return Err(Error::CheckFailed(format!(
             "crosscheck failed on {} of {} files: {}",
             failed.len(),
             results.len(),
             failed.join(", ")
-        )))
+        )));
     }
+    // As a CI gate, a directory where no file could be checked has shown nothing.
+    if results.iter().all(|r| r.verdict == Verdict::Skipped) {
+        return Err(Error::CheckFailed(format!(
+            "crosscheck checked none of the {} files below {}: no reference loads any of them",
+            results.len(),
+            dir.display()
+        )));
+    }
+    Ok(())
 }

@@ -146,7 +146,12 @@ pub struct FileResult {
 pub fn find_urdfs(dir: &Path) -> Result<Vec<PathBuf>, Error> {
     let mut found = Vec::new();
     let mut pending = vec![dir.to_path_buf()];
+    // Each directory once, by its canonical path: a link back up the tree is not a loop.
+    let mut visited = std::collections::HashSet::new();
     while let Some(current) = pending.pop() {
+        if !visited.insert(current.canonicalize().unwrap_or_else(|_| current.clone())) {
+            continue;
+        }
         let entries = std::fs::read_dir(&current)
             .map_err(|e| Error::io(format!("cannot list {}", current.display()), e))?;
         for entry in entries {

@@ -140,7 +140,20 @@ pub fn import(
         robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut has_parent: HashMap<&str, &str> = HashMap::new();
+    let mut joint_names = std::collections::HashSet::new();
     for joint in &robot.joints {
+        if !joint_names.insert(joint.name.as_str()) {
+            return Err(error(format!(
+                "two joints are named '{}': joint names must be unique",
+                joint.name
+            )));
+        }
+        if joint.parent.link == joint.child.link {
+            return Err(error(format!(
+                "joint '{}' has link '{}' as both its parent and its child",
+                joint.name, joint.child.link
+            )));
+        }
         let origin = &joint.origin;
         if !origin
             .xyz
@@ -274,6 +287,23 @@ pub fn import(
         // Reversed onto the stack: the first child in the file is visited first.
         stack.extend(pushed.into_iter().rev());
         links.push((link, place, depth));
+    }
+    // Links the tree from the root never reaches sit on a loop of joints (a joint whose
+    // parent is its own child, or a cycle): silently dropped, they would make another robot.
+    if links.len() < robot.links.len() {
+        let reached: std::collections::HashSet<&str> =
+            links.iter().map(|(l, _, _)| l.name.as_str()).collect();
+        let lost: Vec<&str> = robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|name| !reached.contains(name))
+            .collect();
+        return Err(error(format!(
+            "{} link(s) not connected to the root link '{root}': {} (their joints form a loop)",
+            lost.len(),
+            lost.join(", ")
+        )));
     }
 
     // Each link's inertia moved into its body's frame and added to the body.
