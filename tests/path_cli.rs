@@ -169,3 +169,24 @@ fn unknown_plot_format_is_refused_before_work() {
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains(".png or .svg"));
 }
+
+/// A path whose table would not fit in memory is refused before it is allocated (a pitch
+/// of 1e-5 mm asked for 285 GB and aborted).
+#[test]
+fn a_path_too_long_to_tabulate_is_refused() {
+    let model = model_with(
+        "pitch.toml",
+        "path",
+        "start_angle_deg",
+        "pitch_mm = 1e-5\nstart_angle_deg = 0.0",
+    );
+    let out = path_command(&["--model", model.to_str().unwrap()]);
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("more than the 10000000 a table may hold"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("a coarser path.pitch_mm"), "{stderr}");
+    assert!(!stderr.contains("memory allocation"), "{stderr}");
+}

@@ -47,7 +47,7 @@ pub struct Args {
     #[arg(long, value_name = "LINK", requires = "urdf")]
     tool: Option<String>,
     /// Number of random states
-    #[arg(long, default_value_t = 100, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 100, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     samples: u32,
     /// Seed of the random states (ChaCha8)
     #[arg(long, default_value_t = 1, value_name = "S")]

@@ -10,6 +10,10 @@ use crate::plant::{pinocchio_available, MujocoPlant};
 use crate::Error;
 use std::path::{Path, PathBuf};
 
+/// The most random states a cross-check takes: each is a few milliseconds of three codes,
+/// and their records are kept for the report (a hundred million aborted on memory).
+pub const MAX_SAMPLES: usize = 1_000_000;
+
 /// What to check.
 #[derive(Clone, Debug)]
 pub struct CrosscheckRequest {
@@ -27,6 +31,22 @@ pub struct CrosscheckRequest {
 
 /// The report, and whether Pinocchio took part.
 pub fn crosscheck(request: &CrosscheckRequest) -> Result<(Report, bool), Error> {
+    if !(1..=MAX_SAMPLES).contains(&request.samples) {
+        return Err(Error::Usage(format!(
+            "samples = {}: give 1 to {MAX_SAMPLES} random states",
+            request.samples
+        )));
+    }
+    if request.model.is_some() && request.urdf.is_some() {
+        return Err(Error::Usage(
+            "model and urdf name the robot twice: give one of them".into(),
+        ));
+    }
+    if request.tool.is_some() && request.urdf.is_none() {
+        return Err(Error::Usage(
+            "tool names a link of a URDF: give urdf too (a robot file states its tool)".into(),
+        ));
+    }
     if !(request.tolerance.is_finite() && request.tolerance > 0.0) {
         return Err(Error::Usage(format!(
             "--tolerance {} must be a positive number (for example 1e-10)",

@@ -102,6 +102,20 @@ pub enum PathError {
         value: String,
         reason: String,
     },
+    /// The path is so long that its table would not fit in memory.
+    #[error(
+        "{file}: the path takes {duration_s:.6e} s at its feeds, {nodes:.3e} table nodes at \
+         {samples_per_second} per second, more than the {max} a table may hold (each node \
+         holds the joints' q, q', q'' and the tool's pose: gigabytes); shorten the path \
+         (a coarser path.pitch_mm, a smaller region, a shorter program)"
+    )]
+    TooLong {
+        file: String,
+        duration_s: f64,
+        nodes: f64,
+        samples_per_second: f64,
+        max: usize,
+    },
     /// A parameter given in code (not through the model file) is out of range.
     #[error("path parameter `{name}` = {value}: {reason}")]
     Parameter {

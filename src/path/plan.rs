@@ -52,6 +52,10 @@ fn place_of(x: &ToolReference) -> PathPlace {
     }
 }
 
+/// The most nodes a planned table may have: 10 million, about 14 hours of path at 200 per
+/// second and a few gigabytes with the per-node records.
+pub const MAX_TABLE_NODES: usize = 10_000_000;
+
 /// Plans `spec` for `model` with `samples_per_second` table nodes per second of path
 /// (at least one node per interval of `1 / samples_per_second`, and the last at T).
 pub fn plan(
@@ -68,7 +72,18 @@ pub fn plan(
     }
     let tool = spec.trajectory()?;
     let duration = tool.duration();
-    let intervals = ((duration * samples_per_second).ceil() as usize).max(1);
+    let nodes = (duration * samples_per_second).ceil();
+    // Checked before the table is allocated: a pitch of 1e-5 mm asked for petabytes.
+    if nodes.is_nan() || nodes > MAX_TABLE_NODES as f64 {
+        return Err(PathError::TooLong {
+            file: spec.file.clone(),
+            duration_s: duration,
+            nodes,
+            samples_per_second,
+            max: MAX_TABLE_NODES,
+        });
+    }
+    let intervals = (nodes as usize).max(1);
     let step = duration / intervals as f64;
     let mut ik = PoseIk::new(model, spec.ik_settings())?;
     let (origin, reach) = arm_reach(model);

@@ -63,7 +63,7 @@ pub fn report_crashes() {
                 b"\nmillsim: crashed: SIGFPE (an arithmetic fault, e.g. an integer division by zero) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
             }
             _ => {
-                b"\nmillsim: aborted (SIGABRT) by native code: a plugin controller, MuJoCo or a Python extension called abort(); a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
+                b"\nmillsim: aborted (SIGABRT): by the error printed above if there is one (a failed memory allocation), else by native code: a plugin controller, MuJoCo or a Python extension called abort(); a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
             }
         };
         // SAFETY: write(2) and raise(3) are async-signal-safe; the message is static.
