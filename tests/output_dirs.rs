@@ -725,11 +725,20 @@ fn a_run_refused_before_it_starts_keeps_the_previous_jobs_files() {
 fn a_directory_inside_a_running_job_is_refused() {
     let dir = scratch("output", "inside-job");
     let job = dir.join("job");
-    std::fs::create_dir_all(job.join("points/p1")).unwrap();
-    let mut held = millsim::output::OutputDirs::default();
-    held.claim_tree(&job, "--out").unwrap();
+    let mut holder = Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(run_args(&job))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_lock(&mut holder, &job);
+    let holder_pid = holder.id();
+    let holder = Running(Some(holder));
+    holder.signal(libc::SIGSTOP);
     let inside = job.join("points/p1");
+    std::fs::create_dir_all(&inside).unwrap();
     let csv = inside.join("forces.csv");
+    let mut said_all = Vec::new();
     for args in [
         vec![
             "run",
@@ -742,13 +751,15 @@ fn a_directory_inside_a_running_job_is_refused() {
         vec!["forces", "--csv", csv.to_str().unwrap()],
     ] {
         let run = millsim(&args);
-        let said = text(&run);
-        assert_eq!(run.status.code(), Some(1), "{args:?}: {said}");
+        said_all.push((args.clone(), run.status.code(), text(&run)));
+    }
+    holder.signal(libc::SIGCONT);
+    for (args, code, said) in &said_all {
+        assert_eq!(*code, Some(1), "{args:?}: {said}");
         assert!(
             said.contains(&format!(
-                "{} is in use by millsim PID {}",
-                job.display(),
-                std::process::id()
+                "{} is in use by millsim PID {holder_pid}",
+                job.display()
             )),
             "{args:?}: {said}"
         );
@@ -758,7 +769,8 @@ fn a_directory_inside_a_running_job_is_refused() {
         Vec::<String>::new(),
         "written inside the job"
     );
-    drop(held);
+    let finished = holder.wait();
+    assert!(finished.status.success(), "{}", text(&finished));
     // Held for its own files only: what is below it is free.
     let files_only = millsim::output::DirLock::acquire(&dir, "--csv").unwrap();
     let run = millsim(&[

@@ -26,7 +26,11 @@ pub(super) fn prepare(
         return Err(Error::Usage("--steps must be at least 1".into()));
     }
     scenario.timing.duration_s = steps as f64 * scenario.timing.plant_dt_s;
-    scenario.timing.transient_s = scenario.timing.transient_s.min(scenario.timing.duration_s);
+    // Shorter than the run (validation wants it so): at most half of it.
+    scenario.timing.transient_s = scenario
+        .timing
+        .transient_s
+        .min(0.5 * scenario.timing.duration_s);
     scenario.validate(&format!("{} for {steps} bench steps", path.display()))?;
     let mut prepared = prepare_scenario(scenario, out.to_path_buf())?;
     prepared.bridge = Bridge::Direct;

@@ -37,6 +37,13 @@ pub fn run(args: Args) -> Result<(), Error> {
             "--jobs 0: a sweep needs at least one worker".into(),
         ));
     }
+    if args.address.as_deref().is_some_and(|a| a.trim().is_empty()) {
+        return Err(Error::Usage(
+            "--address is empty: give the Ray cluster's HOST:PORT (or leave --address out to \
+             start a local Ray)"
+                .into(),
+        ));
+    }
     if args.address.is_some() && args.engine != "ray" {
         return Err(Error::Usage(
             "--address joins a Ray cluster: it needs --engine ray".into(),

@@ -240,7 +240,7 @@ pub fn inside_own_sweep<T>(f: impl FnOnce() -> T) -> T {
 
 /// Who holds the directory `dir` and the tree below it when it is another process (its
 /// record's description), or `None`: no lock file, a lock no one holds, a holder of the
-/// directory's own files only, or this very process. A shared, non-blocking probe: it never
+/// directory's own files only, this very process or the one that started it. A shared, non-blocking probe: it never
 /// takes the lock from anyone.
 fn tree_held_by_another(dir: &Path) -> Option<String> {
     let path = dir.join(LOCK_FILE);
@@ -253,8 +253,12 @@ fn tree_held_by_another(dir: &Path) -> Option<String> {
     }
     let mut text = String::new();
     let _ = file.read_to_string(&mut text);
+    // SAFETY: getppid(2) has no preconditions and cannot fail.
+    let parent = unsafe { libc::getppid() } as u32;
     match toml::from_str::<Owner>(&text) {
-        Ok(owner) if owner.pid == std::process::id() || !owner.tree => None,
+        // Ours, our parent's (a millsim that started this one to write there: `bench`'s
+        // memory probe, a sweep's local worker), or held for its own files only.
+        Ok(owner) if owner.pid == std::process::id() || owner.pid == parent || !owner.tree => None,
         Ok(_) => Some(Owner::describe(&text)),
         // Held, not recorded yet (its holder writes the record just after locking).
         Err(_) => None,

@@ -392,8 +392,19 @@ fn grid_points(
                 "is an empty list: a grid key needs at least one value",
             ));
         }
-        for v in &list {
+        for (i, v) in list.iter().enumerate() {
             check_value(path, "grid", &key, v, base)?;
+            // One point per value: a repeated value was counted as runs of one point
+            // directory, computed again (and at once) into it.
+            if list[..i].contains(v) {
+                return Err(refuse(
+                    path,
+                    &format!("grid.{key}"),
+                    v,
+                    "is listed twice: each value is one point (sweep.repeats runs a point \
+                     again)",
+                ));
+            }
         }
         keys.push(key);
         lists.push(list);
@@ -649,6 +660,7 @@ mod tests {
             ("[grid]\ntiming.control_period_steps = [\"fast\"]\n", "grid.timing.control_period_steps"),
             ("[grid]\ntiming.control_period_steps = 5\n", "grid.timing.control_period_steps"),
             ("[grid]\n", "grid"),
+            ("[grid]\ncontroller.coefficient_scale = [1.0, 1.0]\n", "is listed twice"),
             ("repeats = \"two\"\n[grid]\ntiming.control_period_steps = [1]\n", "sweep.repeats"),
             ("controllers = [\"pid\"]\n[grid]\ntiming.control_period_steps = [1]\n", "sweep.controllers"),
             ("controllers = [\"plugin:\"]\n[grid]\ntiming.control_period_steps = [1]\n", "plugin:PATH.so"),
