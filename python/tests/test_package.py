@@ -67,6 +67,14 @@ def test_two_threads_may_make_the_first_run_at_once(tmp_path):
         assert (tmp_path / f"t{i}" / "metrics.json").is_file()
 
 
+def test_a_log_named_dir_is_that_file(tmp_path, monkeypatch):
+    # "dir" is the native call's word for compare's one log per controller.
+    monkeypatch.chdir(tmp_path)
+    millsim.run(overrides=SHORT, out=tmp_path / "o", log="dir")
+    assert (tmp_path / "dir").is_file()
+    assert not (tmp_path / "o" / "idpd-hc.mcap").exists()
+
+
 def test_arrays_describe_the_run(tmp_path):
     r = millsim.run(controller="idpd-hc", overrides=SHORT, out=tmp_path, every=10)
     assert r.outcome == "completed" and r.every == 10

@@ -120,6 +120,15 @@ def _path(p: str | os.PathLike[str] | None, name: str = "path") -> str | None:
     return os.fspath(p)
 
 
+def _every(every: Any) -> int:
+    """``every`` checked: a whole number of plant steps, at least 1."""
+    if isinstance(every, bool) or not isinstance(every, int):
+        raise TypeError(f"every: expected an int, got {type(every).__name__} ({every!r})")
+    if every < 1:
+        raise ValueError(f"every = {every}: keep every N-th step with N at least 1 (1: all)")
+    return every
+
+
 @dataclass(frozen=True)
 class Run:
     """One controller's run.
@@ -222,10 +231,15 @@ def run(
     Raises MillsimError on a refused scenario, a failure or a diverged run (the message
     names the step and the value).
     """
+    log_path = _path(log, "log")
+    if log_path == "dir":
+        # The native call reads "dir" as compare's one log per controller; a file named so
+        # is this one.
+        log_path = os.path.join(".", "dir")
     report = _native_run(
         _path(scenario, "scenario"), [controller], _settings(overrides, robot, tool_link, path),
-        _path(out, "out"), _path(log, "log"),
-        every, bridge, False, None,
+        _path(out, "out"), log_path,
+        _every(every), bridge, False, None,
     )
     (only,) = _runs(report).values()
     return only
@@ -253,12 +267,17 @@ def compare(
     tool_link, path: as in :func:`run`. controllers: names or controller objects, as
     :func:`run`'s ``controller``.
     """
+    if isinstance(controllers, (str, bytes)):
+        raise TypeError(
+            "controllers: expected a sequence of controller names or objects, such as "
+            f"['idpd', 'idpd-hc'], got {type(controllers).__name__} ({controllers!r})"
+        )
     if plot is not None and not logs:
         raise MillsimError("compare: plot is drawn from the logs: pass logs=True")
     report = _native_run(
         _path(scenario, "scenario"), list(controllers), _settings(overrides, robot, tool_link, path),
         _path(out, "out"),
-        "dir" if logs else None, every, bridge, True, _path(plot, "plot"),
+        "dir" if logs else None, _every(every), bridge, True, _path(plot, "plot"),
     )
     return Comparison(
         runs=_runs(report),
