@@ -15,6 +15,7 @@ use millsim::crosscheck::twin::{TwinComparison, CONDITION_FACTOR, ONE_STEP_REL_B
 use millsim::model::robot_file;
 use millsim::plant::MujocoPlant;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 
 fn repo(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
@@ -119,8 +120,15 @@ fn a_mass_off_by_one_part_per_million_fails() {
         plant.make_rigid_body().unwrap_or_else(|e| panic!("{e}"));
         plant.set_timestep(1e-4).unwrap_or_else(|e| panic!("{e}"));
         let mut comparison = TwinComparison::new(&twin_model, 1e-4, 500, 50, "test", "");
-        run_excitation(&model, &mut plant, &q0, 500, &mut comparison)
-            .unwrap_or_else(|e| panic!("{e}"));
+        run_excitation(
+            &model,
+            &mut plant,
+            &q0,
+            500,
+            &mut comparison,
+            &AtomicBool::new(false),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         let r = comparison.finish();
         assert_eq!(r.pass, should_pass, "mass off by {relative}: {r:?}");
         if !should_pass {

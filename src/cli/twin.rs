@@ -38,6 +38,9 @@ pub(super) struct TwinArgs<'a> {
 }
 
 pub(super) fn run(args: TwinArgs) -> Result<(), Error> {
+    // Ctrl-C stops the loop between steps (without a handler the embedded interpreter's
+    // own SIGINT handler swallowed it).
+    crate::run::install_interrupt_handler();
     if let Some(dir) = args.urdf_dir {
         return run_batch(dir, &args);
     }
@@ -342,7 +345,14 @@ fn excitation_twin(
         &version,
     );
     let q0 = vec![0.0; model.dof_count()];
-    run_excitation(model, &mut plant, &q0, args.steps, &mut comparison)?;
+    run_excitation(
+        model,
+        &mut plant,
+        &q0,
+        args.steps,
+        &mut comparison,
+        crate::run::interrupt_flag(),
+    )?;
     Ok(comparison.finish())
 }
 

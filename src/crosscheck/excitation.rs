@@ -99,13 +99,15 @@ impl Excitation {
 
 /// Runs the plant (loaded from the MJCF emitted from `model`, reduced to rigid-body
 /// dynamics, its timestep set) for `steps` steps under the [`Excitation`] from `q0` at rest,
-/// the twin beside it.
+/// the twin beside it. `interrupt` (Ctrl-C) stops it between steps, as an error: a twin
+/// compared over part of its steps is no verdict.
 pub fn run_excitation(
     model: &RobotModel,
     plant: &mut MujocoPlant,
     q0: &[f64],
     steps: u64,
     comparison: &mut TwinComparison,
+    interrupt: &std::sync::atomic::AtomicBool,
 ) -> Result<(), crate::Error> {
     let n = model.dof_count();
     let mut excitation = Excitation::new(model, q0);
@@ -114,6 +116,12 @@ pub fn run_excitation(
     plant.reset(q0, &vec![0.0; n])?;
     // One more step than compared: the state after step k is read at the start of k + 1.
     for step in 0..=steps {
+        if interrupt.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(crate::Error::Interrupted(format!(
+                "trajectory twin interrupted at step {step} of {steps}: no verdict, no report \
+                 written"
+            )));
+        }
         let sensors = plant.begin_step()?;
         let t = sensors.time;
         q.copy_from_slice(&sensors.q);
