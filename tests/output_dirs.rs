@@ -77,6 +77,22 @@ fn wait_for_lock(child: &mut Child, dir: &Path) {
     }
 }
 
+/// A 2 s `millsim run` into `out`, seen holding it, then stopped (SIGSTOP) so that it keeps
+/// holding it however fast the machine is; its PID.
+fn stopped_holder(out: &Path) -> (Running, u32) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_millsim"))
+        .args(run_args(out))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_lock(&mut child, out);
+    let pid = child.id();
+    let holder = Running(Some(child));
+    holder.signal(libc::SIGSTOP);
+    (holder, pid)
+}
+
 fn run_args(out: &Path) -> Vec<String> {
     ["run", "--controller", "idpd", "--duration", "2", "--out"]
         .iter()
@@ -89,18 +105,9 @@ fn run_args(out: &Path) -> Vec<String> {
 fn a_second_run_on_a_directory_in_use_is_refused_naming_the_first() {
     let dir = scratch("output", "busy");
     let out = dir.join("out");
-    let mut first = Command::new(env!("CARGO_BIN_EXE_millsim"))
-        .args(run_args(&out))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for_lock(&mut first, &out);
-    let first_pid = first.id();
-    let first = Running(Some(first));
     // Stopped while it holds the directory, so that the second run meets it there however
     // fast the machine is (a 2 s run takes a fraction of a second of wall time).
-    first.signal(libc::SIGSTOP);
+    let (first, first_pid) = stopped_holder(&out);
     let args = run_args(&out);
     let second = millsim(&args.iter().map(String::as_str).collect::<Vec<_>>());
     first.signal(libc::SIGCONT);
@@ -725,16 +732,7 @@ fn a_run_refused_before_it_starts_keeps_the_previous_jobs_files() {
 fn a_directory_inside_a_running_job_is_refused() {
     let dir = scratch("output", "inside-job");
     let job = dir.join("job");
-    let mut holder = Command::new(env!("CARGO_BIN_EXE_millsim"))
-        .args(run_args(&job))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for_lock(&mut holder, &job);
-    let holder_pid = holder.id();
-    let holder = Running(Some(holder));
-    holder.signal(libc::SIGSTOP);
+    let (holder, holder_pid) = stopped_holder(&job);
     let inside = job.join("points/p1");
     std::fs::create_dir_all(&inside).unwrap();
     let csv = inside.join("forces.csv");

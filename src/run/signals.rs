@@ -49,22 +49,39 @@ pub fn single_threaded_blas() {
 /// handlers.
 pub fn report_crashes() {
     extern "C" fn on_crash(signal: libc::c_int) {
+        // One line: what happened, then what to suspect and where the log is.
+        macro_rules! line {
+            ($what:literal, $cause:literal) => {
+                concat!(
+                    "\nmillsim: ",
+                    $what,
+                    $cause,
+                    "a plugin controller, MuJoCo or a Python extension",
+                    "; a log being written keeps its complete chunks as ",
+                    "NAME.incomplete-<pid> (millsim report reads it)\n"
+                )
+                .as_bytes()
+            };
+        }
         let message: &[u8] = match signal {
-            libc::SIGSEGV => {
-                b"\nmillsim: crashed: SIGSEGV (an invalid memory access, or a stack overflow) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
-            }
-            libc::SIGBUS => {
-                b"\nmillsim: crashed: SIGBUS (a bad memory access) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
-            }
-            libc::SIGILL => {
-                b"\nmillsim: crashed: SIGILL (an illegal instruction) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
-            }
-            libc::SIGFPE => {
-                b"\nmillsim: crashed: SIGFPE (an arithmetic fault, e.g. an integer division by zero) in native code: a plugin controller, MuJoCo or a Python extension; a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
-            }
-            _ => {
-                b"\nmillsim: aborted (SIGABRT): by the error printed above if there is one (a failed memory allocation), else by native code: a plugin controller, MuJoCo or a Python extension called abort(); a log being written keeps its complete chunks as NAME.incomplete-<pid> (millsim report reads it)\n"
-            }
+            libc::SIGSEGV => line!(
+                "crashed: SIGSEGV (an invalid memory access, or a stack overflow)",
+                " in native code: "
+            ),
+            libc::SIGBUS => line!("crashed: SIGBUS (a bad memory access)", " in native code: "),
+            libc::SIGILL => line!(
+                "crashed: SIGILL (an illegal instruction)",
+                " in native code: "
+            ),
+            libc::SIGFPE => line!(
+                "crashed: SIGFPE (an arithmetic fault, e.g. an integer division by zero)",
+                " in native code: "
+            ),
+            _ => line!(
+                "aborted (SIGABRT): by the error printed above if there is one (a failed \
+                 memory allocation), else by native code calling abort(): ",
+                ""
+            ),
         };
         // SAFETY: write(2) and raise(3) are async-signal-safe; the message is static.
         unsafe {
